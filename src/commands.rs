@@ -1,0 +1,129 @@
+//! The work behind each CLI command, kept out of the binary so it is tested as a library too.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::complete::{self, Options};
+use crate::formats::{bsdf, tsv};
+use crate::raw::{self, Layout};
+use crate::tabulate;
+
+/// What `gonio complete` is asked to do.
+#[derive(Debug, Clone)]
+pub struct CompleteJob {
+    /// The raw file.
+    pub raw: PathBuf,
+    /// Its column layout.
+    pub layout: Layout,
+    /// Method and grid.
+    pub options: Options,
+    /// Where to write the BSDF file.
+    pub bsdf: Option<PathBuf>,
+    /// Where to write the TSV table.
+    pub tsv: Option<PathBuf>,
+}
+
+/// Errors of a command. Input errors (bad files) are told apart so the binary exits with 2.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CommandError {
+    /// The input file is unreadable or malformed.
+    #[error(transparent)]
+    Input(#[from] raw::ParseError),
+    /// Completion failed.
+    #[error(transparent)]
+    Complete(#[from] complete::CompleteError),
+    /// An output could not be written.
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+impl CommandError {
+    /// True when the user's input is at fault (exit code 2).
+    pub fn is_input_error(&self) -> bool {
+        matches!(self, CommandError::Input(_))
+    }
+}
+
+/// The outcome of a completion, for the user.
+#[derive(Debug, Clone)]
+pub struct CompleteSummary {
+    /// Lines to print.
+    pub lines: Vec<String>,
+    /// Warnings to log.
+    pub warnings: Vec<String>,
+}
+
+fn write_with(path: &Path, f: impl FnOnce() -> std::io::Result<()>) -> Result<(), CommandError> {
+    f().map_err(|source| CommandError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Runs `gonio complete`.
+pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError> {
+    let samples = raw::read_raw(&job.raw, job.layout)?;
+    let started = Instant::now();
+    let tab = tabulate::tabulate(&samples);
+    let done = complete::complete(&tab, &job.options)?;
+    let elapsed = started.elapsed();
+    let t = &done.table;
+    let mut lines = vec![
+        format!(
+            "read {} samples from {} ({} added by reciprocity, {} merged as duplicates → {} nodes)",
+            tab.n_input,
+            job.raw.display(),
+            tab.n_reciprocal,
+            tab.n_merged,
+            tab.samples.len()
+        ),
+        format!(
+            "completed {}×{}×{} = {} cells in {:.2} ms",
+            t.ti.len(),
+            t.phr.len(),
+            t.tr.len(),
+            t.len(),
+            elapsed.as_secs_f64() * 1e3
+        ),
+    ];
+    if let Some(w) = tab.worst_reciprocity {
+        lines.push(format!(
+            "largest reciprocity mismatch of the input: {:.1} % between ({}, {}, {}) and ({}, {}, {})",
+            100.0 * w.relative,
+            w.a.ti,
+            w.a.phr,
+            w.a.tr,
+            w.b.ti,
+            w.b.phr,
+            w.b.tr
+        ));
+    }
+    let rho: Vec<String> =
+        t.ti.iter()
+            .zip(t.rho_all())
+            .map(|(ti, r)| format!("{ti}: {r:.4}"))
+            .collect();
+    lines.push(format!("ρ(θi): {}", rho.join(", ")));
+    let bsdf_path = match (&job.bsdf, &job.tsv) {
+        (None, None) => Some(job.raw.with_extension("bsdf")),
+        (b, _) => b.clone(),
+    };
+    if let Some(p) = &bsdf_path {
+        write_with(p, || bsdf::write(p, t, "Measured"))?;
+        lines.push(format!("wrote {}", p.display()));
+    }
+    if let Some(p) = &job.tsv {
+        write_with(p, || tsv::write(p, t))?;
+        lines.push(format!("wrote {}", p.display()));
+    }
+    Ok(CompleteSummary {
+        lines,
+        warnings: done.warnings,
+    })
+}

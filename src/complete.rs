@@ -1,0 +1,311 @@
+//! The completion pipeline: from tabulated samples to a complete table on a chosen grid.
+//!
+//! `--method paper` reproduces the founding paper (Scilab): per measured θi, Renka's cubic
+//! Shepard over the (φr, θr) plane in degrees (the θr = 0 row holds one node per φr); then, at
+//! each (φr, θr) of the grid, a not-a-knot cubic spline through the θi slices, continued past
+//! the last slice for θi = 90 ("natural" extrapolation). Values at measured nodes stay as
+//! measured (the interpolant reproduces them exactly).
+//!
+//! Where the paper's Scilab would silently write zeros, gonio falls back and says so:
+//! - a slice with fewer than 10 distinct nodes, or with all nodes collinear (CSHEP2 IER = 3),
+//!   is interpolated by inverse-distance weighting (Shepard's original method, power 2, all
+//!   nodes of the slice): exact at the nodes, bounded by the slice's min and max;
+//! - a grid cell outside every Shepard weight radius (where CS2VAL returns 0) takes the same
+//!   inverse-distance value from its slice.
+//!
+//! Negative values, which the cubic Shepard can give in the grazing corner, are kept in paper
+//! mode (faithfulness) and counted in a warning.
+
+use rayon::prelude::*;
+
+use crate::interp::shepard::{CubicShepard, ShepardError};
+use crate::interp::spline::extrapolation_weights;
+use crate::raw::Sample;
+use crate::table::BrdfTable;
+use crate::tabulate::{self, Tabulated};
+
+/// Completion method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum Method {
+    /// The founding paper's method, reproduced as Scilab runs it.
+    #[default]
+    Paper,
+}
+
+/// Which grid the completed table is written on.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[non_exhaustive]
+pub enum GridSpec {
+    /// The paper's grid: every θi after reciprocity plus 90; φr and θr: every value present
+    /// after reciprocity.
+    #[default]
+    Measured,
+    /// Explicit axes.
+    Axes(Axes),
+}
+
+/// The three axes of a grid, each strictly increasing, in degrees.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axes {
+    /// θi values.
+    pub ti: Vec<f64>,
+    /// φr values.
+    pub phr: Vec<f64>,
+    /// θr values.
+    pub tr: Vec<f64>,
+}
+
+/// Completion options.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// The method.
+    pub method: Method,
+    /// The output grid.
+    pub grid: GridSpec,
+}
+
+/// A completed table with what the user must know about how it was obtained.
+#[derive(Debug, Clone)]
+pub struct Completion {
+    /// The table.
+    pub table: BrdfTable,
+    /// Human-readable warnings (fallbacks taken, negative values, energy conservation).
+    pub warnings: Vec<String>,
+}
+
+/// Why completion failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CompleteError {
+    /// Nothing to complete.
+    #[error("no samples to complete")]
+    Empty,
+    /// A requested grid axis is empty or not increasing.
+    #[error("grid axis {0} is empty or not strictly increasing")]
+    BadGrid(&'static str),
+}
+
+/// Completes tabulated samples.
+pub fn complete(tab: &Tabulated, opts: &Options) -> Result<Completion, CompleteError> {
+    if tab.samples.is_empty() {
+        return Err(CompleteError::Empty);
+    }
+    let axes = grid_axes(tab, &opts.grid)?;
+    let mut warnings = Vec::new();
+    let table = match opts.method {
+        Method::Paper => paper(&tab.samples, axes, &mut warnings),
+    };
+    let negative = table.count_negative();
+    if negative > 0 {
+        warnings.push(format!(
+            "{negative} of {} cells are negative (the paper's cubic Shepard and spline \
+             overshoot; kept as computed in paper mode)",
+            table.len()
+        ));
+    }
+    for (i, rho) in table.rho_all().into_iter().enumerate() {
+        if rho > 1.0 {
+            warnings.push(format!(
+                "ρ(θi = {}) = {rho:.4} > 1: the table reflects more light than it receives",
+                table.ti[i]
+            ));
+        }
+    }
+    Ok(Completion { table, warnings })
+}
+
+fn grid_axes(tab: &Tabulated, g: &GridSpec) -> Result<Axes, CompleteError> {
+    let s = &tab.samples;
+    match g {
+        GridSpec::Measured => Ok(Axes {
+            ti: tabulate::axis(s.iter().map(|p| p.ti).chain([90.0])),
+            phr: tabulate::axis(s.iter().map(|p| p.phr)),
+            tr: tabulate::axis(s.iter().map(|p| p.tr)),
+        }),
+        GridSpec::Axes(a) => {
+            for (name, v) in [("ti", &a.ti), ("phr", &a.phr), ("tr", &a.tr)] {
+                if v.is_empty() || !v.windows(2).all(|w| w[0] < w[1]) {
+                    return Err(CompleteError::BadGrid(name));
+                }
+            }
+            Ok(a.clone())
+        }
+    }
+}
+
+/// Inverse-distance weighting (power 2) over all nodes: exact at nodes, within [min, max].
+fn idw(x: &[f64], y: &[f64], f: &[f64], px: f64, py: f64) -> f64 {
+    let (mut sw, mut swf) = (0.0, 0.0);
+    for i in 0..x.len() {
+        let d2 = (px - x[i]).powi(2) + (py - y[i]).powi(2);
+        if d2 == 0.0 {
+            return f[i];
+        }
+        sw += 1.0 / d2;
+        swf += f[i] / d2;
+    }
+    swf / sw
+}
+
+/// One θi slice of the data gridded on `(phr, tr)` by the paper's cubic Shepard.
+fn paper_slice(
+    ti: f64,
+    nodes: &[Sample],
+    phr: &[f64],
+    tr: &[f64],
+    warnings: &mut Vec<String>,
+) -> Vec<f64> {
+    let x: Vec<f64> = nodes.iter().map(|s| s.phr).collect();
+    let y: Vec<f64> = nodes.iter().map(|s| s.tr).collect();
+    let f: Vec<f64> = nodes.iter().map(|s| s.q).collect();
+    let shepard = match CubicShepard::new(&x, &y, &f) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            let why = match e {
+                ShepardError::TooFewNodes { n } => format!("only {n} distinct nodes"),
+                other => other.to_string(),
+            };
+            warnings.push(format!(
+                "θi = {ti}: cubic Shepard impossible ({why}); slice filled by inverse-distance \
+                 weighting instead"
+            ));
+            None
+        }
+    };
+    let mut out = Vec::with_capacity(phr.len() * tr.len());
+    let mut outside = 0usize;
+    for &p in phr {
+        for &t in tr {
+            let v = match shepard.as_ref().map(|s| s.eval(p, t)) {
+                Some(Some(v)) => v,
+                Some(None) => {
+                    outside += 1;
+                    idw(&x, &y, &f, p, t)
+                }
+                None => idw(&x, &y, &f, p, t),
+            };
+            out.push(v);
+        }
+    }
+    if outside > 0 {
+        warnings.push(format!(
+            "θi = {ti}: {outside} cells lie outside every Shepard weight radius (Scilab would \
+             give 0); filled by inverse-distance weighting"
+        ));
+    }
+    out
+}
+
+/// The paper's method on the given axes.
+fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTable {
+    let Axes { ti, phr, tr } = axes;
+    // Slices of the data by θi (samples are sorted by θi).
+    let mut slices: Vec<(f64, &[Sample])> = Vec::new();
+    let mut start = 0;
+    for i in 1..=samples.len() {
+        if i == samples.len()
+            || tabulate::key(samples[i].ti, 0.0, 0.0) != tabulate::key(samples[start].ti, 0.0, 0.0)
+        {
+            slices.push((samples[start].ti, &samples[start..i]));
+            start = i;
+        }
+    }
+    // Slices are independent: one per task, warnings gathered in slice order.
+    let (gridded, slice_warnings): (Vec<Vec<f64>>, Vec<Vec<String>>) = slices
+        .par_iter()
+        .map(|(t, nodes)| {
+            let mut w = Vec::new();
+            (paper_slice(*t, nodes, &phr, &tr, &mut w), w)
+        })
+        .unzip();
+    warnings.extend(slice_warnings.into_iter().flatten());
+    let knots: Vec<f64> = slices.iter().map(|s| s.0).collect();
+    let ncell = phr.len() * tr.len();
+    let mut table = BrdfTable::zeros(ti, phr, tr);
+    for (i, &t) in table.ti.clone().iter().enumerate() {
+        let mut block = table.q.index_axis_mut(ndarray::Axis(0), i);
+        let block = block.as_slice_mut().expect("standard layout");
+        if let Some(s) = knots.iter().position(|&k| (k - t).abs() < 1e-9) {
+            block.copy_from_slice(&gridded[s]);
+            continue;
+        }
+        // Spline through the slices at every (φr, θr), as weights on the slices.
+        let w = extrapolation_weights(&knots, t);
+        for (c, out) in block.iter_mut().enumerate().take(ncell) {
+            *out = w.iter().zip(&gridded).map(|(w, g)| w * g[c]).sum();
+        }
+    }
+    table
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn synth(f: impl Fn(f64, f64, f64) -> f64) -> Vec<Sample> {
+        let mut v = Vec::new();
+        for ti in (0..=8).map(|i| i as f64 * 10.0) {
+            for phr in [0.0, 2.0, 5.0]
+                .into_iter()
+                .chain((1..=18).map(|i| i as f64 * 10.0))
+            {
+                for tr in (0..=17).map(|i| i as f64 * 5.0).chain([88.0, 89.0]) {
+                    if crate::angles::retro_angle(ti, phr, tr) < 2.5 {
+                        continue;
+                    }
+                    v.push(Sample {
+                        ti,
+                        phr,
+                        tr,
+                        q: f(ti, phr, tr),
+                    });
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn paper_keeps_measured_values_and_fills_the_grid() {
+        let data = synth(|ti, phr, tr| 0.05 + 0.01 * (ti + tr) / 90.0 + 0.001 * phr / 180.0);
+        let tab = tabulate::tabulate(&data);
+        let c = complete(&tab, &Options::default()).unwrap();
+        let t = &c.table;
+        assert_eq!((t.ti.len(), t.phr.len(), t.tr.len()), (21, 21, 20));
+        assert_eq!(t.count_non_finite(), 0);
+        for s in &tab.samples {
+            let i = BrdfTable::node_index(&t.ti, s.ti).unwrap();
+            let j = BrdfTable::node_index(&t.phr, s.phr).unwrap();
+            let k = BrdfTable::node_index(&t.tr, s.tr).unwrap();
+            assert_eq!(t.q[[i, j, k]], s.q);
+        }
+        // A smooth linear-ish BRDF is reproduced well at θi = 90 and in the retro hole.
+        let want =
+            |ti: f64, phr: f64, tr: f64| 0.05 + 0.01 * (ti + tr) / 90.0 + 0.001 * phr / 180.0;
+        assert!((t.lookup(90.0, 40.0, 30.0) - want(90.0, 40.0, 30.0)).abs() < 1e-6);
+        assert!((t.lookup(40.0, 0.0, 40.0) - want(40.0, 0.0, 40.0)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn tiny_slice_falls_back_with_a_warning() {
+        let mut data = synth(|_, _, _| 0.1);
+        data.retain(|s| s.ti != 80.0);
+        data.extend((0..4).map(|i| Sample {
+            ti: 87.0,
+            phr: 30.0 * i as f64,
+            tr: 87.0,
+            q: 0.2,
+        }));
+        let tab = tabulate::tabulate(&data);
+        let c = complete(&tab, &Options::default()).unwrap();
+        assert!(
+            c.warnings
+                .iter()
+                .any(|w| w.contains("θi = 87") && w.contains("inverse-distance")),
+            "{:?}",
+            c.warnings
+        );
+        assert_eq!(c.table.count_non_finite(), 0);
+    }
+}

@@ -1,0 +1,238 @@
+//! The paper's adapted Radiant Imaging / Zemax BSDF file.
+//!
+//! Keywords as in the Radiant/Zemax tabular BSDF format (`Source`, `Symmetry PlaneSymmetrical`,
+//! `SpectralContent Monochrome`, `ScatterType BRDF`, `SampleRotation`, `AngleOfIncidence`,
+//! `ScatterAzimuth`, `ScatterRadial`, `DataBegin`/`DataEnd`, one `TIS` line per incidence
+//! block), adapted as the paper does: the angles are normal-based (θi, φr, θr of DESIGN.md),
+//! not specular-centred. Each incidence block holds one line per azimuth φr with one value per
+//! θr. TIS is the hemispherical reflectance ρ(θi) of the block.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::{format_err, parse_f64, read_text, FormatError};
+use crate::table::BrdfTable;
+
+/// The file's explanatory header (comment lines).
+const HEADER: &str = "\
+# gonio adapted Radiant BSDF (after Dumont et al., tabulation and completion of measured BRDF)
+# Angles in degrees and NORMAL-BASED, not specular-centred:
+#   AngleOfIncidence = θi, lighting angle from the surface normal
+#   ScatterAzimuth   = φr, angle between lighting and viewing half-planes; 0 = retroreflection
+#                      side (viewer on the light's side), 180 = specular side
+#   ScatterRadial    = θr, viewing angle from the surface normal
+# Values: luminance coefficient q = L/E in cd·m⁻²·lx⁻¹ (= sr⁻¹, numerically the BRDF).
+# TIS = hemispherical reflectance ρ(θi) = ∫ q cos θr dω of the block.
+# Data: one block per θi, one line per φr, one value per θr.
+";
+
+fn axis_line(s: &mut String, name: &str, axis: &[f64]) {
+    let _ = writeln!(s, "{name} {}", axis.len());
+    let vals: Vec<String> = axis.iter().map(|v| v.to_string()).collect();
+    let _ = writeln!(s, "{}", vals.join(" "));
+}
+
+/// The file's text. `source` names where the data came from (e.g. `Measured`).
+pub fn to_string(t: &BrdfTable, source: &str) -> String {
+    let mut s = String::with_capacity(t.len() * 12 + 2048);
+    s.push_str(HEADER);
+    let _ = writeln!(s, "Source {source}");
+    s.push_str("Symmetry PlaneSymmetrical\nSpectralContent Monochrome\nScatterType BRDF\n");
+    s.push_str("SampleRotation 1\n0\n");
+    axis_line(&mut s, "AngleOfIncidence", &t.ti);
+    axis_line(&mut s, "ScatterAzimuth", &t.phr);
+    axis_line(&mut s, "ScatterRadial", &t.tr);
+    s.push_str("Monochrome\nDataBegin\n");
+    for (i, rho) in t.rho_all().into_iter().enumerate() {
+        let _ = writeln!(s, "TIS {rho}");
+        for j in 0..t.phr.len() {
+            let row: Vec<String> = (0..t.tr.len())
+                .map(|k| t.q[[i, j, k]].to_string())
+                .collect();
+            let _ = writeln!(s, "{}", row.join(" "));
+        }
+    }
+    s.push_str("DataEnd\n");
+    s
+}
+
+/// Writes the file atomically.
+pub fn write(path: &Path, t: &BrdfTable, source: &str) -> std::io::Result<()> {
+    crate::atomic::write(path, to_string(t, source).as_bytes())
+}
+
+/// A BSDF file read back: the table and the TIS of each block as written.
+#[derive(Debug, Clone)]
+pub struct BsdfFile {
+    /// The table.
+    pub table: BrdfTable,
+    /// TIS per θi block.
+    pub tis: Vec<f64>,
+    /// The `Source` keyword's value.
+    pub source: String,
+}
+
+/// Line cursor skipping comments and blank lines.
+struct Lines<'a> {
+    it: std::iter::Enumerate<std::str::Lines<'a>>,
+    path: &'a Path,
+    last: usize,
+}
+
+impl<'a> Lines<'a> {
+    fn next(&mut self) -> Result<(usize, &'a str), FormatError> {
+        for (i, l) in self.it.by_ref() {
+            let l = l.trim();
+            if l.is_empty() || l.starts_with('#') {
+                continue;
+            }
+            self.last = i + 1;
+            return Ok((i + 1, l));
+        }
+        Err(format_err(
+            self.path,
+            Some(self.last),
+            "unexpected end of file",
+        ))
+    }
+
+    fn keyword(&mut self, kw: &str) -> Result<(usize, Vec<&'a str>), FormatError> {
+        let (n, l) = self.next()?;
+        let mut f = l.split_whitespace();
+        if f.next() != Some(kw) {
+            return Err(format_err(self.path, Some(n), format!("expected '{kw}'")));
+        }
+        Ok((n, f.collect()))
+    }
+
+    fn numbers(&mut self, count: usize) -> Result<Vec<f64>, FormatError> {
+        let (n, l) = self.next()?;
+        let v: Vec<f64> = l
+            .split_whitespace()
+            .map(|s| parse_f64(self.path, n, s))
+            .collect::<Result<_, _>>()?;
+        if v.len() != count {
+            return Err(format_err(
+                self.path,
+                Some(n),
+                format!("expected {count} numbers, found {}", v.len()),
+            ));
+        }
+        Ok(v)
+    }
+
+    fn axis(&mut self, kw: &str) -> Result<Vec<f64>, FormatError> {
+        let (n, f) = self.keyword(kw)?;
+        let count: usize = f
+            .first()
+            .and_then(|s| s.parse().ok())
+            .filter(|&c| c > 0)
+            .ok_or_else(|| {
+                format_err(self.path, Some(n), format!("'{kw}' needs a positive count"))
+            })?;
+        let v = self.numbers(count)?;
+        if !v.windows(2).all(|w| w[0] < w[1]) {
+            return Err(format_err(
+                self.path,
+                Some(n + 1),
+                format!("{kw} values must increase"),
+            ));
+        }
+        Ok(v)
+    }
+}
+
+/// Reads a file written by [`write`] (or any file of the same layout with one rotation).
+pub fn read(path: &Path) -> Result<BsdfFile, FormatError> {
+    let text = read_text(path)?;
+    let mut l = Lines {
+        it: text.lines().enumerate(),
+        path,
+        last: 0,
+    };
+    let (_, src) = l.keyword("Source")?;
+    let source = src.join(" ");
+    for (kw, want) in [
+        ("Symmetry", "PlaneSymmetrical"),
+        ("SpectralContent", "Monochrome"),
+        ("ScatterType", "BRDF"),
+    ] {
+        let (n, f) = l.keyword(kw)?;
+        if f != [want] {
+            return Err(format_err(
+                path,
+                Some(n),
+                format!("only '{kw} {want}' is supported"),
+            ));
+        }
+    }
+    let (n, f) = l.keyword("SampleRotation")?;
+    if f != ["1"] {
+        return Err(format_err(
+            path,
+            Some(n),
+            "only one sample rotation is supported",
+        ));
+    }
+    l.numbers(1)?;
+    let ti = l.axis("AngleOfIncidence")?;
+    let phr = l.axis("ScatterAzimuth")?;
+    let tr = l.axis("ScatterRadial")?;
+    l.keyword("Monochrome")?;
+    l.keyword("DataBegin")?;
+    let mut table = BrdfTable::zeros(ti, phr, tr);
+    let mut tis = Vec::with_capacity(table.ti.len());
+    for i in 0..table.ti.len() {
+        let (n, f) = l.keyword("TIS")?;
+        let [v] = f[..] else {
+            return Err(format_err(path, Some(n), "TIS needs one value"));
+        };
+        tis.push(parse_f64(path, n, v)?);
+        for j in 0..table.phr.len() {
+            for (k, v) in l.numbers(table.tr.len())?.into_iter().enumerate() {
+                table.q[[i, j, k]] = v;
+            }
+        }
+    }
+    l.keyword("DataEnd")?;
+    Ok(BsdfFile { table, tis, source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_is_exact() {
+        let mut t = BrdfTable::zeros(
+            vec![0.0, 45.0, 90.0],
+            vec![0.0, 2.5, 180.0],
+            vec![0.0, 30.0, 89.0],
+        );
+        for ((i, j, k), v) in t.q.indexed_iter_mut() {
+            *v = 0.01 + (i * 9 + j * 3 + k) as f64 / 7.0;
+        }
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("t.bsdf");
+        write(&p, &t, "Measured").unwrap();
+        let back = read(&p).unwrap();
+        assert_eq!(back.table, t);
+        assert_eq!(back.source, "Measured");
+        assert_eq!(back.tis, t.rho_all());
+        let tsv = d.path().join("t.tsv");
+        super::super::tsv::write(&tsv, &t).unwrap();
+        assert_eq!(super::super::tsv::read(&tsv).unwrap(), t);
+    }
+
+    #[test]
+    fn truncated_file_names_a_line() {
+        let t = BrdfTable::zeros(vec![0.0], vec![0.0, 180.0], vec![0.0, 45.0]);
+        let text = to_string(&t, "Measured");
+        let cut = &text[..text.len() - 12];
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("t.bsdf");
+        std::fs::write(&p, cut).unwrap();
+        let e = read(&p).unwrap_err();
+        assert!(e.line.is_some(), "{e}");
+    }
+}

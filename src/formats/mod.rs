@@ -1,0 +1,51 @@
+//! Output formats of a completed table: the paper's adapted Radiant BSDF file and a flat TSV.
+
+pub mod bsdf;
+pub mod tsv;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A table file that could not be read back.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub struct FormatError {
+    /// The file.
+    pub path: PathBuf,
+    /// 1-based line, when the problem is on a line.
+    pub line: Option<usize>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for FormatError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: {}", self.path.display(), l, self.message),
+            None => write!(f, "{}: {}", self.path.display(), self.message),
+        }
+    }
+}
+
+pub(crate) fn format_err(
+    path: &Path,
+    line: Option<usize>,
+    message: impl Into<String>,
+) -> FormatError {
+    FormatError {
+        path: path.to_path_buf(),
+        line,
+        message: message.into(),
+    }
+}
+
+pub(crate) fn read_text(path: &Path) -> Result<String, FormatError> {
+    std::fs::read_to_string(path).map_err(|e| format_err(path, None, format!("cannot read: {e}")))
+}
+
+pub(crate) fn parse_f64(path: &Path, line: usize, s: &str) -> Result<f64, FormatError> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| format_err(path, Some(line), format!("'{s}' is not a finite number")))
+}

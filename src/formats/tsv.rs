@@ -1,0 +1,94 @@
+//! Flat TSV table: header `ti\tphr\ttr\tq`, one row per grid node, θi slowest, θr fastest.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::{format_err, parse_f64, read_text, FormatError};
+use crate::table::BrdfTable;
+use crate::tabulate;
+
+/// The TSV text of a table.
+pub fn to_string(t: &BrdfTable) -> String {
+    let mut s = String::with_capacity(t.len() * 32 + 16);
+    s.push_str("ti\tphr\ttr\tq\n");
+    for ((i, j, k), q) in t.q.indexed_iter() {
+        let _ = writeln!(s, "{}\t{}\t{}\t{}", t.ti[i], t.phr[j], t.tr[k], q);
+    }
+    s
+}
+
+/// Writes a table atomically.
+pub fn write(path: &Path, t: &BrdfTable) -> std::io::Result<()> {
+    crate::atomic::write(path, to_string(t).as_bytes())
+}
+
+/// Reads a TSV table; rows may come in any order but must fill the full grid exactly once.
+pub fn read(path: &Path) -> Result<BrdfTable, FormatError> {
+    let text = read_text(path)?;
+    let mut rows = Vec::new();
+    for (idx, line) in text.lines().enumerate() {
+        let lineno = idx + 1;
+        if idx == 0 {
+            if line.split('\t').collect::<Vec<_>>() != ["ti", "phr", "tr", "q"] {
+                return Err(format_err(
+                    path,
+                    Some(1),
+                    "expected header 'ti\\tphr\\ttr\\tq'",
+                ));
+            }
+            continue;
+        }
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split('\t').collect();
+        if f.len() != 4 {
+            return Err(format_err(
+                path,
+                Some(lineno),
+                format!("expected 4 columns, found {}", f.len()),
+            ));
+        }
+        let v: Vec<f64> = f
+            .iter()
+            .map(|s| parse_f64(path, lineno, s.trim()))
+            .collect::<Result<_, _>>()?;
+        rows.push((lineno, v));
+    }
+    if rows.is_empty() {
+        return Err(format_err(path, None, "no rows"));
+    }
+    let ti = tabulate::axis(rows.iter().map(|r| r.1[0]));
+    let phr = tabulate::axis(rows.iter().map(|r| r.1[1]));
+    let tr = tabulate::axis(rows.iter().map(|r| r.1[2]));
+    let mut t = BrdfTable::zeros(ti, phr, tr);
+    if rows.len() != t.len() {
+        return Err(format_err(
+            path,
+            None,
+            format!(
+                "{} rows do not fill the {}×{}×{} grid",
+                rows.len(),
+                t.ti.len(),
+                t.phr.len(),
+                t.tr.len()
+            ),
+        ));
+    }
+    let mut seen = ndarray::Array3::from_elem(t.q.dim(), false);
+    for (lineno, v) in rows {
+        let idx = [
+            BrdfTable::node_index(&t.ti, v[0]),
+            BrdfTable::node_index(&t.phr, v[1]),
+            BrdfTable::node_index(&t.tr, v[2]),
+        ];
+        let [Some(i), Some(j), Some(k)] = idx else {
+            return Err(format_err(path, Some(lineno), "angles off the grid"));
+        };
+        if std::mem::replace(&mut seen[[i, j, k]], true) {
+            return Err(format_err(path, Some(lineno), "grid node given twice"));
+        }
+        t.q[[i, j, k]] = v[3];
+    }
+    Ok(t)
+}

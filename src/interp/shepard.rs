@@ -1,0 +1,680 @@
+//! Renka's modified cubic Shepard interpolant (ACM TOMS 790, CSHEP2D), with the semantics
+//! Scilab's `cshep2d` / `eval_cshep2d` give it.
+//!
+//! Method. C(x, y) = Σ Wk(x, y) Ck(x, y) / Σ Wk(x, y), where Ck is a cubic that takes the data
+//! value at node k and fits its NC nearest neighbours by weighted least squares (weights
+//! ((Rc − d)₊ / (Rc d))², solved by Givens QR with column scaling, Marquardt damping of the
+//! cubic terms when ill-conditioned), and Wk = ((Rk − d)₊ / (Rk d))³ with Rk the distance that
+//! strictly contains the NW nearest neighbours of node k. C interpolates the data and is C².
+//!
+//! Limits. Outside every radius Rk no weight is positive: Renka's CS2VAL returns 0 there,
+//! which [`CubicShepard::eval`] reports as `None` so callers can never take that 0 for data.
+//! Cubic nodal functions overshoot near steep data and can go negative. Distances are plain
+//! Euclidean in whatever coordinates the caller passes.
+//!
+//! Why written here rather than taken from a crate: no Rust crate implements CSHEP2D, and the
+//! paper-faithful mode needs its exact neighbour, radius and conditioning rules to reproduce
+//! Scilab node by node. Neighbours are found by sorting distances (ties by node index) instead
+//! of Renka's cell search order (a cell grid still bounds the search); the selected sets are
+//! the same because both rules include every node tied at the cut-off distance.
+
+/// Parameters of the interpolant.
+#[derive(Debug, Clone, Copy)]
+pub struct Params {
+    /// Nodes in each nodal least-squares fit (9 ≤ NC ≤ min(40, N − 1)).
+    pub nc: usize,
+    /// Nodes within each weight radius (1 ≤ NW ≤ min(40, N − 1)).
+    pub nw: usize,
+}
+
+impl Params {
+    /// Scilab's choice: NC = min(17, N − 1), NW = min(30, N − 1).
+    pub fn scilab(n: usize) -> Self {
+        Params {
+            nc: 17.min(n.saturating_sub(1)),
+            nw: 30.min(n.saturating_sub(1)),
+        }
+    }
+}
+
+/// Why the interpolant could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ShepardError {
+    /// Fewer than 10 nodes, or NC / NW out of range.
+    #[error("cubic Shepard needs at least 10 nodes and 9 ≤ NC, NW ≤ min(40, N−1); got N = {n}")]
+    TooFewNodes {
+        /// Node count.
+        n: usize,
+    },
+    /// Two nodes at the same position.
+    #[error("duplicate nodes")]
+    DuplicateNodes,
+    /// All nodes on a line: no unique cubic fit.
+    #[error("all nodes are (nearly) collinear")]
+    Collinear,
+}
+
+/// Largest neighbour list (Renka's LMX).
+const MAX_NEIGHBOURS: usize = 40;
+/// Relative change of squared distance below which two neighbours count as equidistant.
+const TIE_TOLERANCE: f64 = 1e-5;
+/// Conditioning threshold on min |diag(R)| · Rc.
+const CONDITION_TOLERANCE: f64 = 0.01;
+
+/// A built interpolant.
+#[derive(Debug, Clone)]
+pub struct CubicShepard {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    f: Vec<f64>,
+    /// Weight radius of each node.
+    rw: Vec<f64>,
+    /// Nodal cubic coefficients, Renka's order: x³, x²y, xy², y³, x², xy, y², x, y.
+    a: Vec<[f64; 9]>,
+    rmax: f64,
+    cells: Cells,
+    /// Per cell, the nodes whose weight disk meets it (see [`Cells::cover`]).
+    cover_start: Vec<usize>,
+    cover: Vec<u32>,
+}
+
+/// Uniform cell grid over the nodes' bounding box, about 3 nodes per cell as Renka's STORE2
+/// recommends, but with near-square cells (Renka uses NR × NR cells, which on the paper's
+/// 180° × 90° slices are twice as wide as high and make square searches scan twice the nodes).
+#[derive(Debug, Clone)]
+struct Cells {
+    x0: f64,
+    y0: f64,
+    dx: f64,
+    dy: f64,
+    nx: usize,
+    ny: usize,
+    /// Nodes of cell `c` are `idx[start[c]..start[c + 1]]`, cells row-major (y, then x).
+    start: Vec<usize>,
+    idx: Vec<usize>,
+}
+
+impl Cells {
+    fn new(x: &[f64], y: &[f64]) -> Cells {
+        let n = x.len();
+        let range = |v: &[f64]| {
+            v.iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
+                    (a.min(t), b.max(t))
+                })
+        };
+        let ((x0, x1), (y0, y1)) = (range(x), range(y));
+        let (w, h) = (x1 - x0, y1 - y0);
+        let cells = (n as f64 / 3.0).max(1.0);
+        let (nx, ny) = if w > 0.0 && h > 0.0 {
+            let aspect = w / h;
+            (
+                ((cells * aspect).sqrt().round() as usize).clamp(1, n),
+                ((cells / aspect).sqrt().round() as usize).clamp(1, n),
+            )
+        } else if w > 0.0 {
+            ((cells as usize).max(1), 1)
+        } else {
+            (1, (cells as usize).max(1))
+        };
+        let size = |extent: f64, k: usize| if extent > 0.0 { extent / k as f64 } else { 1.0 };
+        let mut c = Cells {
+            x0,
+            y0,
+            dx: size(w, nx),
+            dy: size(h, ny),
+            nx,
+            ny,
+            start: vec![0; nx * ny + 1],
+            idx: vec![0; n],
+        };
+        let cell: Vec<usize> = (0..n).map(|i| c.cy(y[i]) * nx + c.cx(x[i])).collect();
+        for &ci in &cell {
+            c.start[ci + 1] += 1;
+        }
+        for i in 0..nx * ny {
+            c.start[i + 1] += c.start[i];
+        }
+        let mut fill = c.start.clone();
+        for (i, &ci) in cell.iter().enumerate() {
+            c.idx[fill[ci]] = i;
+            fill[ci] += 1;
+        }
+        c
+    }
+
+    fn cx(&self, v: f64) -> usize {
+        (((v - self.x0) / self.dx).floor().max(0.0) as usize).min(self.nx - 1)
+    }
+
+    fn cy(&self, v: f64) -> usize {
+        (((v - self.y0) / self.dy).floor().max(0.0) as usize).min(self.ny - 1)
+    }
+
+    fn nodes(&self, i: usize, j: usize) -> &[usize] {
+        let c = j * self.nx + i;
+        &self.idx[self.start[c]..self.start[c + 1]]
+    }
+
+    /// The `m` nearest nodes to node `k` (excluding it), sorted by distance, ties by index.
+    /// Searches square rings of cells until no unseen node can beat the m-th candidate.
+    /// Candidates are ranked on integer keys (distance² rounded to f32, then index): a sort on
+    /// u64 is several times faster than on (f64, usize) pairs, and distances closer than
+    /// f32's 1e-7 are ties for CSHEP2 anyway (its tie tolerance is 1e-5).
+    fn nearest(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        k: usize,
+        m: usize,
+        keys: &mut Vec<u64>,
+        out: &mut Vec<(f64, usize)>,
+    ) {
+        keys.clear();
+        let (px, py) = (x[k], y[k]);
+        let d2 = |p: usize| (x[p] - px).powi(2) + (y[p] - py).powi(2);
+        let (ci, cj) = (self.cx(px) as isize, self.cy(py) as isize);
+        let (lastx, lasty) = (self.nx as isize - 1, self.ny as isize - 1);
+        for r in 0..=lastx.max(lasty) {
+            for j in (cj - r).max(0)..=(cj + r).min(lasty) {
+                let edge_row = j == cj - r || j == cj + r;
+                let mut visit = |i: isize| {
+                    if (0..=lastx).contains(&i) {
+                        for &p in self.nodes(i as usize, j as usize) {
+                            if p != k {
+                                keys.push((((d2(p) as f32).to_bits() as u64) << 32) | p as u64);
+                            }
+                        }
+                    }
+                };
+                if edge_row {
+                    (ci - r..=ci + r).for_each(&mut visit);
+                } else {
+                    visit(ci - r);
+                    if r > 0 {
+                        visit(ci + r);
+                    }
+                }
+            }
+            if keys.len() >= m {
+                keys.select_nth_unstable(m - 1);
+                keys.truncate(m);
+                // Unseen nodes lie beyond the sides of the searched rectangle that are not
+                // the grid's own edges.
+                let mut bound = f64::INFINITY;
+                if ci - r > 0 {
+                    bound = bound.min(px - (self.x0 + (ci - r) as f64 * self.dx));
+                }
+                if ci + r < lastx {
+                    bound = bound.min(self.x0 + (ci + r + 1) as f64 * self.dx - px);
+                }
+                if cj - r > 0 {
+                    bound = bound.min(py - (self.y0 + (cj - r) as f64 * self.dy));
+                }
+                if cj + r < lasty {
+                    bound = bound.min(self.y0 + (cj + r + 1) as f64 * self.dy - py);
+                }
+                if d2((keys[m - 1] & 0xffff_ffff) as usize) < bound * bound {
+                    break;
+                }
+            }
+        }
+        keys.sort_unstable();
+        out.clear();
+        out.extend(keys.iter().map(|&key| {
+            let p = (key & 0xffff_ffff) as usize;
+            (d2(p), p)
+        }));
+    }
+
+    /// For every cell, the nodes whose weight disk (radius `rw`) meets it, as CSR lists: an
+    /// evaluation then scans only the list of the cell holding the point, instead of every
+    /// node within the largest radius of all (Renka's CS2VAL search).
+    fn cover(&self, x: &[f64], y: &[f64], rw: &[f64]) -> (Vec<usize>, Vec<u32>) {
+        let ncell = self.nx * self.ny;
+        // Border cells extend to infinity outward, since lookups clamp to them.
+        let edge = |c: usize, n: usize, lo: f64, h: f64| {
+            let a = if c == 0 {
+                f64::NEG_INFINITY
+            } else {
+                lo + c as f64 * h
+            };
+            let b = if c + 1 == n {
+                f64::INFINITY
+            } else {
+                lo + (c + 1) as f64 * h
+            };
+            (a, b)
+        };
+        // Two passes (count, then fill) build the lists without a vector per cell.
+        let mut start = vec![0usize; ncell + 1];
+        let mut flat = Vec::new();
+        for pass in 0..2 {
+            if pass == 1 {
+                for c in 0..ncell {
+                    start[c + 1] += start[c];
+                }
+                flat = vec![0u32; start[ncell]];
+            }
+            let mut fill = start.clone();
+            for k in 0..x.len() {
+                let r = rw[k];
+                for j in self.cy(y[k] - r)..=self.cy(y[k] + r) {
+                    let (ylo, yhi) = edge(j, self.ny, self.y0, self.dy);
+                    let ddy = (ylo - y[k]).max(0.0).max(y[k] - yhi);
+                    for i in self.cx(x[k] - r)..=self.cx(x[k] + r) {
+                        let (xlo, xhi) = edge(i, self.nx, self.x0, self.dx);
+                        let ddx = (xlo - x[k]).max(0.0).max(x[k] - xhi);
+                        if ddx * ddx + ddy * ddy < r * r {
+                            let c = j * self.nx + i;
+                            if pass == 0 {
+                                start[c + 1] += 1;
+                            } else {
+                                flat[fill[c]] = k as u32;
+                                fill[c] += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        (start, flat)
+    }
+}
+
+/// One row of the weighted regression for node k: cubic, quadratic, linear terms scaled by
+/// s3, s2, s1, and the right-hand side. Zero weight at d = 0 or d ≥ rc.
+fn regression_row(dx: f64, dy: f64, df: f64, s: (f64, f64, f64), rc: f64) -> [f64; 10] {
+    let d = (dx * dx + dy * dy).sqrt();
+    if d <= 0.0 || d >= rc {
+        return [0.0; 10];
+    }
+    let w = (rc - d) / rc / d;
+    let (w1, w2, w3) = (s.0 * w, s.1 * w, s.2 * w);
+    [
+        dx * dx * dx * w3,
+        dx * dx * dy * w3,
+        dx * dy * dy * w3,
+        dy * dy * dy * w3,
+        dx * dx * w2,
+        dx * dy * w2,
+        dy * dy * w2,
+        dx * w1,
+        dy * w1,
+        df * w,
+    ]
+}
+
+/// Adds the outer product of one augmented row to the upper triangle of `g`.
+fn accumulate(g: &mut [[f64; 10]; 10], row: &[f64; 10]) {
+    for i in 0..10 {
+        let ri = row[i];
+        for j in i..10 {
+            g[i][j] += ri * row[j];
+        }
+    }
+}
+
+/// Upper Cholesky factor R of the 9×9 normal matrix, with column 9 holding Rᵀ⁻¹(Aᵀb). A
+/// non-positive pivot (rank deficiency) leaves a zero diagonal, which fails the conditioning
+/// test like CSHEP2's zero diagonal of R does.
+fn cholesky(g: &[[f64; 10]; 10]) -> [[f64; 10]; 10] {
+    let mut r = [[0.0f64; 10]; 10];
+    for i in 0..9 {
+        let d = g[i][i] - (0..i).map(|k| r[k][i] * r[k][i]).sum::<f64>();
+        if d <= 0.0 {
+            return r;
+        }
+        let rii = d.sqrt();
+        r[i][i] = rii;
+        for j in i + 1..10 {
+            r[i][j] = (g[i][j] - (0..i).map(|k| r[k][i] * r[k][j]).sum::<f64>()) / rii;
+        }
+    }
+    r
+}
+
+fn min_abs_diag(r: &[[f64; 10]; 10], cols: std::ops::Range<usize>) -> f64 {
+    cols.map(|i| r[i][i].abs()).fold(f64::INFINITY, f64::min)
+}
+
+impl CubicShepard {
+    /// Builds the interpolant with Scilab's parameters.
+    pub fn new(x: &[f64], y: &[f64], f: &[f64]) -> Result<Self, ShepardError> {
+        Self::with_params(x, y, f, Params::scilab(x.len()))
+    }
+
+    /// Builds the interpolant. `x`, `y`, `f` have equal lengths.
+    pub fn with_params(x: &[f64], y: &[f64], f: &[f64], p: Params) -> Result<Self, ShepardError> {
+        let n = x.len();
+        assert!(y.len() == n && f.len() == n, "x, y, f lengths differ");
+        let lmax = MAX_NEIGHBOURS.min(n.saturating_sub(1));
+        if n < 10 || p.nc < 9 || p.nw < 1 || p.nc.max(p.nw) > lmax {
+            return Err(ShepardError::TooFewNodes { n });
+        }
+        let mut rw = vec![0.0; n];
+        let mut a = vec![[0.0; 9]; n];
+        let cells = Cells::new(x, y);
+        let mut order: Vec<(f64, usize)> = Vec::with_capacity(lmax);
+        let mut keys: Vec<u64> = Vec::with_capacity(8 * lmax);
+        for k in 0..n {
+            cells.nearest(x, y, k, lmax, &mut keys, &mut order);
+            let (rwk, coeffs) = fit_node(k, x, y, f, &order, p, lmax)?;
+            rw[k] = rwk;
+            a[k] = coeffs;
+        }
+        let rmax = rw.iter().copied().fold(0.0, f64::max);
+        let (cover_start, cover) = cells.cover(x, y, &rw);
+        Ok(CubicShepard {
+            x: x.to_vec(),
+            y: y.to_vec(),
+            f: f.to_vec(),
+            rw,
+            a,
+            rmax,
+            cells,
+            cover_start,
+            cover,
+        })
+    }
+
+    /// Largest weight radius.
+    pub fn rmax(&self) -> f64 {
+        self.rmax
+    }
+
+    /// Value at `(px, py)`; `None` where the point lies outside every weight radius (where
+    /// Renka's CS2VAL and Scilab's `eval_cshep2d` silently return 0).
+    pub fn eval(&self, px: f64, py: f64) -> Option<f64> {
+        let c = self.cells.cy(py) * self.cells.nx + self.cells.cx(px);
+        let (mut sw, mut swc) = (0.0, 0.0);
+        for &k in &self.cover[self.cover_start[c]..self.cover_start[c + 1]] {
+            let k = k as usize;
+            let (dx, dy) = (px - self.x[k], py - self.y[k]);
+            let d = (dx * dx + dy * dy).sqrt();
+            let r = self.rw[k];
+            if d >= r {
+                continue;
+            }
+            if d == 0.0 {
+                return Some(self.f[k]);
+            }
+            let w = (1.0 / d - 1.0 / r).powi(3);
+            let a = &self.a[k];
+            let value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7]) * dx
+                + ((a[3] * dy + a[6]) * dy + a[8]) * dy
+                + self.f[k];
+            sw += w;
+            swc += w * value;
+        }
+        (sw > 0.0).then(|| swc / sw)
+    }
+}
+
+/// Fits the nodal cubic of node `k` from its neighbours `near` (sorted by distance, at most
+/// `lmax` long) and returns its weight radius and coefficients. Follows CSHEP2's selection:
+/// the fit takes every node strictly inside Rc, the distance of the first neighbour beyond the
+/// NC-th that is not tied with its predecessor; when the fit is ill-conditioned, equations are
+/// added one distance-group at a time (earlier rows keep their weights, as in CSHEP2), and at
+/// the neighbour limit the cubic terms are damped toward a quadratic.
+fn fit_node(
+    k: usize,
+    x: &[f64],
+    y: &[f64],
+    f: &[f64],
+    near: &[(f64, usize)],
+    p: Params,
+    lmax: usize,
+) -> Result<(f64, [f64; 9]), ShepardError> {
+    let tied = |rs: f64, rsold: f64| (rs - rsold) / rs < TIE_TOLERANCE;
+    // Pass 1: neighbour count, radii and the column scale.
+    let (mut rs, mut sum, mut rws, mut rc) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut lnp, mut neq, mut sfs) = (0usize, 0usize, 0.0);
+    let ncw = p.nc.max(p.nw);
+    loop {
+        sum += rs;
+        if lnp == lmax {
+            if rws == 0.0 {
+                rws = 1.1 * rs;
+            }
+            if rc == 0.0 {
+                neq = lmax;
+                rc = (1.1 * rs).sqrt();
+                sfs = neq as f64 / sum;
+            }
+            break;
+        }
+        lnp += 1;
+        let rsold = rs;
+        rs = near[lnp - 1].0;
+        if rs == 0.0 {
+            return Err(ShepardError::DuplicateNodes);
+        }
+        if tied(rs, rsold) {
+            continue;
+        }
+        if rws == 0.0 && lnp > p.nw {
+            rws = rs;
+        }
+        if rc == 0.0 && lnp > p.nc {
+            neq = lnp - 1;
+            rc = rs.sqrt();
+            sfs = neq as f64 / sum;
+        }
+        if lnp > ncw {
+            break;
+        }
+    }
+    let rw = rws.sqrt();
+    let sf = sfs.sqrt();
+    let scale = (sf, sfs, sf * sfs);
+
+    // Pass 2: the weighted regression, accumulated as normal equations G = [A b]ᵀ[A b].
+    // Its Cholesky factor is CSHEP2's Givens R up to row signs, so the conditioning test on
+    // |diag R| and the incremental row additions keep their meaning; accumulating is several
+    // times faster than rotating each row in, and after Renka's column scaling the system is
+    // well enough conditioned that squaring it costs ~1e-12 relative (checked against Scilab).
+    let (xk, yk, fk) = (x[k], y[k], f[k]);
+    let mut g = [[0.0f64; 10]; 10];
+    let mut i = 0usize;
+    let mut chol;
+    loop {
+        while i < neq {
+            let np = near[i].1;
+            let row = regression_row(x[np] - xk, y[np] - yk, f[np] - fk, scale, rc);
+            accumulate(&mut g, &row);
+            i += 1;
+        }
+        chol = cholesky(&g);
+        if min_abs_diag(&chol, 0..9) * rc >= CONDITION_TOLERANCE {
+            break;
+        }
+        if neq == lmax {
+            // Damp the third partials: add the equations STF·a_j = 0 for the cubic terms.
+            let stf = 1.0 / rc;
+            for (j, gj) in g.iter_mut().enumerate().take(4) {
+                gj[j] += stf * stf;
+            }
+            chol = cholesky(&g);
+            if min_abs_diag(&chol, 4..9) * rc < CONDITION_TOLERANCE {
+                return Err(ShepardError::Collinear);
+            }
+            break;
+        }
+        // Add the next group of equidistant neighbours with a larger radius.
+        loop {
+            let rsold = rs;
+            neq += 1;
+            if neq == lmax {
+                rc = (1.1 * rs).sqrt();
+                break;
+            }
+            // near[neq] exists: neq < lmax == near.len().
+            rs = near[neq].0;
+            if !tied(rs, rsold) {
+                rc = rs.sqrt();
+                break;
+            }
+        }
+    }
+    // R a = Rᵀ⁻¹ Aᵀb (column 9 of the factor), then undo the column scaling.
+    let r = chol;
+    let mut c = [0.0; 9];
+    for row in (0..9).rev() {
+        let t: f64 = (row + 1..9).map(|j| r[row][j] * c[j]).sum();
+        c[row] = (r[row][9] - t) / r[row][row];
+    }
+    for v in &mut c[0..4] {
+        *v *= scale.2;
+    }
+    for v in &mut c[4..7] {
+        *v *= scale.1;
+    }
+    for v in &mut c[7..9] {
+        *v *= scale.0;
+    }
+    if c.iter().any(|v| !v.is_finite()) {
+        return Err(ShepardError::Collinear);
+    }
+    Ok((rw, c))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A scattered but deterministic point set in the unit square (Halton 2, 3).
+    fn halton(n: usize) -> (Vec<f64>, Vec<f64>) {
+        let h = |mut i: usize, b: usize| {
+            let (mut f, mut r) = (1.0, 0.0);
+            while i > 0 {
+                f /= b as f64;
+                r += f * (i % b) as f64;
+                i /= b;
+            }
+            r
+        };
+        (
+            (1..=n).map(|i| h(i, 2)).collect(),
+            (1..=n).map(|i| h(i, 3)).collect(),
+        )
+    }
+
+    fn franke(x: f64, y: f64) -> f64 {
+        0.75 * (-((9.0 * x - 2.0).powi(2) + (9.0 * y - 2.0).powi(2)) / 4.0).exp()
+            + 0.75 * (-(9.0 * x + 1.0).powi(2) / 49.0 - (9.0 * y + 1.0) / 10.0).exp()
+            + 0.5 * (-((9.0 * x - 7.0).powi(2) + (9.0 * y - 3.0).powi(2)) / 4.0).exp()
+            - 0.2 * (-(9.0 * x - 4.0).powi(2) - (9.0 * y - 7.0).powi(2)).exp()
+    }
+
+    #[test]
+    fn reproduces_data_at_nodes() {
+        let (x, y) = halton(100);
+        let f: Vec<f64> = x.iter().zip(&y).map(|(&a, &b)| franke(a, b)).collect();
+        let s = CubicShepard::new(&x, &y, &f).unwrap();
+        for i in 0..x.len() {
+            assert_eq!(s.eval(x[i], y[i]), Some(f[i]));
+        }
+    }
+
+    #[test]
+    fn exact_for_cubics() {
+        let (x, y) = halton(60);
+        let cubic = |x: f64, y: f64| 1.0 + 2.0 * x - y + x * y + 0.5 * x * x * y - y * y * y;
+        let f: Vec<f64> = x.iter().zip(&y).map(|(&a, &b)| cubic(a, b)).collect();
+        let s = CubicShepard::new(&x, &y, &f).unwrap();
+        for &(px, py) in &[(0.31, 0.77), (0.5, 0.5), (0.9, 0.12), (0.05, 0.95)] {
+            let v = s.eval(px, py).unwrap();
+            assert!((v - cubic(px, py)).abs() < 1e-9, "{v} vs {}", cubic(px, py));
+        }
+    }
+
+    #[test]
+    fn franke_error_in_renka_range() {
+        // Renka (TOMS 790) reports max errors of order 1e-2 for Franke's function on 100
+        // scattered nodes; we check max ≤ 0.05 and mean ≤ 0.005 on a 33×33 grid.
+        let (x, y) = halton(100);
+        let f: Vec<f64> = x.iter().zip(&y).map(|(&a, &b)| franke(a, b)).collect();
+        let s = CubicShepard::new(&x, &y, &f).unwrap();
+        let (mut max, mut sum, mut n) = (0.0f64, 0.0, 0);
+        for i in 0..33 {
+            for j in 0..33 {
+                let (px, py) = (0.05 + 0.9 * i as f64 / 32.0, 0.05 + 0.9 * j as f64 / 32.0);
+                let e = (s.eval(px, py).unwrap() - franke(px, py)).abs();
+                max = max.max(e);
+                sum += e;
+                n += 1;
+            }
+        }
+        assert!(max < 0.05, "max error {max}");
+        assert!(sum / (n as f64) < 0.005, "mean error {}", sum / n as f64);
+    }
+
+    #[test]
+    fn errors_and_no_silent_zero() {
+        let x: Vec<f64> = (0..12).map(|i| i as f64).collect();
+        assert_eq!(
+            CubicShepard::new(&x, &x, &x).unwrap_err(),
+            ShepardError::Collinear
+        );
+        assert!(matches!(
+            CubicShepard::new(&x[..9], &x[..9], &x[..9]),
+            Err(ShepardError::TooFewNodes { n: 9 })
+        ));
+        let (mut hx, mut hy) = halton(30);
+        hx[0] = hx[7];
+        hy[0] = hy[7];
+        assert_eq!(
+            CubicShepard::new(&hx, &hy, &hx).unwrap_err(),
+            ShepardError::DuplicateNodes
+        );
+        let (hx, hy) = halton(50);
+        let s = CubicShepard::new(&hx, &hy, &hx).unwrap();
+        assert_eq!(s.eval(100.0, 100.0), None);
+    }
+
+    #[test]
+    fn cell_lookup_equals_a_scan_of_every_node() {
+        let (x, y) = halton(80);
+        let (x, y): (Vec<f64>, Vec<f64>) = (
+            x.iter().map(|v| v * 180.0).collect(),
+            y.iter().map(|v| v * 90.0).collect(),
+        );
+        let f: Vec<f64> = x
+            .iter()
+            .zip(&y)
+            .map(|(&a, &b)| franke(a / 180.0, b / 90.0))
+            .collect();
+        let s = CubicShepard::new(&x, &y, &f).unwrap();
+        let brute = |px: f64, py: f64| {
+            let (mut sw, mut swc) = (0.0, 0.0);
+            for k in 0..x.len() {
+                let (dx, dy) = (px - x[k], py - y[k]);
+                let d = (dx * dx + dy * dy).sqrt();
+                if d < s.rw[k] && d > 0.0 {
+                    let w = (1.0 / d - 1.0 / s.rw[k]).powi(3);
+                    let a = &s.a[k];
+                    let v = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7])
+                        * dx
+                        + ((a[3] * dy + a[6]) * dy + a[8]) * dy
+                        + f[k];
+                    sw += w;
+                    swc += w * v;
+                }
+            }
+            (sw > 0.0).then(|| swc / sw)
+        };
+        for i in -10..=47 {
+            for j in -10..=26 {
+                let (px, py) = (i as f64 * 4.3, j as f64 * 4.1);
+                match (s.eval(px, py), brute(px, py)) {
+                    (Some(a), Some(b)) => {
+                        assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "({px}, {py})")
+                    }
+                    (a, b) => assert_eq!(a.is_some(), b.is_some(), "({px}, {py})"),
+                }
+            }
+        }
+    }
+}

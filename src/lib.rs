@@ -1,0 +1,24 @@
+//! gonio: acquisition and completion of luminance-coefficient (BRDF) data measured with a
+//! 3-angle gonioreflectometer, for road lighting.
+//!
+//! Layout (data flows top to bottom):
+//! - [`angles`]: conventions (degrees, φr = 0 on the retro side), geometry, CIE 066 angles.
+//! - [`raw`]: the instrument's raw files and plan files, strictly parsed.
+//! - [`tabulate`]: reciprocity augmentation, duplicate averaging, axes.
+//! - [`interp`]: Renka's cubic Shepard (CSHEP2D) and the not-a-knot spline.
+//! - [`complete`]: the completion pipeline and its grids.
+//! - [`table`]: the completed table, trilinear lookup, hemispherical reflectance ρ(θi).
+//! - [`formats`]: adapted Radiant BSDF and TSV writers and readers.
+//! - [`atomic`]: atomic, fsynced file writes.
+//! - [`commands`]: the work behind each CLI command.
+#![deny(missing_docs)]
+
+pub mod angles;
+pub mod atomic;
+pub mod commands;
+pub mod complete;
+pub mod formats;
+pub mod interp;
+pub mod raw;
+pub mod table;
+pub mod tabulate;

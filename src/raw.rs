@@ -1,0 +1,285 @@
+//! Raw measurement files and plan files: strict parsing with errors that name file and line.
+//!
+//! A raw file is the instrument's own format: one comment line (any text), then one line per
+//! measurement with 4 whitespace- or tab-separated numbers. More lines starting with `#` are
+//! comments too; blank lines, CRLF endings and a missing final newline are accepted. Everything
+//! else is an error: gonio never guesses at a measurement.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use crate::angles;
+
+/// One measured point: the three angles (degrees) and the luminance coefficient q (sr⁻¹).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// θi, lighting angle from the normal.
+    pub ti: f64,
+    /// φr, azimuth between lighting and viewing half-planes (0 = retro side).
+    pub phr: f64,
+    /// θr, viewing angle from the normal.
+    pub tr: f64,
+    /// Luminance coefficient q = L/E.
+    pub q: f64,
+}
+
+/// How the four columns of a raw file are to be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Layout {
+    /// `θi φr θr q`, gonio's and the paper's layout.
+    #[default]
+    Paper,
+    /// `α β γ q` in the CIE 066 angle system (α = 90 − θr, β = 180 − φr, γ = θi).
+    Cie066,
+}
+
+/// A raw or plan file that could not be read. Always names the file, and the line where
+/// there is one (1-based, counting every line including comments).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub struct ParseError {
+    /// The file being read.
+    pub path: PathBuf,
+    /// 1-based line number, when the problem is on a line.
+    pub line: Option<usize>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for ParseError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: {}", self.path.display(), l, self.message),
+            None => write!(f, "{}: {}", self.path.display(), self.message),
+        }
+    }
+}
+
+fn err(path: &Path, line: Option<usize>, message: impl Into<String>) -> ParseError {
+    ParseError {
+        path: path.to_path_buf(),
+        line,
+        message: message.into(),
+    }
+}
+
+/// Splits `text` into numeric rows of exactly `N` columns, with their 1-based line numbers.
+/// The first line is always a comment; later `#` lines and blank lines are skipped.
+fn parse_rows<const N: usize>(
+    text: &str,
+    path: &Path,
+    what: &str,
+) -> Result<Vec<(usize, [f64; N])>, ParseError> {
+    let mut rows = Vec::new();
+    for (idx, raw_line) in text.split('\n').enumerate() {
+        let lineno = idx + 1;
+        let line = raw_line.strip_suffix('\r').unwrap_or(raw_line);
+        if idx == 0 || line.trim().is_empty() || line.trim_start().starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        if fields.len() != N {
+            return Err(err(
+                path,
+                Some(lineno),
+                format!("expected {N} columns ({what}), found {}", fields.len()),
+            ));
+        }
+        let mut values = [0.0; N];
+        for (i, field) in fields.iter().enumerate() {
+            let v: f64 = field.parse().map_err(|_| {
+                err(
+                    path,
+                    Some(lineno),
+                    format!("column {}: '{field}' is not a number", i + 1),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(err(
+                    path,
+                    Some(lineno),
+                    format!("column {}: '{field}' is not a finite number", i + 1),
+                ));
+            }
+            values[i] = v;
+        }
+        rows.push((lineno, values));
+    }
+    if rows.is_empty() {
+        return Err(err(path, None, format!("no data lines ({what}) found")));
+    }
+    Ok(rows)
+}
+
+fn check_range(
+    path: &Path,
+    line: usize,
+    name: &str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<(), ParseError> {
+    if v < lo || v > hi {
+        return Err(err(
+            path,
+            Some(line),
+            format!("{name} = {v} is outside {lo}..{hi} degrees"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks gonio-convention angles of one line.
+fn check_angles(path: &Path, line: usize, ti: f64, phr: f64, tr: f64) -> Result<(), ParseError> {
+    check_range(path, line, "θi", ti, 0.0, 90.0)?;
+    check_range(path, line, "φr", phr, 0.0, 180.0)?;
+    check_range(path, line, "θr", tr, 0.0, 90.0)
+}
+
+/// Parses the text of a raw file. `path` is only used in error messages.
+pub fn parse_raw(text: &str, path: &Path, layout: Layout) -> Result<Vec<Sample>, ParseError> {
+    let what = match layout {
+        Layout::Paper => "θi φr θr q",
+        Layout::Cie066 => "α β γ q",
+    };
+    parse_rows::<4>(text, path, what)?
+        .into_iter()
+        .map(|(line, [a, b, c, q])| {
+            let (ti, phr, tr) = match layout {
+                Layout::Paper => (a, b, c),
+                Layout::Cie066 => {
+                    check_range(path, line, "α", a, 0.0, 90.0)?;
+                    check_range(path, line, "β", b, 0.0, 180.0)?;
+                    check_range(path, line, "γ", c, 0.0, 90.0)?;
+                    angles::from_cie066(a, b, c)
+                }
+            };
+            check_angles(path, line, ti, phr, tr)?;
+            if q < 0.0 {
+                return Err(err(
+                    path,
+                    Some(line),
+                    format!("q = {q} is negative (a luminance coefficient is ≥ 0)"),
+                ));
+            }
+            Ok(Sample { ti, phr, tr, q })
+        })
+        .collect()
+}
+
+/// Reads and parses a raw file.
+pub fn read_raw(path: &Path, layout: Layout) -> Result<Vec<Sample>, ParseError> {
+    let text = read_text(path)?;
+    parse_raw(&text, path, layout)
+}
+
+/// One point of a measurement plan: where to put the axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanPoint {
+    /// θi.
+    pub ti: f64,
+    /// φr.
+    pub phr: f64,
+    /// θr.
+    pub tr: f64,
+}
+
+/// Parses a plan file: the raw format without the q column.
+pub fn parse_plan(text: &str, path: &Path) -> Result<Vec<PlanPoint>, ParseError> {
+    parse_rows::<3>(text, path, "θi φr θr")?
+        .into_iter()
+        .map(|(line, [ti, phr, tr])| {
+            check_angles(path, line, ti, phr, tr)?;
+            Ok(PlanPoint { ti, phr, tr })
+        })
+        .collect()
+}
+
+/// Reads and parses a plan file.
+pub fn read_plan(path: &Path) -> Result<Vec<PlanPoint>, ParseError> {
+    let text = read_text(path)?;
+    parse_plan(&text, path)
+}
+
+fn read_text(path: &Path) -> Result<String, ParseError> {
+    let bytes = std::fs::read(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| {
+        let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        err(path, Some(line), "not valid UTF-8 text")
+    })
+}
+
+/// Formats one sample as a raw-file line (no trailing newline). Uses the shortest decimal that
+/// reads back to the same `f64`, so a journal round-trips exactly.
+pub fn format_sample(s: &Sample) -> String {
+    format!("{}\t{}\t{}\t{:e}", s.ti, s.phr, s.tr, s.q)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p() -> &'static Path {
+        Path::new("t.txt")
+    }
+
+    #[test]
+    fn accepts_tabs_crlf_comments_and_no_final_newline() {
+        let text = "header line\r\n# more\r\n0\t10 20  0.05\r\n\r\n10 0 30 1e-2";
+        let s = parse_raw(text, p(), Layout::Paper).unwrap();
+        assert_eq!(s.len(), 2);
+        assert_eq!(
+            s[1],
+            Sample {
+                ti: 10.0,
+                phr: 0.0,
+                tr: 30.0,
+                q: 0.01
+            }
+        );
+    }
+
+    #[test]
+    fn names_the_line() {
+        let e = parse_raw("h\n0 0 0 1\n0 0 x 1\n", p(), Layout::Paper).unwrap_err();
+        assert_eq!(e.line, Some(3));
+        assert!(e.to_string().contains("t.txt:3"), "{e}");
+    }
+
+    #[test]
+    fn rejects_bad_values() {
+        for bad in [
+            "0 0 0 NaN",
+            "0 0 0 inf",
+            "0 0 0 -1",
+            "91 0 0 1",
+            "0 181 0 1",
+            "0 0 0",
+        ] {
+            let text = format!("h\n{bad}\n");
+            assert!(parse_raw(&text, p(), Layout::Paper).is_err(), "{bad}");
+        }
+        assert!(parse_raw("h\n\n", p(), Layout::Paper).is_err());
+    }
+
+    #[test]
+    fn cie066_is_converted() {
+        let s = parse_raw("h\n1 150 60 0.5\n", p(), Layout::Cie066).unwrap();
+        assert_eq!((s[0].ti, s[0].phr, s[0].tr), (60.0, 30.0, 89.0));
+    }
+
+    #[test]
+    fn format_round_trips() {
+        let s = Sample {
+            ti: 12.5,
+            phr: 2.0,
+            tr: 88.0,
+            q: 0.123456789012345,
+        };
+        let back = parse_raw(&format!("h\n{}\n", format_sample(&s)), p(), Layout::Paper).unwrap();
+        assert_eq!(back[0], s);
+    }
+}

@@ -1,0 +1,148 @@
+//! `gonio complete` run as a process: outputs, and every bad-input case.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+
+fn gonio() -> Command {
+    Command::cargo_bin("gonio").unwrap()
+}
+
+fn fixture_raw() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/paper/raw.txt")
+}
+
+#[test]
+fn completes_the_fixture_into_bsdf_and_tsv() {
+    let d = tempfile::tempdir().unwrap();
+    let bsdf = d.path().join("out.bsdf");
+    let tsv = d.path().join("out.tsv");
+    gonio()
+        .args(["complete", "--method", "paper", "--grid", "measured"])
+        .arg(fixture_raw())
+        .arg("-o")
+        .arg(&bsdf)
+        .arg("--table")
+        .arg(&tsv)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("21×21×20 = 8820 cells"));
+    let table = gonio::formats::tsv::read(&tsv).unwrap();
+    assert_eq!(table.len(), 8820);
+    let file = gonio::formats::bsdf::read(&bsdf).unwrap();
+    assert_eq!(file.table, table);
+    assert_eq!(file.tis.len(), 21);
+    assert!(
+        file.tis.iter().all(|&r| r > 0.0 && r < 1.0),
+        "{:?}",
+        file.tis
+    );
+    // No temporary files left behind by the atomic writes.
+    assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 2);
+}
+
+#[test]
+fn default_output_is_next_to_the_input() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("sample.txt");
+    std::fs::copy(fixture_raw(), &raw).unwrap();
+    gonio().arg("complete").arg(&raw).assert().success();
+    assert!(d.path().join("sample.bsdf").exists());
+}
+
+#[test]
+fn cie066_layout_is_converted() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture_raw()).unwrap();
+    let mut out = String::from("alpha beta gamma q\n");
+    for l in text.lines().skip(1) {
+        let v: Vec<f64> = l.split_whitespace().map(|s| s.parse().unwrap()).collect();
+        out.push_str(&format!(
+            "{} {} {} {}\n",
+            90.0 - v[2],
+            180.0 - v[1],
+            v[0],
+            v[3]
+        ));
+    }
+    let raw = d.path().join("cie.txt");
+    std::fs::write(&raw, out).unwrap();
+    let a = d.path().join("a.tsv");
+    let b = d.path().join("b.tsv");
+    gonio()
+        .arg("complete")
+        .arg(&raw)
+        .args(["--layout", "cie066", "--table"])
+        .arg(&a)
+        .assert()
+        .success();
+    gonio()
+        .arg("complete")
+        .arg(fixture_raw())
+        .arg("--table")
+        .arg(&b)
+        .assert()
+        .success();
+    let (ta, tb) = (
+        gonio::formats::tsv::read(&a).unwrap(),
+        gonio::formats::tsv::read(&b).unwrap(),
+    );
+    assert_eq!(ta.ti, tb.ti);
+    let max =
+        ta.q.iter()
+            .zip(tb.q.iter())
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+    assert!(max < 1e-9, "{max}");
+}
+
+/// Each bad file: exit code 2, a message naming file and line, no panic.
+#[test]
+fn bad_inputs_are_rejected_with_the_line() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("columns", "# h\n0 0 10 0.1\n0 0 10\n", ":3:"),
+        ("number", "# h\n0 0 10 0.1\n0 zero 10 0.1\n", ":3:"),
+        ("nan", "# h\n0 0 10 NaN\n", ":2:"),
+        ("inf", "# h\n0 0 10 0.1\n0 0 10 inf\n", ":3:"),
+        ("negative", "# h\n0 0 10 -0.1\n", ":2:"),
+        ("theta_i", "# h\n95 0 10 0.1\n", ":2:"),
+        ("phi", "# h\n10 190 10 0.1\n", ":2:"),
+        ("theta_r", "# h\n10 10 -1 0.1\n", ":2:"),
+        ("empty", "", "no data lines"),
+        ("only_header", "# header\n\n\n", "no data lines"),
+    ];
+    let d = tempfile::tempdir().unwrap();
+    for (name, text, want) in cases {
+        let p = d.path().join(format!("{name}.txt"));
+        std::fs::write(&p, text).unwrap();
+        gonio()
+            .arg("complete")
+            .arg(&p)
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains(format!("{name}.txt")))
+            .stderr(predicate::str::contains(*want))
+            .stderr(predicate::str::contains("panicked").not());
+    }
+}
+
+#[test]
+fn missing_file_is_an_input_error() {
+    gonio()
+        .args(["complete", "/nonexistent/raw.txt"])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("/nonexistent/raw.txt"));
+}
+
+#[test]
+fn crlf_tabs_and_no_final_newline_are_fine() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture_raw())
+        .unwrap()
+        .replace('\n', "\r\n");
+    let p = d.path().join("crlf.txt");
+    std::fs::write(&p, text.trim_end()).unwrap();
+    gonio().arg("complete").arg(&p).assert().success();
+}

@@ -53,26 +53,29 @@ pub struct Tabulated {
 /// Averages points with identical angles. Returns the merged nodes (sorted) and how many
 /// points were folded into another.
 pub fn average_duplicates(points: impl IntoIterator<Item = Sample>) -> (Vec<Sample>, usize) {
-    let mut groups: BTreeMap<Key, (Sample, f64, usize)> = BTreeMap::new();
-    let mut total = 0usize;
-    for s in points {
-        total += 1;
-        groups
-            .entry(key(s.ti, s.phr, s.tr))
-            .and_modify(|(_, sum, n)| {
-                *sum += s.q;
-                *n += 1;
-            })
-            .or_insert((s, s.q, 1));
-    }
-    let merged = total - groups.len();
-    let samples = groups
-        .into_values()
-        .map(|(s, sum, n)| Sample {
-            q: sum / n as f64,
-            ..s
-        })
+    // Sort by key, then average runs: several times faster than a map for thousands of points.
+    let mut keyed: Vec<(Key, Sample)> = points
+        .into_iter()
+        .map(|s| (key(s.ti, s.phr, s.tr), s))
         .collect();
+    keyed.sort_unstable_by_key(|(k, _)| *k);
+    let total = keyed.len();
+    let mut samples: Vec<Sample> = Vec::with_capacity(total);
+    let mut i = 0;
+    while i < total {
+        let mut j = i + 1;
+        let mut sum = keyed[i].1.q;
+        while j < total && keyed[j].0 == keyed[i].0 {
+            sum += keyed[j].1.q;
+            j += 1;
+        }
+        samples.push(Sample {
+            q: sum / (j - i) as f64,
+            ..keyed[i].1
+        });
+        i = j;
+    }
+    let merged = total - samples.len();
     (samples, merged)
 }
 

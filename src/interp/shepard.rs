@@ -93,6 +93,9 @@ struct Cells {
     /// Nodes of cell `c` are `idx[start[c]..start[c + 1]]`, cells row-major (y, then x).
     start: Vec<usize>,
     idx: Vec<usize>,
+    /// Cell offsets (di, dj) sorted by the smallest distance between a point of cell (0, 0)
+    /// and cell (di, dj), with that distance squared: the order of a nearest-node search.
+    spiral: Vec<(f64, i32, i32)>,
 }
 
 impl Cells {
@@ -128,7 +131,17 @@ impl Cells {
             ny,
             start: vec![0; nx * ny + 1],
             idx: vec![0; n],
+            spiral: Vec::new(),
         };
+        let (dxc, dyc) = (c.dx, c.dy);
+        for dj in -(ny as i32 - 1)..=(ny as i32 - 1) {
+            for di in -(nx as i32 - 1)..=(nx as i32 - 1) {
+                let gx = (di.abs() - 1).max(0) as f64 * dxc;
+                let gy = (dj.abs() - 1).max(0) as f64 * dyc;
+                c.spiral.push((gx * gx + gy * gy, di, dj));
+            }
+        }
+        c.spiral.sort_by(|a, b| a.0.total_cmp(&b.0));
         let cell: Vec<usize> = (0..n).map(|i| c.cy(y[i]) * nx + c.cx(x[i])).collect();
         for &ci in &cell {
             c.start[ci + 1] += 1;
@@ -158,10 +171,12 @@ impl Cells {
     }
 
     /// The `m` nearest nodes to node `k` (excluding it), sorted by distance, ties by index.
-    /// Searches square rings of cells until no unseen node can beat the m-th candidate.
-    /// Candidates are ranked on integer keys (distance² rounded to f32, then index): a sort on
-    /// u64 is several times faster than on (f64, usize) pairs, and distances closer than
-    /// f32's 1e-7 are ties for CSHEP2 anyway (its tie tolerance is 1e-5).
+    ///
+    /// Cells are visited in order of their smallest possible distance (the precomputed spiral)
+    /// until that distance exceeds the m-th best found, keeping the best m in a sorted array.
+    /// Candidates are ranked on integer keys (distance² rounded to f32, then index): distances
+    /// closer than f32's 1e-7 are ties for CSHEP2 anyway (its tie tolerance is 1e-5), and u64
+    /// comparisons keep this inner loop cheap.
     fn nearest(
         &self,
         x: &[f64],
@@ -174,53 +189,44 @@ impl Cells {
         keys.clear();
         let (px, py) = (x[k], y[k]);
         let d2 = |p: usize| (x[p] - px).powi(2) + (y[p] - py).powi(2);
-        let (ci, cj) = (self.cx(px) as isize, self.cy(py) as isize);
-        let (lastx, lasty) = (self.nx as isize - 1, self.ny as isize - 1);
-        for r in 0..=lastx.max(lasty) {
-            for j in (cj - r).max(0)..=(cj + r).min(lasty) {
-                let edge_row = j == cj - r || j == cj + r;
-                let mut visit = |i: isize| {
-                    if (0..=lastx).contains(&i) {
-                        for &p in self.nodes(i as usize, j as usize) {
-                            if p != k {
-                                keys.push((((d2(p) as f32).to_bits() as u64) << 32) | p as u64);
-                            }
-                        }
-                    }
-                };
-                if edge_row {
-                    (ci - r..=ci + r).for_each(&mut visit);
-                } else {
-                    visit(ci - r);
-                    if r > 0 {
-                        visit(ci + r);
-                    }
+        let (ci, cj) = (self.cx(px) as i32, self.cy(py) as i32);
+        let mut worst = f64::INFINITY;
+        for &(lb, di, dj) in &self.spiral {
+            if keys.len() == m && lb > worst {
+                break;
+            }
+            let (i, j) = (ci + di, cj + dj);
+            if i < 0 || j < 0 || i >= self.nx as i32 || j >= self.ny as i32 {
+                continue;
+            }
+            if keys.len() == m {
+                // The exact gap from p to this cell, tighter than the spiral's bound.
+                let xlo = self.x0 + i as f64 * self.dx;
+                let ylo = self.y0 + j as f64 * self.dy;
+                let gx = (xlo - px).max(0.0).max(px - xlo - self.dx);
+                let gy = (ylo - py).max(0.0).max(py - ylo - self.dy);
+                if gx * gx + gy * gy > worst {
+                    continue;
                 }
             }
-            if keys.len() >= m {
-                keys.select_nth_unstable(m - 1);
-                keys.truncate(m);
-                // Unseen nodes lie beyond the sides of the searched rectangle that are not
-                // the grid's own edges.
-                let mut bound = f64::INFINITY;
-                if ci - r > 0 {
-                    bound = bound.min(px - (self.x0 + (ci - r) as f64 * self.dx));
+            for &p in self.nodes(i as usize, j as usize) {
+                if p == k {
+                    continue;
                 }
-                if ci + r < lastx {
-                    bound = bound.min(self.x0 + (ci + r + 1) as f64 * self.dx - px);
+                let key = (((d2(p) as f32).to_bits() as u64) << 32) | p as u64;
+                if keys.len() == m {
+                    if key >= keys[m - 1] {
+                        continue;
+                    }
+                    keys.pop();
                 }
-                if cj - r > 0 {
-                    bound = bound.min(py - (self.y0 + (cj - r) as f64 * self.dy));
-                }
-                if cj + r < lasty {
-                    bound = bound.min(self.y0 + (cj + r + 1) as f64 * self.dy - py);
-                }
-                if d2((keys[m - 1] & 0xffff_ffff) as usize) < bound * bound {
-                    break;
+                let at = keys.partition_point(|&q| q < key);
+                keys.insert(at, key);
+                if keys.len() == m {
+                    worst = d2((keys[m - 1] & 0xffff_ffff) as usize);
                 }
             }
         }
-        keys.sort_unstable();
         out.clear();
         out.extend(keys.iter().map(|&key| {
             let p = (key & 0xffff_ffff) as usize;
@@ -387,7 +393,15 @@ impl CubicShepard {
     /// Value at `(px, py)`; `None` where the point lies outside every weight radius (where
     /// Renka's CS2VAL and Scilab's `eval_cshep2d` silently return 0).
     pub fn eval(&self, px: f64, py: f64) -> Option<f64> {
-        let c = self.cells.cy(py) * self.cells.nx + self.cells.cx(px);
+        let (ci, cj) = (self.cells.cx(px), self.cells.cy(py));
+        // A grid point that is a node (most of the paper's measured grid) is answered from the
+        // few nodes of its own cell, before any weight is computed.
+        for &k in self.cells.nodes(ci, cj) {
+            if self.x[k] == px && self.y[k] == py {
+                return Some(self.f[k]);
+            }
+        }
+        let c = cj * self.cells.nx + ci;
         let (mut sw, mut swc) = (0.0, 0.0);
         for &k in &self.cover[self.cover_start[c]..self.cover_start[c + 1]] {
             let k = k as usize;

@@ -1,5 +1,94 @@
-//! gonio-sim: the simulated gonioreflectometer (filled in by the simulator work).
-fn main() {
-    eprintln!("gonio-sim: not built yet");
-    std::process::exit(1);
+//! `gonio-sim --pty`: serves a simulated gonioreflectometer on a pseudo-terminal and prints
+//! its device path on stdout (again after every simulated reconnect).
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use gonio_sim::device::{Device, DeviceConfig};
+use gonio_sim::faults::FaultSpec;
+use gonio_sim::models::Model;
+use gonio_sim::server::{PtySim, Speed};
+
+#[derive(Parser)]
+#[command(
+    name = "gonio-sim",
+    version,
+    about = "Simulated 3-angle gonioreflectometer"
+)]
+struct Args {
+    /// Serve on a pseudo-terminal (the only transport of the binary).
+    #[arg(long)]
+    pty: bool,
+    /// Keep a symlink here pointing at the current PTY.
+    #[arg(long)]
+    link: Option<PathBuf>,
+    /// Sample preset: asphalt, marking, marking-cusp, lambert.
+    #[arg(long, default_value = "asphalt")]
+    sample: String,
+    /// Speed: `instant`, or a factor on real time (1 = real time).
+    #[arg(long, default_value = "1")]
+    speed: Speed,
+    /// Seed of the noise and faults.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Relative measurement noise (standard deviation).
+    #[arg(long, default_value_t = 0.02)]
+    noise: f64,
+    /// Faults, e.g. `drop=0.01,garble=0.01,reset=0.001,disconnect=0.001`.
+    #[arg(long, default_value = "")]
+    faults: String,
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    if !args.pty {
+        bail!("nothing to serve on: pass --pty");
+    }
+    let Some(model) = Model::preset(&args.sample) else {
+        bail!(
+            "unknown sample '{}' (one of {})",
+            args.sample,
+            Model::PRESETS.join(", ")
+        );
+    };
+    if !(args.noise.is_finite() && args.noise >= 0.0) {
+        bail!("--noise must be a non-negative number");
+    }
+    let mut cfg = DeviceConfig::new(model);
+    cfg.seed = args.seed;
+    cfg.noise = args.noise;
+    cfg.faults = FaultSpec::parse(&args.faults)?;
+    let sim = PtySim::start(Device::new(cfg), args.speed, args.link.clone())
+        .await
+        .context("cannot open a pseudo-terminal")?;
+    let mut paths = sim.watch_path();
+    let print = |p: &Option<PathBuf>| {
+        if let Some(p) = p {
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "{}", p.display());
+            let _ = out.flush();
+        }
+    };
+    print(&paths.borrow_and_update());
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    loop {
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => break,
+            _ = term.recv() => break,
+            changed = paths.changed() => {
+                if changed.is_err() {
+                    break;
+                }
+                print(&paths.borrow_and_update());
+            }
+        }
+    }
+    sim.stop().await?;
+    if let Some(l) = &args.link {
+        let _ = std::fs::remove_file(l);
+    }
+    Ok(())
 }

@@ -1,0 +1,273 @@
+//! Injectable faults, seeded and reproducible.
+//!
+//! Spec: comma-separated `kind=rate` pairs, rates as probabilities in [0, 1]:
+//! - `drop`: a query's reply is never sent (per reply);
+//! - `garble`: a reply's bytes are corrupted (per reply);
+//! - `stall`: a reply is delayed by `stall-secs` of real time (per reply);
+//! - `reset`: the device resets spontaneously after a command: motors lose their position,
+//!   the error queue and settings are lost (per received line);
+//! - `disconnect`: the link closes after a line, and a new one opens after `reconnect-secs`
+//!   (per received line);
+//! - `exposure`: a measurement fails as over- or under-exposed (per measurement).
+//!
+//! Plus `stall-secs=S` (default 1.5) and `reconnect-secs=S` (default 0.3).
+
+use std::time::Duration;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Fault rates.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FaultSpec {
+    /// Probability that a reply is dropped.
+    pub drop: f64,
+    /// Probability that a reply is garbled.
+    pub garble: f64,
+    /// Probability that a reply stalls.
+    pub stall: f64,
+    /// Probability of a spontaneous reset after a line.
+    pub reset: f64,
+    /// Probability of a disconnect after a line.
+    pub disconnect: f64,
+    /// Probability that a measurement fails on exposure.
+    pub exposure: f64,
+    /// How long a stall lasts.
+    pub stall_time: Duration,
+    /// How long the link stays down after a disconnect.
+    pub reconnect_time: Duration,
+}
+
+/// A malformed fault spec.
+#[derive(Debug, thiserror::Error)]
+#[error("fault spec '{spec}': {why}")]
+pub struct FaultSpecError {
+    spec: String,
+    why: String,
+}
+
+impl FaultSpec {
+    /// No faults.
+    pub fn none() -> Self {
+        FaultSpec {
+            stall_time: Duration::from_millis(1500),
+            reconnect_time: Duration::from_millis(300),
+            ..Default::default()
+        }
+    }
+
+    /// Parses a spec such as `drop=0.05,garble=0.01,reset=0.001`.
+    pub fn parse(spec: &str) -> Result<Self, FaultSpecError> {
+        let fail = |why: String| FaultSpecError {
+            spec: spec.to_string(),
+            why,
+        };
+        let mut f = FaultSpec::none();
+        for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let (k, v) = item
+                .split_once('=')
+                .ok_or_else(|| fail(format!("'{item}' is not kind=value")))?;
+            let v: f64 = v
+                .trim()
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite() && *v >= 0.0)
+                .ok_or_else(|| fail(format!("'{v}' is not a non-negative number")))?;
+            let rate = |v: f64| {
+                if v <= 1.0 {
+                    Ok(v)
+                } else {
+                    Err(fail(format!("rate {v} of '{k}' is above 1")))
+                }
+            };
+            match k.trim() {
+                "drop" => f.drop = rate(v)?,
+                "garble" => f.garble = rate(v)?,
+                "stall" => f.stall = rate(v)?,
+                "reset" => f.reset = rate(v)?,
+                "disconnect" => f.disconnect = rate(v)?,
+                "exposure" => f.exposure = rate(v)?,
+                "stall-secs" => f.stall_time = Duration::from_secs_f64(v),
+                "reconnect-secs" => f.reconnect_time = Duration::from_secs_f64(v),
+                other => {
+                    return Err(fail(format!(
+                        "unknown kind '{other}' (drop, garble, stall, reset, disconnect, \
+                         exposure, stall-secs, reconnect-secs)"
+                    )))
+                }
+            }
+        }
+        Ok(f)
+    }
+}
+
+/// What happens to one reply.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReplyFate {
+    /// Sent as is.
+    Deliver,
+    /// Never sent.
+    Drop,
+    /// Sent with corrupted bytes.
+    Garble,
+    /// Sent after a stall.
+    Stall,
+}
+
+/// Counts of faults injected, for tests and logs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    /// Replies dropped.
+    pub dropped: u64,
+    /// Replies garbled.
+    pub garbled: u64,
+    /// Replies stalled.
+    pub stalled: u64,
+    /// Spontaneous resets.
+    pub resets: u64,
+    /// Disconnects.
+    pub disconnects: u64,
+    /// Exposure failures injected.
+    pub exposure: u64,
+}
+
+/// The fault generator: its own RNG stream, so faults do not shift the measurement noise.
+#[derive(Debug, Clone)]
+pub struct Faults {
+    /// The rates.
+    pub spec: FaultSpec,
+    rng: ChaCha8Rng,
+    /// What was injected so far.
+    pub counts: FaultCounts,
+}
+
+impl Faults {
+    /// A generator seeded with `seed`.
+    pub fn new(spec: FaultSpec, seed: u64) -> Self {
+        Faults {
+            spec,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0xfa17_5eed),
+            counts: FaultCounts::default(),
+        }
+    }
+
+    fn hit(&mut self, p: f64) -> bool {
+        p > 0.0 && self.rng.gen::<f64>() < p
+    }
+
+    /// Decides the fate of one reply (at most one fault per reply).
+    pub fn reply(&mut self) -> ReplyFate {
+        let u: f64 = if self.spec.drop + self.spec.garble + self.spec.stall > 0.0 {
+            self.rng.gen()
+        } else {
+            return ReplyFate::Deliver;
+        };
+        let s = &self.spec;
+        if u < s.drop {
+            self.counts.dropped += 1;
+            ReplyFate::Drop
+        } else if u < s.drop + s.garble {
+            self.counts.garbled += 1;
+            ReplyFate::Garble
+        } else if u < s.drop + s.garble + s.stall {
+            self.counts.stalled += 1;
+            ReplyFate::Stall
+        } else {
+            ReplyFate::Deliver
+        }
+    }
+
+    /// Corrupts a reply: a few bytes replaced by random bytes (possibly not UTF-8), the line
+    /// ending kept so the host sees one bad line.
+    pub fn garble(&mut self, reply: &mut [u8]) {
+        let n = reply.len().saturating_sub(1);
+        if n == 0 {
+            return;
+        }
+        for _ in 0..1 + n / 8 {
+            let i = self.rng.gen_range(0..n);
+            reply[i] = self.rng.gen_range(0x80..=0xff);
+        }
+    }
+
+    /// Whether the device resets after this line.
+    pub fn reset(&mut self) -> bool {
+        let p = self.spec.reset;
+        let hit = self.hit(p);
+        self.counts.resets += hit as u64;
+        hit
+    }
+
+    /// Whether the link drops after this line.
+    pub fn disconnect(&mut self) -> bool {
+        let p = self.spec.disconnect;
+        let hit = self.hit(p);
+        self.counts.disconnects += hit as u64;
+        hit
+    }
+
+    /// Whether this measurement fails on exposure.
+    pub fn exposure(&mut self) -> bool {
+        let p = self.spec.exposure;
+        let hit = self.hit(p);
+        self.counts.exposure += hit as u64;
+        hit
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_and_rejects() {
+        let f = FaultSpec::parse("drop=0.1, garble=0.2,stall-secs=2").unwrap();
+        assert_eq!((f.drop, f.garble), (0.1, 0.2));
+        assert_eq!(f.stall_time, Duration::from_secs(2));
+        assert!(FaultSpec::parse("drop=2").is_err());
+        assert!(FaultSpec::parse("dorp=0.1")
+            .unwrap_err()
+            .to_string()
+            .contains("dorp"));
+        assert!(FaultSpec::parse("drop").is_err());
+        assert!(FaultSpec::parse("drop=-1").is_err());
+    }
+
+    /// Each kind happens at its rate: within 4 standard deviations over 20 000 trials.
+    #[test]
+    fn rates_are_respected_and_reproducible() {
+        let spec = FaultSpec::parse(
+            "drop=0.05,garble=0.1,stall=0.02,reset=0.01,disconnect=0.03,exposure=0.2",
+        )
+        .unwrap();
+        let n = 20_000u64;
+        let run = |seed| {
+            let mut f = Faults::new(spec.clone(), seed);
+            for _ in 0..n {
+                f.reply();
+                f.reset();
+                f.disconnect();
+                f.exposure();
+            }
+            f.counts
+        };
+        let c = run(42);
+        assert_eq!(c, run(42), "same seed, same faults");
+        assert_ne!(c, run(43));
+        for (count, p) in [
+            (c.dropped, 0.05),
+            (c.garbled, 0.1),
+            (c.stalled, 0.02),
+            (c.resets, 0.01),
+            (c.disconnects, 0.03),
+            (c.exposure, 0.2),
+        ] {
+            let mean = n as f64 * p;
+            let sd = (n as f64 * p * (1.0 - p)).sqrt();
+            assert!(
+                (count as f64 - mean).abs() < 4.0 * sd,
+                "{count} vs {mean} ± {sd}"
+            );
+        }
+    }
+}

@@ -18,6 +18,7 @@ pub mod atomic;
 pub mod commands;
 pub mod complete;
 pub mod formats;
+pub mod instrument;
 pub mod interp;
 pub mod raw;
 pub mod table;

@@ -1,0 +1,709 @@
+//! The instrument as the acquisition sees it: move, wait, measure — with timeouts, bounded
+//! retries, reconnection and re-homing underneath, so that a point either yields a value, is
+//! declared unreachable or failed by the device, or the instrument is really gone.
+//!
+//! Recovery rules (docs/protocol.md, "Failure behaviour"):
+//! - no reply or a garbled reply: the step is retried (bounded, with backoff); stale lines are
+//!   drained before each query, and timeouts exceed the longest reply delay the device may
+//!   take, so a late reply is never taken for the next one;
+//! - EOF/EIO: the port is reopened with exponential backoff (bounded attempts), the device
+//!   re-identified, re-homed if it lost its position, and the point repeated from its move;
+//! - error 110 (device reset): `*RST`, wait, repeat the point from its move;
+//! - -222 / 101: the point is unreachable; 201 / 202: exposure failure (the caller decides).
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use tokio::io::{AsyncRead, AsyncWrite};
+use tokio_util::sync::CancellationToken;
+
+use super::connection::{Connection, LinkError};
+use super::protocol::{self, DeviceError, ErrorClass, Identity, Limits};
+use super::serial::{self, OpenError};
+
+/// Timeouts, retries and reconnection policy.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriverSettings {
+    /// Timeout of a quick query (s). Must exceed the device's longest stall.
+    pub timeout_secs: f64,
+    /// Timeout of `*OPC?` after a move or homing (s).
+    pub motion_timeout_secs: f64,
+    /// Timeout of a measurement once the axes are still (s).
+    pub measure_timeout_secs: f64,
+    /// Attempts of one step before giving up.
+    pub retries: u32,
+    /// First pause between retries (s); doubles up to `retry_max_secs`.
+    pub retry_initial_secs: f64,
+    /// Longest pause between retries (s).
+    pub retry_max_secs: f64,
+    /// First pause before reopening a lost port (s); doubles up to `reconnect_max_secs`.
+    pub reconnect_initial_secs: f64,
+    /// Longest pause before reopening (s).
+    pub reconnect_max_secs: f64,
+    /// Reopening attempts before the instrument is declared gone.
+    pub reconnect_attempts: u32,
+}
+
+impl Default for DriverSettings {
+    fn default() -> Self {
+        DriverSettings {
+            timeout_secs: 3.0,
+            motion_timeout_secs: 120.0,
+            measure_timeout_secs: 30.0,
+            retries: 6,
+            retry_initial_secs: 0.05,
+            retry_max_secs: 2.0,
+            reconnect_initial_secs: 1.0,
+            reconnect_max_secs: 60.0,
+            reconnect_attempts: 10,
+        }
+    }
+}
+
+impl DriverSettings {
+    /// Checks that every figure is usable; names the key that is not.
+    pub fn validate(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("timeout_secs", self.timeout_secs),
+            ("motion_timeout_secs", self.motion_timeout_secs),
+            ("measure_timeout_secs", self.measure_timeout_secs),
+            ("retry_initial_secs", self.retry_initial_secs),
+            ("retry_max_secs", self.retry_max_secs),
+            ("reconnect_initial_secs", self.reconnect_initial_secs),
+            ("reconnect_max_secs", self.reconnect_max_secs),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v < 1e6) {
+                return Err(format!("{k} must be a positive number of seconds, got {v}"));
+            }
+        }
+        if self.retries == 0 {
+            return Err("retries must be at least 1".into());
+        }
+        if self.reconnect_attempts == 0 {
+            return Err("reconnect_attempts must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// What the driver could not overcome.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DriverError {
+    /// The port could not be opened (and waiting will not help, or did not).
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// The instrument stopped answering sensibly after every retry.
+    #[error("instrument not responding to '{command}' after {attempts} attempts: {last}")]
+    NoResponse {
+        /// The step that failed.
+        command: String,
+        /// How many times it was tried.
+        attempts: u32,
+        /// The last failure.
+        last: String,
+    },
+    /// The port stayed gone after every reconnection attempt.
+    #[error("instrument link lost and not regained after {0} attempts")]
+    Gone(u32),
+    /// Another instrument answered after a reconnect.
+    #[error("a different instrument answered after reconnecting: was {was}, now {now}")]
+    Replaced {
+        /// Before.
+        was: Box<Identity>,
+        /// After.
+        now: Box<Identity>,
+    },
+    /// Cancelled (shutdown requested).
+    #[error("cancelled")]
+    Cancelled,
+}
+
+/// How the driver (re)opens its link. `open` is called again after each disconnect.
+pub trait Connector {
+    /// The stream type.
+    type Io: AsyncRead + AsyncWrite + Unpin + Send;
+    /// Opens the link.
+    fn open(&mut self) -> impl Future<Output = Result<Self::Io, OpenError>> + Send;
+    /// What to call the link in messages.
+    fn describe(&self) -> String;
+}
+
+/// A serial device path (a real port, or the simulator's PTY link).
+#[derive(Debug, Clone)]
+pub struct SerialConnector {
+    /// The device path.
+    pub path: PathBuf,
+}
+
+impl Connector for SerialConnector {
+    type Io = tokio_serial::SerialStream;
+
+    async fn open(&mut self) -> Result<Self::Io, OpenError> {
+        serial::open(&self.path)
+    }
+
+    fn describe(&self) -> String {
+        self.path.display().to_string()
+    }
+}
+
+/// The result of measuring one point.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PointOutcome {
+    /// The luminance coefficient.
+    Measured(f64),
+    /// The device refused the position.
+    Unreachable(DeviceError),
+    /// The device could not expose the measurement.
+    Exposure(DeviceError),
+}
+
+/// Counters of what the driver had to overcome, for the run's state and report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct RecoveryCounts {
+    /// Queries or steps retried after a timeout or garbled reply.
+    pub retries: u64,
+    /// Reconnections after a lost link.
+    pub reconnects: u64,
+    /// Re-homings after a device reset.
+    pub rehomes: u64,
+}
+
+/// A step failed in a way worth retrying, or the link went down.
+enum StepError {
+    Retry(String),
+    Link(String),
+    Fatal(DriverError),
+}
+
+impl From<LinkError> for StepError {
+    fn from(e: LinkError) -> Self {
+        match e {
+            LinkError::Disconnected(why) => StepError::Link(why),
+            other => StepError::Retry(other.to_string()),
+        }
+    }
+}
+
+/// The instrument behind a connector.
+pub struct Instrument<C: Connector> {
+    connector: C,
+    conn: Option<Connection<C::Io>>,
+    settings: DriverSettings,
+    cancel: CancellationToken,
+    identity: Option<Identity>,
+    /// What had to be overcome so far.
+    pub recovery: RecoveryCounts,
+}
+
+fn secs(s: f64) -> Duration {
+    Duration::from_secs_f64(s)
+}
+
+impl<C: Connector> Instrument<C> {
+    /// A driver that has not opened its link yet.
+    pub fn new(connector: C, settings: DriverSettings, cancel: CancellationToken) -> Self {
+        Instrument {
+            connector,
+            conn: None,
+            settings,
+            cancel,
+            identity: None,
+            recovery: RecoveryCounts::default(),
+        }
+    }
+
+    /// The identity read at connection.
+    pub fn identity(&self) -> Option<&Identity> {
+        self.identity.as_ref()
+    }
+
+    async fn pause(&self, d: Duration) -> Result<(), DriverError> {
+        tokio::select! {
+            _ = self.cancel.cancelled() => Err(DriverError::Cancelled),
+            _ = tokio::time::sleep(d) => Ok(()),
+        }
+    }
+
+    /// Opens the link (first time: a busy port fails at once, a missing one is waited for
+    /// like a reconnect), identifies the device, clears its queue and homes it if needed.
+    pub async fn connect(&mut self) -> Result<Identity, DriverError> {
+        self.reopen(true).await?;
+        self.identity.clone().ok_or(DriverError::Gone(0))
+    }
+
+    /// Opens the port with backoff, then identifies and prepares the device.
+    async fn reopen(&mut self, first: bool) -> Result<(), DriverError> {
+        self.conn = None;
+        let mut wait = secs(self.settings.reconnect_initial_secs);
+        let mut attempt = 0;
+        loop {
+            if !first || attempt > 0 {
+                self.pause(wait).await?;
+                wait = (wait * 2).min(secs(self.settings.reconnect_max_secs));
+            }
+            attempt += 1;
+            match self.connector.open().await {
+                Ok(io) => {
+                    self.conn = Some(Connection::new(io));
+                    match self.prepare().await {
+                        Ok(()) => return Ok(()),
+                        Err(StepError::Fatal(e)) => return Err(e),
+                        Err(StepError::Link(why) | StepError::Retry(why)) => {
+                            tracing::warn!(
+                                "{}: link unusable after opening ({why})",
+                                self.connector.describe()
+                            );
+                            self.conn = None;
+                        }
+                    }
+                }
+                Err(e) if !e.is_transient() => return Err(e.into()),
+                Err(e) => tracing::warn!("{e}; retrying"),
+            }
+            if attempt >= self.settings.reconnect_attempts {
+                return Err(DriverError::Gone(attempt));
+            }
+        }
+    }
+
+    /// After opening: identify, clear errors, home if the device lost its position.
+    async fn prepare(&mut self) -> Result<(), StepError> {
+        let reply = self
+            .ask_retrying(
+                "*IDN?",
+                secs(self.settings.timeout_secs),
+                protocol::parse_identity,
+            )
+            .await?;
+        if let Some(was) = &self.identity {
+            if *was != reply {
+                return Err(StepError::Fatal(DriverError::Replaced {
+                    was: Box::new(was.clone()),
+                    now: Box::new(reply),
+                }));
+            }
+        } else {
+            tracing::info!("connected to {reply} on {}", self.connector.describe());
+        }
+        self.identity = Some(reply);
+        self.conn_mut()?.send("*CLS").await?;
+        let pos = self
+            .ask_retrying(
+                "GONI:ANGL?",
+                secs(self.settings.timeout_secs),
+                protocol::parse_position,
+            )
+            .await?;
+        if pos.is_none() {
+            self.home().await?;
+        }
+        Ok(())
+    }
+
+    fn conn_mut(&mut self) -> Result<&mut Connection<C::Io>, StepError> {
+        self.conn
+            .as_mut()
+            .ok_or_else(|| StepError::Link("not connected".into()))
+    }
+
+    /// A query whose reply must parse, retried on timeouts and garbage (not across a lost link).
+    /// After a timeout the link is resynchronised before the next attempt, so a late reply is
+    /// never taken for a later query's.
+    async fn ask_retrying<T>(
+        &mut self,
+        query: &str,
+        wait: Duration,
+        parse: impl Fn(&str) -> Result<T, String>,
+    ) -> Result<T, StepError> {
+        let mut pause = secs(self.settings.retry_initial_secs);
+        let mut last = String::new();
+        let mut out_of_step = false;
+        for attempt in 1..=self.settings.retries {
+            if attempt > 1 {
+                self.recovery.retries += 1;
+                tracing::debug!("retrying '{query}' ({last})");
+                self.pause(pause).await.map_err(StepError::Fatal)?;
+                pause = (pause * 2).min(secs(self.settings.retry_max_secs));
+            }
+            if std::mem::take(&mut out_of_step) {
+                if let Err(e) = self.resync().await {
+                    out_of_step = true;
+                    last = format!("resynchronising: {e}");
+                    if let LinkError::Disconnected(why) = e {
+                        return Err(StepError::Link(why));
+                    }
+                    continue;
+                }
+            }
+            let conn = self.conn_mut()?;
+            match conn.query(query, wait).await {
+                Ok(r) => match parse(&r) {
+                    Ok(v) => return Ok(v),
+                    Err(e) => last = e,
+                },
+                Err(LinkError::Disconnected(why)) => return Err(StepError::Link(why)),
+                Err(e @ LinkError::Timeout(_)) => {
+                    out_of_step = true;
+                    last = e.to_string();
+                }
+                Err(e) => last = e.to_string(),
+            }
+            if self.cancel.is_cancelled() {
+                return Err(StepError::Fatal(DriverError::Cancelled));
+            }
+        }
+        Err(StepError::Fatal(DriverError::NoResponse {
+            command: query.to_string(),
+            attempts: self.settings.retries,
+            last,
+        }))
+    }
+
+    /// See [`Connection::resync`]; waits as long as a motion may take, since the device may
+    /// still be finishing one before it answers.
+    async fn resync(&mut self) -> Result<(), LinkError> {
+        let known = self.identity.clone();
+        let wait = secs(self.settings.motion_timeout_secs);
+        let conn = self
+            .conn
+            .as_mut()
+            .ok_or_else(|| LinkError::Disconnected("not connected".into()))?;
+        let n = conn
+            .resync(
+                |line| match (&known, protocol::parse_identity(line)) {
+                    (Some(k), Ok(id)) => *k == id,
+                    (None, r) => r.is_ok(),
+                    _ => false,
+                },
+                wait,
+            )
+            .await?;
+        if n > 0 {
+            tracing::debug!("resynchronised, {n} late line(s) discarded");
+        }
+        Ok(())
+    }
+
+    /// Drains the device's error queue.
+    async fn errors(&mut self) -> Result<Vec<DeviceError>, StepError> {
+        let mut out = Vec::new();
+        loop {
+            let e = self
+                .ask_retrying(
+                    "SYST:ERR?",
+                    secs(self.settings.timeout_secs),
+                    protocol::parse_error,
+                )
+                .await?;
+            match e {
+                None => return Ok(out),
+                Some(e) => {
+                    out.push(e);
+                    if out.len() > 64 {
+                        return Ok(out);
+                    }
+                }
+            }
+        }
+    }
+
+    async fn wait_motion(&mut self) -> Result<(), StepError> {
+        self.ask_retrying("*OPC?", secs(self.settings.motion_timeout_secs), |r| {
+            (r.trim() == "1")
+                .then_some(())
+                .ok_or_else(|| format!("unexpected *OPC? reply '{r}'"))
+        })
+        .await
+    }
+
+    async fn home(&mut self) -> Result<(), StepError> {
+        tracing::info!("homing the axes");
+        self.conn_mut()?.send("*RST").await?;
+        self.wait_motion().await
+    }
+
+    /// The device's limits.
+    pub async fn limits(&mut self) -> Result<Limits, DriverError> {
+        loop {
+            let r = self
+                .ask_retrying(
+                    "GONI:LIM?",
+                    secs(self.settings.timeout_secs),
+                    protocol::parse_limits,
+                )
+                .await;
+            match r {
+                Ok(l) => return Ok(l),
+                Err(e) => self.recover(e).await?,
+            }
+        }
+    }
+
+    /// Instrument time the device accounted so far (s), if it reports one.
+    pub async fn instrument_time(&mut self) -> Result<Option<f64>, DriverError> {
+        loop {
+            let r = self
+                .ask_retrying(
+                    "SYST:TIME?",
+                    secs(self.settings.timeout_secs),
+                    protocol::parse_number,
+                )
+                .await;
+            match r {
+                Ok(t) => return Ok(t),
+                Err(e) => self.recover(e).await?,
+            }
+        }
+    }
+
+    /// Handles a failed step: a lost link is reopened; anything else is final.
+    async fn recover(&mut self, e: StepError) -> Result<(), DriverError> {
+        match e {
+            StepError::Fatal(e) => Err(e),
+            StepError::Retry(why) => Err(DriverError::NoResponse {
+                command: "step".into(),
+                attempts: self.settings.retries,
+                last: why,
+            }),
+            StepError::Link(why) => {
+                tracing::warn!(
+                    "{}: link lost ({why}); reconnecting",
+                    self.connector.describe()
+                );
+                self.recovery.reconnects += 1;
+                self.reopen(false).await
+            }
+        }
+    }
+
+    /// Moves to a point and measures it.
+    pub async fn measure(
+        &mut self,
+        ti: f64,
+        phr: f64,
+        tr: f64,
+    ) -> Result<PointOutcome, DriverError> {
+        let mut rehomes = 0;
+        let mut repeats = 0;
+        loop {
+            if self.cancel.is_cancelled() {
+                return Err(DriverError::Cancelled);
+            }
+            match self.try_measure(ti, phr, tr).await {
+                Ok(Some(outcome)) => return Ok(outcome),
+                // The device reset: home and repeat the point from its move.
+                Ok(None) => {
+                    rehomes += 1;
+                    self.recovery.rehomes += 1;
+                    if rehomes > self.settings.retries {
+                        return Err(DriverError::NoResponse {
+                            command: protocol::move_command(ti, phr, tr),
+                            attempts: rehomes,
+                            last: "device keeps resetting".into(),
+                        });
+                    }
+                    tracing::warn!("device reset; re-homing and repeating ({ti}, {phr}, {tr})");
+                    if let Err(e) = self.home().await {
+                        self.recover(e).await?;
+                    }
+                }
+                Err(StepError::Retry(why)) => {
+                    repeats += 1;
+                    self.recovery.retries += 1;
+                    if repeats >= self.settings.retries {
+                        return Err(DriverError::NoResponse {
+                            command: protocol::move_command(ti, phr, tr),
+                            attempts: repeats,
+                            last: why,
+                        });
+                    }
+                    tracing::debug!("repeating ({ti}, {phr}, {tr}): {why}");
+                }
+                Err(e) => self.recover(e).await?,
+            }
+        }
+    }
+
+    /// One attempt at a point: `Ok(None)` when the device turned out not homed.
+    ///
+    /// Whether the move was accepted is read back from `GONI:ANGL?` rather than inferred from
+    /// an empty error queue: `SYST:ERR?` removes the entry it reports, so a lost reply would
+    /// lose the refusal with it, and the next value would be taken at the old position.
+    async fn try_measure(
+        &mut self,
+        ti: f64,
+        phr: f64,
+        tr: f64,
+    ) -> Result<Option<PointOutcome>, StepError> {
+        let target = [ti, phr, tr];
+        self.conn_mut()?
+            .send(&protocol::move_command(ti, phr, tr))
+            .await?;
+        let at = self
+            .ask_retrying(
+                "GONI:ANGL?",
+                secs(self.settings.timeout_secs),
+                protocol::parse_position,
+            )
+            .await?;
+        let accepted = match at {
+            None => return Ok(None),
+            Some(p) => p.iter().zip(&target).all(|(a, b)| (a - b).abs() <= 1.5e-3),
+        };
+        if !accepted {
+            let errors = self.errors().await?;
+            if let Some(e) = errors.iter().find(|e| e.class() == ErrorClass::Unreachable) {
+                return Ok(Some(PointOutcome::Unreachable(e.clone())));
+            }
+            if errors.iter().any(|e| e.class() == ErrorClass::NotHomed) {
+                return Ok(None);
+            }
+            // The command was mangled on the way or its refusal lost: send it again.
+            return Err(StepError::Retry(format!(
+                "move to ({ti}, {phr}, {tr}) not taken: {errors:?}"
+            )));
+        }
+        self.wait_motion().await?;
+        let value = self
+            .ask_retrying(
+                "MEAS:LUM?",
+                secs(self.settings.measure_timeout_secs),
+                protocol::parse_number,
+            )
+            .await?;
+        match value {
+            Some(q) if q >= 0.0 => Ok(Some(PointOutcome::Measured(q))),
+            Some(q) => Err(StepError::Retry(format!(
+                "negative luminance coefficient {q}"
+            ))),
+            None => {
+                let errors = self.errors().await?;
+                if errors.iter().any(|e| e.class() == ErrorClass::NotHomed) {
+                    return Ok(None);
+                }
+                match errors
+                    .into_iter()
+                    .find(|e| e.class() == ErrorClass::Exposure)
+                {
+                    Some(e) => Ok(Some(PointOutcome::Exposure(e))),
+                    None => Err(StepError::Retry("no value and no reason".into())),
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gonio_sim::device::{Device, DeviceConfig};
+    use gonio_sim::faults::FaultSpec;
+    use gonio_sim::models::Model;
+    use gonio_sim::server::{serve, Speed};
+    use std::sync::{Arc, Mutex};
+
+    /// Each `open` serves the same simulated device on a fresh in-memory duplex.
+    struct DuplexSim {
+        device: Arc<Mutex<Device>>,
+        opens: u32,
+    }
+
+    impl Connector for DuplexSim {
+        type Io = tokio::io::DuplexStream;
+
+        async fn open(&mut self) -> Result<Self::Io, OpenError> {
+            self.opens += 1;
+            let (host, dev) = tokio::io::duplex(4096);
+            let device = self.device.clone();
+            tokio::spawn(async move {
+                let _ = serve(&device, dev, Speed::Instant, &CancellationToken::new()).await;
+            });
+            Ok(host)
+        }
+
+        fn describe(&self) -> String {
+            "duplex".into()
+        }
+    }
+
+    fn sim(faults: &str) -> DuplexSim {
+        let mut cfg = DeviceConfig::new(Model::preset("asphalt").unwrap());
+        cfg.noise = 0.0;
+        cfg.faults = FaultSpec::parse(faults).unwrap();
+        cfg.seed = 3;
+        DuplexSim {
+            device: Arc::new(Mutex::new(Device::new(cfg))),
+            opens: 0,
+        }
+    }
+
+    fn fast() -> DriverSettings {
+        DriverSettings {
+            timeout_secs: 0.2,
+            motion_timeout_secs: 0.5,
+            measure_timeout_secs: 0.5,
+            reconnect_initial_secs: 0.01,
+            retry_initial_secs: 0.001,
+            ..Default::default()
+        }
+    }
+
+    #[tokio::test]
+    async fn measures_skips_and_reports_limits() {
+        let mut inst = Instrument::new(sim(""), fast(), CancellationToken::new());
+        inst.connect().await.unwrap();
+        assert_eq!(inst.limits().await.unwrap(), Limits::LAB);
+        let truth = Model::preset("asphalt").unwrap().q(30.0, 150.0, 45.0);
+        match inst.measure(30.0, 150.0, 45.0).await.unwrap() {
+            PointOutcome::Measured(q) => assert!((q / truth - 1.0).abs() < 1e-6),
+            other => panic!("{other:?}"),
+        }
+        assert!(
+            matches!(inst.measure(30.0, 0.0, 31.0).await.unwrap(), PointOutcome::Unreachable(e) if e.code == 101)
+        );
+        assert!(
+            matches!(inst.measure(86.0, 0.0, 31.0).await.unwrap(), PointOutcome::Unreachable(e) if e.code == -222)
+        );
+    }
+
+    /// Drops, garbage and resets at high rates: every value still equals the truth.
+    #[tokio::test]
+    async fn survives_faults_with_exact_values() {
+        let mut inst = Instrument::new(
+            sim("drop=0.1,garble=0.1,reset=0.05,disconnect=0.02"),
+            fast(),
+            CancellationToken::new(),
+        );
+        inst.connect().await.unwrap();
+        let m = Model::preset("asphalt").unwrap();
+        for (i, tr) in (0..60).map(|i| (i, 1.0 + i as f64)) {
+            let phr = (i * 3) as f64;
+            match inst.measure(20.0, phr, tr).await.unwrap() {
+                PointOutcome::Measured(q) => {
+                    let truth = m.q(20.0, phr, tr);
+                    assert!(
+                        (q / truth - 1.0).abs() < 1e-6,
+                        "({phr}, {tr}): {q} vs {truth}"
+                    );
+                }
+                PointOutcome::Unreachable(_) => {
+                    assert!(crate::angles::retro_angle(20.0, phr, tr) < 2.5)
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        let r = inst.recovery;
+        assert!(r.retries > 0 && r.rehomes > 0 && r.reconnects > 0, "{r:?}");
+    }
+
+    #[tokio::test]
+    async fn a_silent_device_is_reported_not_waited_for_forever() {
+        let mut inst = Instrument::new(sim("drop=1"), fast(), CancellationToken::new());
+        let e = inst.connect().await.unwrap_err();
+        assert!(matches!(e, DriverError::NoResponse { .. }), "{e}");
+    }
+}

@@ -1,0 +1,212 @@
+//! The instrument's SCPI-style protocol as the host speaks it (docs/protocol.md): commands,
+//! reply parsing and the error codes, typed.
+
+use std::fmt;
+
+/// Longest line either side may send, LF included.
+pub const MAX_LINE: usize = 256;
+
+/// SCPI's not-a-number: the instrument's reply for a value it could not produce.
+pub const SCPI_NAN: f64 = 9.91e37;
+
+/// An entry of the instrument's error queue.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeviceError {
+    /// SCPI (negative) or device-specific (positive) code.
+    pub code: i32,
+    /// The instrument's message.
+    pub message: String,
+}
+
+impl fmt::Display for DeviceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{},\"{}\"", self.code, self.message)
+    }
+}
+
+/// What an error code means to the host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorClass {
+    /// The position cannot be reached (limits, retro cone): skip the point.
+    Unreachable,
+    /// Over- or under-exposure: retry once, then record as failed.
+    Exposure,
+    /// The device reset and lost its position: re-home and repeat.
+    NotHomed,
+    /// The host sent something the device did not understand: a bug or line noise.
+    Command,
+    /// Errors were lost (queue overflow) or the input overran.
+    Lost,
+}
+
+impl DeviceError {
+    /// The class of this error.
+    pub fn class(&self) -> ErrorClass {
+        match self.code {
+            -222 | 101 => ErrorClass::Unreachable,
+            201 | 202 => ErrorClass::Exposure,
+            110 => ErrorClass::NotHomed,
+            -350 | -363 => ErrorClass::Lost,
+            _ => ErrorClass::Command,
+        }
+    }
+}
+
+/// Parses a `SYST:ERR?` reply: `code,"message"`. `Ok(None)` for `0,"No error"`.
+pub fn parse_error(reply: &str) -> Result<Option<DeviceError>, String> {
+    let (code, msg) = reply
+        .split_once(',')
+        .ok_or_else(|| format!("not an error-queue reply: '{reply}'"))?;
+    let code: i32 = code
+        .trim()
+        .parse()
+        .map_err(|_| format!("bad error code in '{reply}'"))?;
+    let msg = msg.trim();
+    let message = msg
+        .strip_prefix('"')
+        .and_then(|m| m.strip_suffix('"'))
+        .ok_or_else(|| format!("unquoted error message in '{reply}'"))?;
+    Ok((code != 0).then(|| DeviceError {
+        code,
+        message: message.to_string(),
+    }))
+}
+
+/// Parses a number reply; `None` for SCPI's not-a-number.
+pub fn parse_number(reply: &str) -> Result<Option<f64>, String> {
+    let v: f64 = reply
+        .trim()
+        .parse()
+        .map_err(|_| format!("not a number: '{reply}'"))?;
+    if !v.is_finite() {
+        return Err(format!("not a finite number: '{reply}'"));
+    }
+    Ok((v < SCPI_NAN * 0.99).then_some(v))
+}
+
+/// The instrument's identity from `*IDN?`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Identity {
+    /// Maker.
+    pub maker: String,
+    /// Model.
+    pub model: String,
+    /// Serial number.
+    pub serial: String,
+    /// Firmware version.
+    pub firmware: String,
+}
+
+impl fmt::Display for Identity {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} {} s/n {} fw {}",
+            self.maker, self.model, self.serial, self.firmware
+        )
+    }
+}
+
+/// Parses `*IDN?`: four comma-separated fields.
+pub fn parse_identity(reply: &str) -> Result<Identity, String> {
+    let f: Vec<&str> = reply.split(',').map(str::trim).collect();
+    match f[..] {
+        [maker, model, serial, firmware] if !maker.is_empty() => Ok(Identity {
+            maker: maker.into(),
+            model: model.into(),
+            serial: serial.into(),
+            firmware: firmware.into(),
+        }),
+        _ => Err(format!("not an identity: '{reply}'")),
+    }
+}
+
+/// The instrument's geometric limits from `GONI:LIM?`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Limits {
+    /// Largest θi.
+    pub ti_max: f64,
+    /// Largest θr.
+    pub tr_max: f64,
+    /// Smallest angle between lighting and viewing.
+    pub retro_min: f64,
+}
+
+impl Limits {
+    /// The lab instrument's limits (85, 89, 2.5).
+    pub const LAB: Limits = Limits {
+        ti_max: 85.0,
+        tr_max: 89.0,
+        retro_min: 2.5,
+    };
+
+    /// Whether the instrument can reach `(ti, phr, tr)`.
+    pub fn reachable(&self, ti: f64, phr: f64, tr: f64) -> bool {
+        (0.0..=self.ti_max).contains(&ti)
+            && (0.0..=180.0).contains(&phr)
+            && (0.0..=self.tr_max).contains(&tr)
+            && crate::angles::retro_angle(ti, phr, tr) >= self.retro_min
+    }
+}
+
+/// Parses `GONI:LIM?`.
+pub fn parse_limits(reply: &str) -> Result<Limits, String> {
+    let v: Vec<f64> = reply
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("not limits: '{reply}'"))?;
+    match v[..] {
+        [ti_max, tr_max, retro_min] if v.iter().all(|x| x.is_finite()) => Ok(Limits {
+            ti_max,
+            tr_max,
+            retro_min,
+        }),
+        _ => Err(format!("not limits: '{reply}'")),
+    }
+}
+
+/// Parses `GONI:ANGL?`: the commanded position, or `None` when the device is not homed
+/// (it answers not-a-number).
+pub fn parse_position(reply: &str) -> Result<Option<[f64; 3]>, String> {
+    let v: Vec<Option<f64>> = reply
+        .split(',')
+        .map(parse_number)
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [Some(a), Some(b), Some(c)] => Ok(Some([a, b, c])),
+        [_, _, _] => Ok(None),
+        _ => Err(format!("not a position: '{reply}'")),
+    }
+}
+
+/// The move command for a position. Shortest round-trip decimals, so the device moves exactly
+/// to the plan's angles.
+pub fn move_command(ti: f64, phr: f64, tr: f64) -> String {
+    format!("GONI:ANGL {ti},{phr},{tr}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_replies() {
+        assert_eq!(parse_error("0,\"No error\"").unwrap(), None);
+        let e = parse_error("101,\"Position inside the retroreflection cone\"")
+            .unwrap()
+            .unwrap();
+        assert_eq!(e.class(), ErrorClass::Unreachable);
+        assert!(parse_error("garbage").is_err());
+        assert_eq!(parse_number("1.234500E-02").unwrap(), Some(0.012345));
+        assert_eq!(parse_number("9.91E37").unwrap(), None);
+        assert!(parse_number("x").is_err());
+        assert_eq!(parse_limits("85,89,2.5").unwrap(), Limits::LAB);
+        assert!(parse_limits("85,89").is_err());
+        assert_eq!(parse_identity("A,B,C,D").unwrap().serial, "C");
+        assert!(parse_identity("A,B,C").is_err());
+        assert!(Limits::LAB.reachable(40.0, 0.0, 43.0));
+        assert!(!Limits::LAB.reachable(40.0, 0.0, 41.0));
+        assert!(!Limits::LAB.reachable(86.0, 90.0, 40.0));
+    }
+}

@@ -8,6 +8,24 @@ use crate::formats::{bsdf, tsv};
 use crate::raw::{self, Layout};
 use crate::tabulate;
 
+/// The completion method called `name` (CLI and config).
+pub fn parse_method(name: &str) -> Result<complete::Method, String> {
+    match name {
+        "paper" => Ok(complete::Method::Paper),
+        other => Err(format!(
+            "unknown completion method '{other}' (one of: paper)"
+        )),
+    }
+}
+
+/// The output grid called `name` (CLI and config).
+pub fn parse_grid(name: &str) -> Result<complete::GridSpec, String> {
+    match name {
+        "measured" => Ok(complete::GridSpec::Measured),
+        other => Err(format!("unknown grid '{other}' (one of: measured)")),
+    }
+}
+
 /// What `gonio complete` is asked to do.
 #[derive(Debug, Clone)]
 pub struct CompleteJob {

@@ -9,17 +9,28 @@
 //! - [`complete`]: the completion pipeline and its grids.
 //! - [`table`]: the completed table, trilinear lookup, hemispherical reflectance ρ(θi).
 //! - [`formats`]: adapted Radiant BSDF and TSV writers and readers.
+//! - [`instrument`]: the driver: protocol, framed link, serial port, retries and reconnects.
+//! - [`config`]: campaign configuration (TOML), validated.
+//! - [`campaign`]: one acquisition run: plan, journals, completion, report.
+//! - [`journal`]: append-only fsynced journals, torn-line recovery.
+//! - [`rundir`]: run directories and their state file.
+//! - [`progress`]: progress bar or log lines.
 //! - [`atomic`]: atomic, fsynced file writes.
 //! - [`commands`]: the work behind each CLI command.
 #![deny(missing_docs)]
 
 pub mod angles;
 pub mod atomic;
+pub mod campaign;
 pub mod commands;
 pub mod complete;
+pub mod config;
 pub mod formats;
 pub mod instrument;
 pub mod interp;
+pub mod journal;
+pub mod progress;
 pub mod raw;
+pub mod rundir;
 pub mod table;
 pub mod tabulate;

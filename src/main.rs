@@ -1,12 +1,16 @@
 //! The `gonio` command line: parses arguments, sets up logging, calls into the library.
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use gonio::campaign::{self, RunOptions};
 use gonio::commands::{self, CompleteJob};
-use gonio::complete::{GridSpec, Method, Options};
+use gonio::complete::Options;
+use gonio::config::Config;
 use gonio::raw::Layout;
+use tokio_util::sync::CancellationToken;
 
 #[derive(Parser)]
 #[command(
@@ -15,8 +19,17 @@ use gonio::raw::Layout;
     about = "Gonioreflectometer acquisition and BRDF completion"
 )]
 struct Cli {
+    /// Log format on stderr.
+    #[arg(long, value_enum, default_value = "text", global = true)]
+    log_format: LogFormat,
     #[command(subcommand)]
     command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum LogFormat {
+    Text,
+    Json,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -25,12 +38,6 @@ enum LayoutArg {
     Paper,
     /// α β γ q (CIE 066)
     Cie066,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum MethodArg {
-    /// The founding paper's Scilab method (cubic Shepard per θi, spline to 90°).
-    Paper,
 }
 
 #[derive(Subcommand)]
@@ -42,11 +49,11 @@ enum Command {
         /// Column layout of the raw file.
         #[arg(long, value_enum, default_value = "paper")]
         layout: LayoutArg,
-        /// Completion method.
-        #[arg(long, value_enum, default_value = "paper")]
-        method: MethodArg,
+        /// Completion method: `paper` (the founding paper's Scilab method).
+        #[arg(long, default_value = "paper")]
+        method: String,
         /// Output grid: `measured` (every angle present after reciprocity, plus θi = 90).
-        #[arg(long, default_value = "measured", value_parser = ["measured"])]
+        #[arg(long, default_value = "measured")]
         grid: String,
         /// Adapted Radiant BSDF output (default: RAW with extension .bsdf when no output is given).
         #[arg(short = 'o', long = "output")]
@@ -55,40 +62,72 @@ enum Command {
         #[arg(long)]
         table: Option<PathBuf>,
     },
+    /// Run one acquisition campaign: measure the plan, journal every point, complete the table.
+    Run {
+        /// Campaign configuration (TOML).
+        config: PathBuf,
+        /// Which campaign (needed when the file has several).
+        #[arg(long)]
+        campaign: Option<String>,
+        /// Continue the newest unfinished run of the campaign.
+        #[arg(long, conflicts_with = "fresh")]
+        resume: bool,
+        /// Start a new run even if an unfinished one exists.
+        #[arg(long)]
+        fresh: bool,
+    },
+}
+
+fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(filter);
+    match format {
+        LogFormat::Json => builder.json().init(),
+        LogFormat::Text => builder.without_time().with_target(false).init(),
+    }
+}
+
+/// Resolves on SIGINT or SIGTERM.
+async fn shutdown_signal() {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .expect("install SIGTERM handler");
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term.recv() => {}
+    }
+}
+
+fn fail(e: &dyn std::fmt::Display, input: bool) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(if input { 2 } else { 1 })
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .without_time()
-        .with_target(false)
-        .init();
     let cli = Cli::parse();
+    init_logging(cli.log_format);
     match cli.command {
         Command::Complete {
             raw,
             layout,
             method,
-            grid: _,
+            grid,
             output,
             table,
         } => {
+            let options = match (commands::parse_method(&method), commands::parse_grid(&grid)) {
+                (Ok(method), Ok(grid)) => Options { method, grid },
+                (Err(e), _) | (_, Err(e)) => return fail(&e, true),
+            };
             let job = CompleteJob {
                 raw,
                 layout: match layout {
                     LayoutArg::Paper => Layout::Paper,
                     LayoutArg::Cie066 => Layout::Cie066,
                 },
-                options: Options {
-                    method: match method {
-                        MethodArg::Paper => Method::Paper,
-                    },
-                    grid: GridSpec::Measured,
-                },
+                options,
                 bsdf: output,
                 tsv: table,
             };
@@ -102,11 +141,52 @@ fn main() -> ExitCode {
                     }
                     ExitCode::SUCCESS
                 }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(if e.is_input_error() { 2 } else { 1 })
-                }
+                Err(e) => fail(&e, e.is_input_error()),
             }
+        }
+        Command::Run {
+            config,
+            campaign,
+            resume,
+            fresh,
+        } => {
+            let cfg = match Config::load(&config) {
+                Ok(c) => c,
+                Err(e) => return fail(&e, true),
+            };
+            let camp = match cfg.campaign(campaign.as_deref()) {
+                Ok(c) => c.clone(),
+                Err(e) => return fail(&e, true),
+            };
+            let rt = tokio::runtime::Runtime::new().expect("tokio runtime");
+            rt.block_on(async {
+                let cancel = CancellationToken::new();
+                let on_signal = cancel.clone();
+                tokio::spawn(async move {
+                    shutdown_signal().await;
+                    tracing::warn!("signal received: finishing the current point, then stopping");
+                    on_signal.cancel();
+                });
+                let mut progress: Box<dyn gonio::progress::Progress> =
+                    if std::io::stderr().is_terminal() && cli.log_format == LogFormat::Text {
+                        Box::new(gonio::progress::Bar::new())
+                    } else {
+                        Box::new(gonio::progress::Log::new())
+                    };
+                let opts = RunOptions { resume, fresh };
+                match campaign::run(&cfg, &camp, opts, cancel, progress.as_mut()).await {
+                    Ok(out) => {
+                        let s = &out.state;
+                        println!("run {} completed: {}", s.run_id, out.dir.display());
+                        println!(
+                            "{} measured, {} failed, {} skipped of {}; instrument time {:.0} s ({:.2} h), wall time {:.1} s",
+                            s.done, s.failed, s.skipped, s.planned, s.instrument_secs, s.instrument_secs / 3600.0, s.wall_secs
+                        );
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(&e, e.is_input_error()),
+                }
+            })
         }
     }
 }

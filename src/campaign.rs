@@ -1,0 +1,521 @@
+//! One acquisition run, start to finish: plan → instrument → journals → completion → outputs.
+//!
+//! Every measured point is appended to `raw.txt` and fsynced before the instrument moves on;
+//! a resumed run skips the points already journaled (in `raw.txt` or `failed.txt`), so after
+//! any crash the journal holds each reachable plan point exactly once.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use tokio_util::sync::CancellationToken;
+
+use crate::commands;
+use crate::complete::{self, Options};
+use crate::config::{Campaign, Config, InstrumentConfig};
+use crate::formats::{bsdf, tsv};
+use crate::instrument::driver::{DriverError, Instrument, PointOutcome, SerialConnector};
+use crate::instrument::protocol::{Identity, Limits};
+use crate::journal::{self, Journal, NoValue};
+use crate::progress::Progress;
+use crate::raw::{self, PlanPoint, Sample};
+use crate::rundir::{self, files, CompletionSummary, RunState, Status};
+use crate::tabulate;
+
+/// How `gonio run` was asked to start.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RunOptions {
+    /// Continue the newest unfinished run.
+    pub resume: bool,
+    /// Start a new run even if an unfinished one exists.
+    pub fresh: bool,
+}
+
+/// Why a run stopped without completing.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RunError {
+    /// The plan file is unusable.
+    #[error(transparent)]
+    Plan(#[from] raw::ParseError),
+    /// An unfinished run exists and neither --resume nor --fresh was given.
+    #[error("campaign '{campaign}' has an unfinished run at {dir}: continue it with --resume (or start another with --fresh)")]
+    Unfinished {
+        /// Campaign.
+        campaign: String,
+        /// Its directory.
+        dir: PathBuf,
+    },
+    /// --resume with nothing to resume.
+    #[error("campaign '{0}' has no unfinished run to resume")]
+    NothingToResume(String),
+    /// The instrument could not be used.
+    #[error(transparent)]
+    Instrument(#[from] DriverError),
+    /// A journal could not be written or read.
+    #[error(transparent)]
+    Journal(#[from] journal::JournalError),
+    /// The run directory could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// What.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Stopped by a signal; the run is marked interrupted.
+    #[error("interrupted; continue with: gonio run CONFIG --campaign {campaign} --resume")]
+    Interrupted {
+        /// Campaign.
+        campaign: String,
+    },
+    /// The completion failed (the raw data is kept).
+    #[error("completion failed: {0}")]
+    Completion(String),
+}
+
+impl RunError {
+    /// Whether the user's input (config, plan, options) is at fault.
+    pub fn is_input_error(&self) -> bool {
+        matches!(
+            self,
+            RunError::Plan(_) | RunError::Unfinished { .. } | RunError::NothingToResume(_)
+        )
+    }
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Its final state.
+    pub state: RunState,
+}
+
+/// The instrument link of one session: a serial path, and the embedded simulator behind it
+/// when there is one.
+struct Link {
+    path: PathBuf,
+    sim: Option<gonio_sim::server::PtySim>,
+    _tmp: Option<tempfile::TempDir>,
+}
+
+async fn open_link(inst: &InstrumentConfig) -> Result<Link, RunError> {
+    if !inst.is_sim() {
+        return Ok(Link {
+            path: PathBuf::from(&inst.port),
+            sim: None,
+            _tmp: None,
+        });
+    }
+    use gonio_sim::device::{Device, DeviceConfig};
+    let s = inst.simulator.clone().unwrap_or_default();
+    let model = gonio_sim::models::Model::preset(&s.sample).expect("validated preset");
+    let mut dc = DeviceConfig::new(model);
+    dc.seed = s.seed;
+    dc.noise = s.noise;
+    dc.faults = gonio_sim::faults::FaultSpec::parse(&s.faults).expect("validated faults");
+    let speed = s.speed.parse().expect("validated speed");
+    let tmp = tempfile::tempdir().map_err(io(Path::new("temporary directory")))?;
+    let link = tmp.path().join("gonio-sim");
+    let sim = gonio_sim::server::PtySim::start(Device::new(dc), speed, Some(link.clone()))
+        .await
+        .map_err(io(&link))?;
+    tracing::info!(
+        "embedded simulator ({}) on {}",
+        s.sample,
+        sim.path().unwrap_or_default().display()
+    );
+    Ok(Link {
+        path: link,
+        sim: Some(sim),
+        _tmp: Some(tmp),
+    })
+}
+
+fn key(p: &PlanPoint) -> tabulate::Key {
+    tabulate::key(p.ti, p.phr, p.tr)
+}
+
+/// Runs (or resumes) a campaign.
+pub async fn run(
+    cfg: &Config,
+    campaign: &Campaign,
+    opts: RunOptions,
+    cancel: CancellationToken,
+    progress: &mut dyn Progress,
+) -> Result<RunOutcome, RunError> {
+    let campaign_dir = cfg.output.join(&campaign.name);
+    std::fs::create_dir_all(&campaign_dir).map_err(io(&campaign_dir))?;
+    let unfinished = rundir::newest_unfinished(&campaign_dir);
+    let (dir, mut state, plan) = match (unfinished, opts.resume) {
+        (Some(dir), true) => resume_dir(dir)?,
+        (None, true) => return Err(RunError::NothingToResume(campaign.name.clone())),
+        (Some(dir), false) if !opts.fresh => {
+            return Err(RunError::Unfinished {
+                campaign: campaign.name.clone(),
+                dir,
+            })
+        }
+        _ => new_dir(&campaign_dir, campaign)?,
+    };
+    let session = Instant::now();
+    let wall_before = state.wall_secs;
+    let result = acquire(
+        cfg,
+        campaign,
+        &dir,
+        &mut state,
+        &plan,
+        &cancel,
+        progress,
+        session,
+        wall_before,
+    )
+    .await;
+    state.wall_secs = wall_before + session.elapsed().as_secs_f64();
+    state.updated = jiff::Timestamp::now();
+    match result {
+        Ok(()) => {}
+        Err(e) => {
+            state.status = if matches!(e, RunError::Interrupted { .. }) {
+                Status::Interrupted
+            } else {
+                Status::Failed
+            };
+            state.message = Some(e.to_string());
+            rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
+            return Err(e);
+        }
+    }
+    state.status = Status::Acquired;
+    rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
+    if let Err(e) = complete_run(campaign, &dir, &mut state) {
+        state.status = Status::Failed;
+        state.message = Some(e.to_string());
+        rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
+        return Err(e);
+    }
+    state.status = Status::Completed;
+    state.message = None;
+    state.finished = Some(jiff::Timestamp::now());
+    rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
+    write_report(&dir, &state)?;
+    Ok(RunOutcome { dir, state })
+}
+
+fn new_dir(
+    campaign_dir: &Path,
+    campaign: &Campaign,
+) -> Result<(PathBuf, RunState, Vec<PlanPoint>), RunError> {
+    let plan = raw::read_plan(&campaign.plan)?;
+    let now = jiff::Timestamp::now();
+    let id = rundir::new_run_id(campaign_dir, now);
+    let dir = campaign_dir.join(&id);
+    std::fs::create_dir(&dir).map_err(io(&dir))?;
+    let plan_text: String = std::iter::once(format!(
+        "# plan of campaign {} ({} points)\n",
+        campaign.name,
+        plan.len()
+    ))
+    .chain(
+        plan.iter()
+            .map(|p| format!("{}\t{}\t{}\n", p.ti, p.phr, p.tr)),
+    )
+    .collect();
+    crate::atomic::write(&dir.join(files::PLAN), plan_text.as_bytes()).map_err(io(&dir))?;
+    Journal::create(
+        &dir.join(files::RAW),
+        &format!(
+            "gonio raw journal: campaign {}, sample {}, run {id} (θi φr θr q)",
+            campaign.name, campaign.sample
+        ),
+    )?;
+    Journal::create(
+        &dir.join(files::FAILED),
+        "points without value: θi φr θr status reason",
+    )?;
+    let state = RunState {
+        campaign: campaign.name.clone(),
+        sample: campaign.sample.clone(),
+        run_id: id,
+        status: Status::Running,
+        planned: plan.len(),
+        done: 0,
+        failed: 0,
+        skipped: 0,
+        instrument: None,
+        instrument_secs: 0.0,
+        wall_secs: 0.0,
+        sessions: 0,
+        recovery: Default::default(),
+        started: now,
+        updated: now,
+        finished: None,
+        message: None,
+        completion: None,
+    };
+    rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
+    tracing::info!("new run {}", dir.display());
+    Ok((dir, state, plan))
+}
+
+fn resume_dir(dir: PathBuf) -> Result<(PathBuf, RunState, Vec<PlanPoint>), RunError> {
+    let state = rundir::read_state(&dir).map_err(io(&dir.join(files::STATE)))?;
+    let plan = raw::read_plan(&dir.join(files::PLAN))?;
+    tracing::info!("resuming run {} ({:?})", dir.display(), state.status);
+    Ok((dir, state, plan))
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn acquire(
+    cfg: &Config,
+    campaign: &Campaign,
+    dir: &Path,
+    state: &mut RunState,
+    plan: &[PlanPoint],
+    cancel: &CancellationToken,
+    progress: &mut dyn Progress,
+    session: Instant,
+    wall_before: f64,
+) -> Result<(), RunError> {
+    // What the journals already hold.
+    let raw_path = dir.join(files::RAW);
+    let failed_path = dir.join(files::FAILED);
+    let (mut raw_j, raw_rec) = Journal::reopen(&raw_path)?;
+    let (mut failed_j, failed_rec) = Journal::reopen(&failed_path)?;
+    for (rec, path) in [(&raw_rec, &raw_path), (&failed_rec, &failed_path)] {
+        if let Some(t) = &rec.torn {
+            tracing::warn!(
+                "{}: dropped a torn last line '{t}' (kept in .torn); its point is measured again",
+                path.display()
+            );
+        }
+    }
+    let measured = journal::parse_samples(&raw_path, &raw_rec.lines)?;
+    let no_value = journal::parse_failed(&failed_path, &failed_rec.lines)?;
+    let mut settled: std::collections::BTreeSet<tabulate::Key> = measured
+        .iter()
+        .map(|s| tabulate::key(s.ti, s.phr, s.tr))
+        .collect();
+    settled.extend(no_value.iter().map(|(p, _)| key(p)));
+    state.done = measured.len();
+    state.failed = no_value
+        .iter()
+        .filter(|(_, s)| *s == NoValue::Failed)
+        .count();
+    state.skipped = no_value.len() - state.failed;
+    state.status = Status::Running;
+    state.sessions += 1;
+    state.message = None;
+    let todo: Vec<PlanPoint> = plan
+        .iter()
+        .filter(|p| !settled.contains(&key(p)))
+        .copied()
+        .collect();
+    progress.begin(plan.len() as u64, (plan.len() - todo.len()) as u64);
+    if todo.is_empty() {
+        progress.end();
+        return Ok(());
+    }
+
+    let (_, inst_cfg) = cfg.instrument_of(campaign);
+    let link = open_link(inst_cfg).await?;
+    let mut inst = Instrument::new(
+        SerialConnector {
+            path: link.path.clone(),
+        },
+        inst_cfg.driver.clone(),
+        cancel.clone(),
+    );
+    let result = measure_all(
+        &mut inst,
+        &todo,
+        dir,
+        state,
+        &mut raw_j,
+        &mut failed_j,
+        progress,
+        session,
+        wall_before,
+    )
+    .await;
+    progress.end();
+    drop(inst);
+    if let Some(sim) = link.sim {
+        let _ = sim.stop().await;
+    }
+    match result {
+        Err(RunError::Instrument(DriverError::Cancelled)) => Err(RunError::Interrupted {
+            campaign: campaign.name.clone(),
+        }),
+        other => other,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn measure_all(
+    inst: &mut Instrument<SerialConnector>,
+    todo: &[PlanPoint],
+    dir: &Path,
+    state: &mut RunState,
+    raw_j: &mut Journal,
+    failed_j: &mut Journal,
+    progress: &mut dyn Progress,
+    session: Instant,
+    wall_before: f64,
+) -> Result<(), RunError> {
+    let identity: Identity = inst.connect().await?;
+    if let Some(was) = &state.instrument {
+        if *was != identity {
+            tracing::warn!("this run was started on {was}; continuing on {identity}");
+        }
+    }
+    state.instrument = Some(identity);
+    let limits: Limits = inst.limits().await?;
+    let t0 = inst.instrument_time().await?.unwrap_or(0.0);
+    let secs_before = state.instrument_secs;
+    rundir::write_state(dir, state, true).map_err(io(dir))?;
+    for (i, p) in todo.iter().enumerate() {
+        if !limits.reachable(p.ti, p.phr, p.tr) {
+            let why = format!(
+                "outside the instrument's limits (θi ≤ {}, θr ≤ {}, at least {}° from retroreflection)",
+                limits.ti_max, limits.tr_max, limits.retro_min
+            );
+            failed_j.append(&journal::failed_line(p, NoValue::Skipped, &why))?;
+            state.skipped += 1;
+        } else {
+            let mut outcome = inst.measure(p.ti, p.phr, p.tr).await?;
+            if let PointOutcome::Exposure(e) = &outcome {
+                tracing::info!("({}, {}, {}): {e}; measuring once more", p.ti, p.phr, p.tr);
+                outcome = inst.measure(p.ti, p.phr, p.tr).await?;
+            }
+            match outcome {
+                PointOutcome::Measured(q) => {
+                    let s = Sample {
+                        ti: p.ti,
+                        phr: p.phr,
+                        tr: p.tr,
+                        q,
+                    };
+                    raw_j.append(&raw::format_sample(&s))?;
+                    state.done += 1;
+                }
+                PointOutcome::Unreachable(e) => {
+                    failed_j.append(&journal::failed_line(p, NoValue::Skipped, &e.to_string()))?;
+                    state.skipped += 1;
+                }
+                PointOutcome::Exposure(e) => {
+                    failed_j.append(&journal::failed_line(p, NoValue::Failed, &e.to_string()))?;
+                    state.failed += 1;
+                }
+            }
+        }
+        if i % 10 == 9 || i + 1 == todo.len() {
+            if let Some(t) = inst.instrument_time().await? {
+                state.instrument_secs = secs_before + (t - t0).max(0.0);
+            }
+        }
+        state.recovery = inst.recovery;
+        state.wall_secs = wall_before + session.elapsed().as_secs_f64();
+        state.updated = jiff::Timestamp::now();
+        rundir::write_state(dir, state, false).map_err(io(dir))?;
+        progress.update(state);
+    }
+    Ok(())
+}
+
+/// Completes the run's journal into its tables.
+fn complete_run(campaign: &Campaign, dir: &Path, state: &mut RunState) -> Result<(), RunError> {
+    let raw_path = dir.join(files::RAW);
+    let samples = raw::read_raw(&raw_path, raw::Layout::Paper)
+        .map_err(|e| RunError::Completion(e.to_string()))?;
+    let options = Options {
+        method: commands::parse_method(&campaign.completion.method)
+            .map_err(RunError::Completion)?,
+        grid: commands::parse_grid(&campaign.completion.grid).map_err(RunError::Completion)?,
+    };
+    let started = Instant::now();
+    let done = complete::complete(&tabulate::tabulate(&samples), &options)
+        .map_err(|e| RunError::Completion(e.to_string()))?;
+    let seconds = started.elapsed().as_secs_f64();
+    for w in &done.warnings {
+        tracing::warn!("completion: {w}");
+    }
+    bsdf::write(&dir.join(files::BSDF), &done.table, "Measured").map_err(io(dir))?;
+    tsv::write(&dir.join(files::TSV), &done.table).map_err(io(dir))?;
+    state.completion = Some(CompletionSummary {
+        method: campaign.completion.method.clone(),
+        cells: done.table.len(),
+        warnings: done.warnings,
+        seconds,
+    });
+    Ok(())
+}
+
+fn write_report(dir: &Path, s: &RunState) -> Result<(), RunError> {
+    let table =
+        tsv::read(&dir.join(files::TSV)).map_err(|e| RunError::Completion(e.to_string()))?;
+    let mut r = String::new();
+    r.push_str(&format!(
+        "# Run {} of campaign {}\n\n",
+        s.run_id, s.campaign
+    ));
+    r.push_str(&format!("- sample: {}\n", s.sample));
+    if let Some(i) = &s.instrument {
+        r.push_str(&format!("- instrument: {i}\n"));
+    }
+    r.push_str(&format!(
+        "- points: {} planned, {} measured, {} failed, {} skipped (unreachable)\n",
+        s.planned, s.done, s.failed, s.skipped
+    ));
+    r.push_str(&format!(
+        "- instrument time: {:.0} s ({:.2} h); wall time: {:.1} s over {} session(s)\n",
+        s.instrument_secs,
+        s.instrument_secs / 3600.0,
+        s.wall_secs,
+        s.sessions
+    ));
+    r.push_str(&format!(
+        "- recovered: {} retries, {} reconnections, {} re-homings\n",
+        s.recovery.retries, s.recovery.reconnects, s.recovery.rehomes
+    ));
+    if let Some(c) = &s.completion {
+        r.push_str(&format!(
+            "\n## Completion\n\nmethod `{}`, {} cells ({}×{}×{}) in {:.1} ms\n\n",
+            c.method,
+            c.cells,
+            table.ti.len(),
+            table.phr.len(),
+            table.tr.len(),
+            c.seconds * 1e3
+        ));
+        r.push_str("| θi | ρ(θi) |\n|---|---|\n");
+        for (ti, rho) in table.ti.iter().zip(table.rho_all()) {
+            r.push_str(&format!("| {ti} | {rho:.4} |\n"));
+        }
+        if !c.warnings.is_empty() {
+            r.push_str("\nWarnings:\n\n");
+            for w in &c.warnings {
+                r.push_str(&format!("- {w}\n"));
+            }
+        }
+    }
+    r.push_str(&format!(
+        "\nFiles: `{}`, `{}`, `{}`, `{}`, `{}`, `{}`.\n",
+        files::PLAN,
+        files::RAW,
+        files::FAILED,
+        files::STATE,
+        files::BSDF,
+        files::TSV
+    ));
+    crate::atomic::write(&dir.join(files::REPORT), r.as_bytes()).map_err(io(dir))
+}

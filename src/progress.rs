@@ -1,0 +1,117 @@
+//! Progress of an acquisition: a bar with ETA on a terminal, plain log lines otherwise.
+
+use std::time::{Duration, Instant};
+
+use crate::rundir::RunState;
+
+/// Receives progress of a run.
+pub trait Progress: Send {
+    /// The run starts (or resumes) with `already` of `total` points settled.
+    fn begin(&mut self, total: u64, already: u64);
+    /// After every point.
+    fn update(&mut self, state: &RunState);
+    /// Acquisition over.
+    fn end(&mut self);
+}
+
+/// Nothing shown.
+pub struct Silent;
+
+impl Progress for Silent {
+    fn begin(&mut self, _: u64, _: u64) {}
+    fn update(&mut self, _: &RunState) {}
+    fn end(&mut self) {}
+}
+
+/// An indicatif bar: points, ETA, instrument time.
+pub struct Bar(indicatif::ProgressBar);
+
+impl Bar {
+    /// A bar on stderr.
+    pub fn new() -> Self {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} points, ETA {eta} {msg}",
+            )
+            .expect("valid template"),
+        );
+        Bar(bar)
+    }
+}
+
+impl Default for Bar {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Progress for Bar {
+    fn begin(&mut self, total: u64, already: u64) {
+        self.0.set_length(total);
+        self.0.set_position(already);
+        self.0.reset_eta();
+    }
+
+    fn update(&mut self, s: &RunState) {
+        self.0.set_position((s.done + s.failed + s.skipped) as u64);
+        self.0.set_message(format!(
+            "(failed {}, skipped {}, instrument {:.0} s)",
+            s.failed, s.skipped, s.instrument_secs
+        ));
+    }
+
+    fn end(&mut self) {
+        self.0.finish_and_clear();
+    }
+}
+
+/// Log lines every 10 % or 30 s.
+pub struct Log {
+    total: u64,
+    last: Instant,
+    last_pct: u64,
+}
+
+impl Log {
+    /// A logger.
+    pub fn new() -> Self {
+        Log {
+            total: 0,
+            last: Instant::now(),
+            last_pct: 0,
+        }
+    }
+}
+
+impl Default for Log {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Progress for Log {
+    fn begin(&mut self, total: u64, already: u64) {
+        self.total = total;
+        tracing::info!(total, already, "acquisition starts");
+    }
+
+    fn update(&mut self, s: &RunState) {
+        let n = (s.done + s.failed + s.skipped) as u64;
+        let pct = (n * 100).checked_div(self.total).unwrap_or(100);
+        if pct >= self.last_pct + 10 || self.last.elapsed() > Duration::from_secs(30) {
+            self.last_pct = pct - pct % 10;
+            self.last = Instant::now();
+            tracing::info!(
+                points = n,
+                total = self.total,
+                failed = s.failed,
+                skipped = s.skipped,
+                instrument_secs = format!("{:.0}", s.instrument_secs),
+                "progress {pct} %"
+            );
+        }
+    }
+
+    fn end(&mut self) {}
+}

@@ -1,0 +1,470 @@
+//! `gonio run` as a process against the simulator over a real PTY: the dry run, crash safety
+//! (kill -9, resume), disconnects, faults, signals, one port for one process.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use assert_cmd::cargo::CommandCargoExt;
+use gonio::raw::{read_plan, read_raw, Layout};
+use gonio::rundir::{read_state, Status};
+
+fn gonio() -> Command {
+    Command::cargo_bin("gonio").unwrap()
+}
+
+/// A config in `dir` running `plan` on the embedded simulator with `sim` settings.
+fn config(dir: &Path, plan: &str, sim: &str, driver: &str) -> PathBuf {
+    std::fs::write(dir.join("plan.txt"), plan).unwrap();
+    let text = format!(
+        r#"output = "runs"
+[instruments.sim]
+port = "sim"
+[instruments.sim.simulator]
+{sim}
+[instruments.sim.driver]
+{driver}
+[[campaign]]
+name = "c"
+sample = "s"
+plan = "plan.txt"
+"#
+    );
+    let p = dir.join("c.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// A plan of `n_ti` × `n_phr` × `n_tr` points over the instrument's range, some unreachable.
+fn plan(tis: &[f64], phrs: &[f64], trs: &[f64]) -> String {
+    let mut s = String::from("# test plan\n");
+    for ti in tis {
+        for phr in phrs {
+            for tr in trs {
+                s.push_str(&format!("{ti}\t{phr}\t{tr}\n"));
+            }
+        }
+    }
+    s
+}
+
+fn small_plan() -> String {
+    plan(
+        &[0.0, 30.0, 60.0],
+        &[0.0, 10.0, 90.0, 180.0],
+        &[0.0, 15.0, 30.0, 45.0, 61.0, 75.0, 89.0],
+    )
+}
+
+const FAST_DRIVER: &str = "timeout_secs = 0.3\nmotion_timeout_secs = 1.0\nmeasure_timeout_secs = 1.0\nretry_initial_secs = 0.001\nreconnect_initial_secs = 0.05\nreconnect_max_secs = 0.5\nreconnect_attempts = 40";
+
+fn only_run(dir: &Path) -> PathBuf {
+    let runs: Vec<PathBuf> = std::fs::read_dir(dir.join("runs/c"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    runs.into_iter().next().unwrap()
+}
+
+/// Plan points the simulated instrument can reach (its limits are the lab's).
+fn reachable(plan_file: &Path) -> Vec<(f64, f64, f64)> {
+    read_plan(plan_file)
+        .unwrap()
+        .into_iter()
+        .filter(|p| gonio::instrument::protocol::Limits::LAB.reachable(p.ti, p.phr, p.tr))
+        .map(|p| (p.ti, p.phr, p.tr))
+        .collect()
+}
+
+/// raw.txt holds every reachable point exactly once, and nothing else.
+fn assert_exactly_once(run: &Path) {
+    let raw = read_raw(&run.join("raw.txt"), Layout::Paper).unwrap();
+    let mut got: Vec<(f64, f64, f64)> = raw.iter().map(|s| (s.ti, s.phr, s.tr)).collect();
+    let mut want = reachable(&run.join("plan.txt"));
+    got.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    want.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    assert_eq!(got, want, "journal vs reachable plan");
+}
+
+fn assert_complete_table(run: &Path) {
+    for f in [
+        "plan.txt",
+        "raw.txt",
+        "failed.txt",
+        "state.json",
+        "table.bsdf",
+        "table.tsv",
+        "report.md",
+    ] {
+        assert!(run.join(f).is_file(), "missing {f}");
+    }
+    let t = gonio::formats::tsv::read(&run.join("table.tsv")).unwrap();
+    assert_eq!(t.count_non_finite(), 0, "the table has holes");
+    assert!(t.ti.contains(&90.0));
+    let b = gonio::formats::bsdf::read(&run.join("table.bsdf")).unwrap();
+    assert_eq!(b.table, t);
+    assert_eq!(read_state(run).unwrap().status, Status::Completed);
+}
+
+#[test]
+fn dry_run_from_the_shipped_config() {
+    let d = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // The shipped config, with its output moved into the temporary directory.
+    let text = std::fs::read_to_string(repo.join("config/dry-run.toml"))
+        .unwrap()
+        .replace("output = \"../runs\"", "output = \"runs\"");
+    std::fs::write(d.path().join("dry-run.toml"), text).unwrap();
+    std::fs::copy(
+        repo.join("config/dry-run-plan.txt"),
+        d.path().join("dry-run-plan.txt"),
+    )
+    .unwrap();
+    let out = gonio()
+        .arg("run")
+        .arg(d.path().join("dry-run.toml"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("completed"), "{stdout}");
+    let runs: Vec<PathBuf> = std::fs::read_dir(d.path().join("runs/dry-run"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    let run = &runs[0];
+    assert_complete_table(run);
+    assert_exactly_once(run);
+    let s = read_state(run).unwrap();
+    assert!(s.instrument_secs > 100.0, "{}", s.instrument_secs);
+    assert_eq!(s.done + s.skipped + s.failed, s.planned);
+}
+
+#[test]
+fn kill_9_then_resume_loses_and_duplicates_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    // ~100 points at 40× real time: about 0.05–0.3 s each, several seconds in all.
+    let p = plan(
+        &[10.0, 35.0, 60.0, 80.0],
+        &[0.0, 3.0, 45.0, 120.0, 180.0],
+        &[0.0, 12.0, 36.0, 59.0, 70.0, 82.0, 89.0],
+    );
+    let cfg = config(
+        d.path(),
+        &p,
+        "speed = \"40\"\nnoise = 0.02",
+        FAST_DRIVER
+            .replace("motion_timeout_secs = 1.0", "motion_timeout_secs = 5.0")
+            .as_str(),
+    );
+    let mut child = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once a good part of the plan is journaled.
+    let started = Instant::now();
+    let run = loop {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the run did not progress"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+        if let Ok(mut rd) = std::fs::read_dir(d.path().join("runs/c")) {
+            if let Some(Ok(e)) = rd.next() {
+                let raw = e.path().join("raw.txt");
+                let lines = std::fs::read_to_string(&raw)
+                    .map(|t| t.lines().count())
+                    .unwrap_or(0);
+                if lines > 30 {
+                    break e.path();
+                }
+            }
+        }
+    };
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let before = read_raw(&run.join("raw.txt"), Layout::Paper).unwrap();
+    assert!(
+        before.len() < reachable(&run.join("plan.txt")).len(),
+        "killed too late to test anything"
+    );
+    // Without --resume the unfinished run is reported, not silently duplicated.
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resume"));
+    let out = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .arg("--resume")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(only_run(d.path()), run);
+    assert_exactly_once(&run);
+    // What was journaled before the crash is still there, unaltered.
+    let after = read_raw(&run.join("raw.txt"), Layout::Paper).unwrap();
+    assert_eq!(&after[..before.len()], &before[..]);
+    assert_complete_table(&run);
+    assert_eq!(read_state(&run).unwrap().sessions, 2);
+}
+
+#[test]
+fn disconnects_mid_run_are_survived() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        &small_plan(),
+        "noise = 0.0\nfaults = \"disconnect=0.02,reconnect-secs=0.1\"\nseed = 4",
+        FAST_DRIVER,
+    );
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = only_run(d.path());
+    assert_exactly_once(&run);
+    assert_complete_table(&run);
+    assert!(
+        read_state(&run).unwrap().recovery.reconnects > 0,
+        "no disconnect happened"
+    );
+}
+
+#[test]
+fn dropped_garbled_and_reset_faults_leave_values_exact() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        &small_plan(),
+        "noise = 0.0\nfaults = \"drop=0.03,garble=0.03,reset=0.01\"\nseed = 9",
+        FAST_DRIVER,
+    );
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = only_run(d.path());
+    assert_exactly_once(&run);
+    let model = gonio_sim::models::Model::preset("asphalt").unwrap();
+    for s in read_raw(&run.join("raw.txt"), Layout::Paper).unwrap() {
+        let truth = model.q(s.ti, s.phr, s.tr);
+        assert!(
+            (s.q / truth - 1.0).abs() < 1e-5,
+            "({}, {}, {}): {} vs {truth}",
+            s.ti,
+            s.phr,
+            s.tr,
+            s.q
+        );
+    }
+    let r = read_state(&run).unwrap().recovery;
+    assert!(r.retries > 0 && r.rehomes > 0, "{r:?}");
+    assert_complete_table(&run);
+}
+
+#[test]
+fn noisy_values_are_within_the_noise() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        &small_plan(),
+        "noise = 0.02\nsample = \"marking\"",
+        FAST_DRIVER,
+    );
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let model = gonio_sim::models::Model::preset("marking").unwrap();
+    let raw = read_raw(&only_run(d.path()).join("raw.txt"), Layout::Paper).unwrap();
+    let rel: Vec<f64> = raw
+        .iter()
+        .map(|s| s.q / model.q(s.ti, s.phr, s.tr) - 1.0)
+        .collect();
+    assert!(rel.iter().all(|r| r.abs() < 0.1), "beyond 5σ");
+    let sd = (rel.iter().map(|r| r * r).sum::<f64>() / rel.len() as f64).sqrt();
+    assert!((0.01..0.03).contains(&sd), "noise sd {sd}");
+}
+
+fn wait_for_lines(raw: &Path, n: usize, child: &mut Child) {
+    let started = Instant::now();
+    while std::fs::read_to_string(raw)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < n
+    {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        assert!(started.elapsed() < Duration::from_secs(60), "no progress");
+        std::thread::sleep(Duration::from_millis(30));
+    }
+}
+
+#[test]
+fn sigterm_marks_the_run_interrupted_and_it_resumes() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        &small_plan(),
+        "speed = \"30\"\nnoise = 0.0",
+        &FAST_DRIVER.replace("motion_timeout_secs = 1.0", "motion_timeout_secs = 5.0"),
+    );
+    let mut child = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let runs = d.path().join("runs/c");
+    let started = Instant::now();
+    while std::fs::read_dir(&runs)
+        .map(|mut r| r.next().is_none())
+        .unwrap_or(true)
+    {
+        assert!(started.elapsed() < Duration::from_secs(30));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let run = only_run(d.path());
+    wait_for_lines(&run.join("raw.txt"), 8, &mut child);
+    Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status()
+        .unwrap();
+    let t = Instant::now();
+    let status = child.wait().unwrap();
+    assert!(
+        t.elapsed() < Duration::from_secs(10),
+        "took {:?} to stop",
+        t.elapsed()
+    );
+    assert!(!status.success());
+    let s = read_state(&run).unwrap();
+    assert_eq!(s.status, Status::Interrupted);
+    // The journal is consistent: every line parses, none is torn.
+    let text = std::fs::read_to_string(run.join("raw.txt")).unwrap();
+    assert!(text.ends_with('\n'));
+    assert_eq!(
+        read_raw(&run.join("raw.txt"), Layout::Paper).unwrap().len(),
+        s.done
+    );
+    let out = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .arg("--resume")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_exactly_once(&run);
+    assert_complete_table(&run);
+}
+
+/// Two processes on one serial port: the second is refused at once with a clear message.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_run_on_the_same_port_fails_fast() {
+    use gonio_sim::device::{Device, DeviceConfig};
+    use gonio_sim::server::{PtySim, Speed};
+    let d = tempfile::tempdir().unwrap();
+    let link = d.path().join("tty-goni");
+    let sim = PtySim::start(
+        Device::new(DeviceConfig::new(
+            gonio_sim::models::Model::preset("asphalt").unwrap(),
+        )),
+        Speed::Factor(5.0),
+        Some(link.clone()),
+    )
+    .await
+    .unwrap();
+    std::fs::write(d.path().join("plan.txt"), small_plan()).unwrap();
+    let text = format!(
+        "output = \"runs\"\n[instruments.lab]\nport = \"{}\"\n[[campaign]]\nname = \"a\"\nsample = \"s\"\nplan = \"plan.txt\"\n[[campaign]]\nname = \"b\"\nsample = \"s\"\nplan = \"plan.txt\"\n",
+        link.display()
+    );
+    let cfg = d.path().join("lab.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let mut first = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--campaign", "a"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the first holds the port (it has journaled a point).
+    let runs = d.path().join("runs/a");
+    let started = Instant::now();
+    loop {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "first run never started measuring"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let lines = std::fs::read_dir(&runs)
+            .ok()
+            .and_then(|mut r| r.next())
+            .and_then(|e| std::fs::read_to_string(e.unwrap().path().join("raw.txt")).ok())
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if lines >= 2 {
+            break;
+        }
+    }
+    let t = Instant::now();
+    let out = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--campaign", "b"])
+        .output()
+        .unwrap();
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "refusal took {:?}",
+        t.elapsed()
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("in use by another process"), "{err}");
+    first.kill().unwrap();
+    first.wait().unwrap();
+    sim.stop().await.unwrap();
+}
+
+#[test]
+fn bad_configs_are_refused_naming_the_key() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(d.path(), &small_plan(), "speed = \"warp\"", "");
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("c.toml") && err.contains("simulator.speed"),
+        "{err}"
+    );
+    std::fs::write(d.path().join("plan.txt"), "# plan\n10 0 400\n").unwrap();
+    let cfg = config(d.path(), "# plan\n10 0 400\n", "", "");
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("plan.txt:2"));
+}

@@ -308,4 +308,60 @@ mod tests {
         );
         assert_eq!(c.table.count_non_finite(), 0);
     }
+
+    #[test]
+    fn collinear_slice_and_far_cells_fall_back_with_warnings() {
+        // θi = 50 only on the φr = 90 line: collinear in the (φr, θr) plane.
+        let mut data: Vec<Sample> = synth(|_, _, _| 0.1);
+        data.retain(|s| s.ti != 50.0 && s.tr != 50.0);
+        data.extend((0..12).map(|i| Sample {
+            ti: 50.0,
+            phr: 90.0,
+            tr: 5.0 * i as f64,
+            q: 0.1 + 0.01 * i as f64,
+        }));
+        let c = complete(&tabulate::tabulate(&data), &Options::default()).unwrap();
+        assert!(
+            c.warnings
+                .iter()
+                .any(|w| w.contains("θi = 50") && w.contains("collinear")),
+            "{:?}",
+            c.warnings
+        );
+        assert_eq!(c.table.count_non_finite(), 0);
+        // A slice clustered in one corner leaves far cells outside every radius.
+        let mut data: Vec<Sample> = synth(|_, _, _| 0.1);
+        data.retain(|s| s.ti != 70.0 && s.tr != 70.0);
+        for i in 0..6 {
+            for j in 0..6 {
+                data.push(Sample {
+                    ti: 70.0,
+                    phr: 150.0 + 5.0 * i as f64,
+                    tr: 60.0 + 5.0 * j as f64,
+                    q: 0.2,
+                });
+            }
+        }
+        let c = complete(&tabulate::tabulate(&data), &Options::default()).unwrap();
+        assert!(c.warnings.iter().any(|w| w.contains("θi = 70") && w.contains("outside every Shepard weight radius")), "{:?}", c.warnings);
+        let i = BrdfTable::node_index(&c.table.ti, 70.0).unwrap();
+        // Constant data: both the Shepard cells and the fallback cells hold the constant, no zeros.
+        assert!(c
+            .table
+            .q
+            .index_axis(ndarray::Axis(0), i)
+            .iter()
+            .all(|&v| (v - 0.2).abs() < 1e-9));
+    }
+
+    #[test]
+    fn energy_above_one_is_reported() {
+        let data = synth(|_, _, _| 0.5);
+        let c = complete(&tabulate::tabulate(&data), &Options::default()).unwrap();
+        assert!(
+            c.warnings.iter().any(|w| w.contains("> 1")),
+            "{:?}",
+            c.warnings
+        );
+    }
 }

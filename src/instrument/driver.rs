@@ -339,8 +339,15 @@ impl<C: Connector> Instrument<C> {
                     continue;
                 }
             }
+            let cancel = self.cancel.clone();
             let conn = self.conn_mut()?;
-            match conn.query(query, wait).await {
+            // A shutdown abandons the wait (a long move may take minutes): the point is then
+            // simply not journaled, and the device finishes its motion on its own.
+            let reply = tokio::select! {
+                _ = cancel.cancelled() => return Err(StepError::Fatal(DriverError::Cancelled)),
+                r = conn.query(query, wait) => r,
+            };
+            match reply {
                 Ok(r) => match parse(&r) {
                     Ok(v) => return Ok(v),
                     Err(e) => last = e,

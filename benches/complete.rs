@@ -1,19 +1,40 @@
-//! Completion speed on the paper-grid fixture (3739 raw points → 21×21×20 cells).
+//! Completion speed on the paper-grid fixture (3739 raw points).
 //! `cargo bench --bench complete`
 
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gonio::complete::{complete, Options};
+use gonio::complete::{complete, GridSpec, Method, Options};
 use gonio::raw::{read_raw, Layout};
 use gonio::tabulate::tabulate;
 
 fn bench(c: &mut Criterion) {
     let raw = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/paper/raw.txt");
     let samples = read_raw(&raw, Layout::Paper).unwrap();
-    c.bench_function("tabulate + paper completion (paper grid)", |b| {
-        b.iter(|| complete(&tabulate(&samples), &Options::default()).unwrap())
-    });
+    let cases = [
+        ("paper, measured grid", Method::Paper, GridSpec::Measured),
+        (
+            "hemisphere, measured grid",
+            Method::Hemisphere,
+            GridSpec::Measured,
+        ),
+        (
+            "hemisphere, adaptive grid",
+            Method::Hemisphere,
+            GridSpec::Adaptive,
+        ),
+        (
+            "hemisphere, uniform 1°",
+            Method::Hemisphere,
+            GridSpec::Uniform(1.0),
+        ),
+    ];
+    for (name, method, grid) in cases {
+        let opts = Options { method, grid };
+        c.bench_function(name, |b| {
+            b.iter(|| complete(&tabulate(&samples), &opts).unwrap())
+        });
+    }
     c.bench_function("parse raw file", |b| {
         b.iter(|| read_raw(&raw, Layout::Paper).unwrap())
     });

@@ -12,8 +12,9 @@ use crate::tabulate;
 pub fn parse_method(name: &str) -> Result<complete::Method, String> {
     match name {
         "paper" => Ok(complete::Method::Paper),
+        "hemisphere" => Ok(complete::Method::Hemisphere),
         other => Err(format!(
-            "unknown completion method '{other}' (one of: paper)"
+            "unknown completion method '{other}' (one of: hemisphere, paper)"
         )),
     }
 }
@@ -21,8 +22,15 @@ pub fn parse_method(name: &str) -> Result<complete::Method, String> {
 /// The output grid called `name` (CLI and config).
 pub fn parse_grid(name: &str) -> Result<complete::GridSpec, String> {
     match name {
+        "default" => Ok(complete::GridSpec::Default),
         "measured" => Ok(complete::GridSpec::Measured),
-        other => Err(format!("unknown grid '{other}' (one of: measured)")),
+        "adaptive" => Ok(complete::GridSpec::Adaptive),
+        step => match step.parse::<f64>() {
+            Ok(s) if s.is_finite() && (0.05..=45.0).contains(&s) => Ok(complete::GridSpec::Uniform(s)),
+            _ => Err(format!(
+                "unknown grid '{step}' (measured, adaptive, default, or a step in degrees from 0.05 to 45)"
+            )),
+        },
     }
 }
 

@@ -29,18 +29,29 @@ use crate::tabulate::{self, Tabulated};
 #[non_exhaustive]
 pub enum Method {
     /// The founding paper's method, reproduced as Scilab runs it.
-    #[default]
     Paper,
+    /// gonio's default: log-q interpolation on the projected hemisphere, a fitted retro lobe,
+    /// constrained extension to grazing, reciprocity enforced (see `hemisphere`).
+    #[default]
+    Hemisphere,
 }
 
 /// Which grid the completed table is written on.
 #[derive(Debug, Clone, PartialEq, Default)]
 #[non_exhaustive]
 pub enum GridSpec {
+    /// The method's own default: `Measured` for the paper's method, `Adaptive` otherwise.
+    #[default]
+    Default,
     /// The paper's grid: every θi after reciprocity plus 90; φr and θr: every value present
     /// after reciprocity.
-    #[default]
     Measured,
+    /// Uniform steps (degrees): θi 0..90, φr 0..180, θr 0..89.
+    Uniform(f64),
+    /// 1° in θi and θr (0..90; a retro lobe a few degrees wide lies along their diagonal, so
+    /// linear interpolation needs that step everywhere), φr every 0.5° near the retro side,
+    /// every 1° near the specular side, 5° between.
+    Adaptive,
     /// Explicit axes.
     Axes(Axes),
 }
@@ -54,6 +65,26 @@ pub struct Axes {
     pub phr: Vec<f64>,
     /// θr values.
     pub tr: Vec<f64>,
+}
+
+/// The adaptive grid's φr axis.
+pub fn adaptive_phr() -> Vec<f64> {
+    let mut v: Vec<f64> = (0..=10).map(|i| 0.5 * i as f64).collect();
+    v.extend((6..=10).map(f64::from));
+    v.extend((6..=10).map(|i| 2.0 * i as f64));
+    v.extend((5..=31).map(|i| 5.0 * i as f64));
+    v.extend((80..=85).map(|i| 2.0 * i as f64));
+    v.extend((171..=180).map(f64::from));
+    tabulate::axis(v)
+}
+
+fn steps(to: f64, step: f64) -> Vec<f64> {
+    let n = (to / step + 1e-9).floor() as usize;
+    let mut v: Vec<f64> = (0..=n).map(|i| (i as f64 * step).min(to)).collect();
+    if (v[v.len() - 1] - to).abs() > 1e-9 {
+        v.push(to);
+    }
+    v
 }
 
 /// Completion options.
@@ -91,10 +122,11 @@ pub fn complete(tab: &Tabulated, opts: &Options) -> Result<Completion, CompleteE
     if tab.samples.is_empty() {
         return Err(CompleteError::Empty);
     }
-    let axes = grid_axes(tab, &opts.grid)?;
+    let axes = grid_axes(tab, &opts.grid, opts.method)?;
     let mut warnings = Vec::new();
     let table = match opts.method {
         Method::Paper => paper(&tab.samples, axes, &mut warnings),
+        Method::Hemisphere => crate::hemisphere::complete(&tab.samples, axes, &mut warnings),
     };
     let negative = table.count_negative();
     if negative > 0 {
@@ -103,6 +135,11 @@ pub fn complete(tab: &Tabulated, opts: &Options) -> Result<Completion, CompleteE
              overshoot; kept as computed in paper mode)",
             table.len()
         ));
+        debug_assert_eq!(
+            opts.method,
+            Method::Paper,
+            "only the paper's method can go negative"
+        );
     }
     for (i, rho) in table.rho_all().into_iter().enumerate() {
         if rho > 1.0 {
@@ -115,9 +152,28 @@ pub fn complete(tab: &Tabulated, opts: &Options) -> Result<Completion, CompleteE
     Ok(Completion { table, warnings })
 }
 
-fn grid_axes(tab: &Tabulated, g: &GridSpec) -> Result<Axes, CompleteError> {
+fn grid_axes(tab: &Tabulated, g: &GridSpec, method: Method) -> Result<Axes, CompleteError> {
     let s = &tab.samples;
     match g {
+        GridSpec::Default => match method {
+            Method::Paper => grid_axes(tab, &GridSpec::Measured, method),
+            Method::Hemisphere => grid_axes(tab, &GridSpec::Adaptive, method),
+        },
+        GridSpec::Uniform(step) => {
+            if !(step.is_finite() && *step >= 0.05 && *step <= 45.0) {
+                return Err(CompleteError::BadGrid("step"));
+            }
+            Ok(Axes {
+                ti: steps(90.0, *step),
+                phr: steps(180.0, *step),
+                tr: steps(89.0, *step),
+            })
+        }
+        GridSpec::Adaptive => Ok(Axes {
+            ti: steps(90.0, 1.0),
+            phr: adaptive_phr(),
+            tr: steps(90.0, 1.0),
+        }),
         GridSpec::Measured => Ok(Axes {
             ti: tabulate::axis(s.iter().map(|p| p.ti).chain([90.0])),
             phr: tabulate::axis(s.iter().map(|p| p.phr)),
@@ -243,6 +299,13 @@ fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTabl
 mod tests {
     use super::*;
 
+    fn paper_opts() -> Options {
+        Options {
+            method: Method::Paper,
+            grid: GridSpec::Measured,
+        }
+    }
+
     fn synth(f: impl Fn(f64, f64, f64) -> f64) -> Vec<Sample> {
         let mut v = Vec::new();
         for ti in (0..=8).map(|i| i as f64 * 10.0) {
@@ -270,7 +333,7 @@ mod tests {
     fn paper_keeps_measured_values_and_fills_the_grid() {
         let data = synth(|ti, phr, tr| 0.05 + 0.01 * (ti + tr) / 90.0 + 0.001 * phr / 180.0);
         let tab = tabulate::tabulate(&data);
-        let c = complete(&tab, &Options::default()).unwrap();
+        let c = complete(&tab, &paper_opts()).unwrap();
         let t = &c.table;
         assert_eq!((t.ti.len(), t.phr.len(), t.tr.len()), (21, 21, 20));
         assert_eq!(t.count_non_finite(), 0);
@@ -298,7 +361,7 @@ mod tests {
             q: 0.2,
         }));
         let tab = tabulate::tabulate(&data);
-        let c = complete(&tab, &Options::default()).unwrap();
+        let c = complete(&tab, &paper_opts()).unwrap();
         assert!(
             c.warnings
                 .iter()
@@ -320,7 +383,7 @@ mod tests {
             tr: 5.0 * i as f64,
             q: 0.1 + 0.01 * i as f64,
         }));
-        let c = complete(&tabulate::tabulate(&data), &Options::default()).unwrap();
+        let c = complete(&tabulate::tabulate(&data), &paper_opts()).unwrap();
         assert!(
             c.warnings
                 .iter()
@@ -342,7 +405,7 @@ mod tests {
                 });
             }
         }
-        let c = complete(&tabulate::tabulate(&data), &Options::default()).unwrap();
+        let c = complete(&tabulate::tabulate(&data), &paper_opts()).unwrap();
         assert!(c.warnings.iter().any(|w| w.contains("θi = 70") && w.contains("outside every Shepard weight radius")), "{:?}", c.warnings);
         let i = BrdfTable::node_index(&c.table.ti, 70.0).unwrap();
         // Constant data: both the Shepard cells and the fallback cells hold the constant, no zeros.
@@ -357,7 +420,7 @@ mod tests {
     #[test]
     fn energy_above_one_is_reported() {
         let data = synth(|_, _, _| 0.5);
-        let c = complete(&tabulate::tabulate(&data), &Options::default()).unwrap();
+        let c = complete(&tabulate::tabulate(&data), &paper_opts()).unwrap();
         assert!(
             c.warnings.iter().any(|w| w.contains("> 1")),
             "{:?}",

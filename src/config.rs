@@ -16,7 +16,8 @@
 //! sample = "asphalt-A1"           # the physical sample's name
 //! plan = "dry-run-plan.txt"       # plan file (relative to this file)
 //! [campaign.completion]           # optional
-//! method = "paper"
+//! method = "hemisphere"           # or "paper"
+//! grid = "default"                # "measured", "adaptive", or a step in degrees
 //! ```
 //!
 //! Unknown keys are errors; messages name the file and the key.
@@ -139,8 +140,8 @@ pub struct CompletionConfig {
 impl Default for CompletionConfig {
     fn default() -> Self {
         CompletionConfig {
-            method: "paper".into(),
-            grid: "measured".into(),
+            method: "hemisphere".into(),
+            grid: "default".into(),
         }
     }
 }

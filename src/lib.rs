@@ -7,6 +7,7 @@
 //! - [`tabulate`]: reciprocity augmentation, duplicate averaging, axes.
 //! - [`interp`]: Renka's cubic Shepard (CSHEP2D) and the not-a-knot spline.
 //! - [`complete`]: the completion pipeline and its grids.
+//! - [`hemisphere`]: the default completion method (log q on the hemisphere, retro lobe).
 //! - [`table`]: the completed table, trilinear lookup, hemispherical reflectance ρ(θi).
 //! - [`formats`]: adapted Radiant BSDF and TSV writers and readers.
 //! - [`instrument`]: the driver: protocol, framed link, serial port, retries and reconnects.
@@ -26,6 +27,7 @@ pub mod commands;
 pub mod complete;
 pub mod config;
 pub mod formats;
+pub mod hemisphere;
 pub mod instrument;
 pub mod interp;
 pub mod journal;

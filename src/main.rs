@@ -49,11 +49,14 @@ enum Command {
         /// Column layout of the raw file.
         #[arg(long, value_enum, default_value = "paper")]
         layout: LayoutArg,
-        /// Completion method: `paper` (the founding paper's Scilab method).
-        #[arg(long, default_value = "paper")]
+        /// Completion method: `hemisphere` (gonio's default) or `paper` (the founding paper's
+        /// Scilab method, reproduced).
+        #[arg(long, default_value = "hemisphere")]
         method: String,
-        /// Output grid: `measured` (every angle present after reciprocity, plus θi = 90).
-        #[arg(long, default_value = "measured")]
+        /// Output grid: `measured` (every angle present after reciprocity, plus θi = 90),
+        /// `adaptive`, or a uniform step in degrees (e.g. `1`). Default: the method's own
+        /// (`measured` for paper, `adaptive` for hemisphere).
+        #[arg(long, default_value = "default")]
         grid: String,
         /// Adapted Radiant BSDF output (default: RAW with extension .bsdf when no output is given).
         #[arg(short = 'o', long = "output")]

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use gonio::complete::{complete, Options};
+use gonio::complete::{complete, GridSpec, Method, Options};
 use gonio::formats::tsv;
 use gonio::raw::{read_raw, Layout};
 use gonio::tabulate::tabulate;
@@ -17,9 +17,15 @@ fn fixture(name: &str) -> std::path::PathBuf {
 #[test]
 fn paper_method_matches_scilab_node_by_node() {
     let samples = read_raw(&fixture("raw.txt"), Layout::Paper).unwrap();
-    let ours = complete(&tabulate(&samples), &Options::default())
-        .unwrap()
-        .table;
+    let ours = complete(
+        &tabulate(&samples),
+        &Options {
+            method: Method::Paper,
+            grid: GridSpec::Measured,
+        },
+    )
+    .unwrap()
+    .table;
     let scilab = tsv::read(&fixture("scilab.tsv")).unwrap();
     assert_eq!(ours.ti, scilab.ti);
     assert_eq!(ours.phr, scilab.phr);

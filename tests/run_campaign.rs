@@ -28,6 +28,9 @@ port = "sim"
 name = "c"
 sample = "s"
 plan = "plan.txt"
+[campaign.completion]
+method = "paper"
+grid = "measured"
 "#
     );
     let p = dir.join("c.toml");

@@ -1,4 +1,6 @@
 //! Interpolation kernels used by the completion methods.
 
+pub mod lobe;
+pub mod pchip;
 pub mod shepard;
 pub mod spline;

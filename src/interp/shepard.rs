@@ -72,6 +72,8 @@ pub struct CubicShepard {
     rw: Vec<f64>,
     /// Nodal cubic coefficients, Renka's order: x³, x²y, xy², y³, x², xy, y², x, y.
     a: Vec<[f64; 9]>,
+    /// Per node, the smallest and largest data value among the neighbours of its fit.
+    local: Vec<(f64, f64)>,
     rmax: f64,
     cells: Cells,
     /// Per cell, the nodes whose weight disk meets it (see [`Cells::cover`]).
@@ -361,6 +363,7 @@ impl CubicShepard {
         }
         let mut rw = vec![0.0; n];
         let mut a = vec![[0.0; 9]; n];
+        let mut local = vec![(0.0, 0.0); n];
         let cells = Cells::new(x, y);
         let mut order: Vec<(f64, usize)> = Vec::with_capacity(lmax);
         let mut keys: Vec<u64> = Vec::with_capacity(8 * lmax);
@@ -369,6 +372,12 @@ impl CubicShepard {
             let (rwk, coeffs) = fit_node(k, x, y, f, &order, p, lmax)?;
             rw[k] = rwk;
             a[k] = coeffs;
+            local[k] = order
+                .iter()
+                .take(p.nc)
+                .fold((f[k], f[k]), |(lo, hi), &(_, i)| {
+                    (lo.min(f[i]), hi.max(f[i]))
+                });
         }
         let rmax = rw.iter().copied().fold(0.0, f64::max);
         let (cover_start, cover) = cells.cover(x, y, &rw);
@@ -378,6 +387,7 @@ impl CubicShepard {
             f: f.to_vec(),
             rw,
             a,
+            local,
             rmax,
             cells,
             cover_start,
@@ -393,6 +403,19 @@ impl CubicShepard {
     /// Value at `(px, py)`; `None` where the point lies outside every weight radius (where
     /// Renka's CS2VAL and Scilab's `eval_cshep2d` silently return 0).
     pub fn eval(&self, px: f64, py: f64) -> Option<f64> {
+        self.eval_with(px, py, false)
+    }
+
+    /// Like [`eval`](Self::eval), but each nodal cubic is clamped to the range of the data it
+    /// was fitted to. Still exact at the nodes and continuous, no longer C²; it cannot
+    /// overshoot the local data. Renka's nodal cubics, fitted to noisy values on nodes that
+    /// are locally nearly collinear (two arcs of a polar grid), can take huge values a few
+    /// degrees away — harmless in his tests, a factor of e^40 once the values are logarithms.
+    pub fn eval_bounded(&self, px: f64, py: f64) -> Option<f64> {
+        self.eval_with(px, py, true)
+    }
+
+    fn eval_with(&self, px: f64, py: f64, bounded: bool) -> Option<f64> {
         let (ci, cj) = (self.cells.cx(px), self.cells.cy(py));
         // A grid point that is a node (most of the paper's measured grid) is answered from the
         // few nodes of its own cell, before any weight is computed.
@@ -416,9 +439,13 @@ impl CubicShepard {
             }
             let w = (1.0 / d - 1.0 / r).powi(3);
             let a = &self.a[k];
-            let value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7]) * dx
+            let mut value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7])
+                * dx
                 + ((a[3] * dy + a[6]) * dy + a[8]) * dy
                 + self.f[k];
+            if bounded {
+                value = value.clamp(self.local[k].0, self.local[k].1);
+            }
             sw += w;
             swc += w * value;
         }

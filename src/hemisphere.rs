@@ -1,0 +1,325 @@
+//! gonio's default completion, `--method hemisphere`: log-q interpolation on the projected
+//! hemisphere, a fitted retroreflective lobe, and constrained extension to grazing.
+//!
+//! Method (docs/method.md has the reasoning):
+//! 1. The retro lobe L (see [`crate::interp::lobe`]) is fitted to the ring of data around the
+//!    retro hole of every slice that surrounds it, with one shape for the whole material.
+//! 2. What remains, S = q − L (floored at a quarter of q, so noise at the peak cannot make it
+//!    negative), is smooth: it is interpolated in ln S, so values spanning decades keep their
+//!    ratios and the result is positive.
+//! 3. Per θi slice, ln S is gridded by cubic Shepard (each nodal cubic bounded by the data it
+//!    was fitted to, see `CubicShepard::eval_bounded`) in the azimuthal-equidistant disk
+//!    (x, y) = θr·(cos φr, sin φr), with every node mirrored across the lighting plane
+//!    (φr → −φr) and the θr = 0 nodes merged into one: distances are angles on the hemisphere
+//!    (up to the projection's scale), the retro point (θi, 0) is interior, not an edge. Values
+//!    are clamped to the slice's own range (no overshoot). A slice only answers up to the
+//!    largest θr it holds data for (reciprocal slices above 80° hold none near grazing).
+//! 4. Slices are resampled to the output (φr, θr) by separable monotone cubics (PCHIP), then
+//!    combined along θi linearly in ln S between the slices that cover that θr; beyond the last
+//!    covering slice ln S is extended linearly in t = −ln(cos θi + 0.01) from the last two, with
+//!    a bounded slope — the grazing corner and θi = 90 never swing like a free spline.
+//! 5. ln S is averaged with its reciprocal partner wherever both cells are on the grid, then
+//!    q = S + L. ρ(θi) > 1 is reported.
+
+use rayon::prelude::*;
+
+use crate::angles::retro_angle;
+use crate::complete::Axes;
+use crate::interp::lobe::{self, RetroLobe};
+use crate::interp::pchip;
+use crate::interp::shepard::CubicShepard;
+use crate::raw::Sample;
+use crate::table::BrdfTable;
+use crate::tabulate;
+
+/// ε of the grazing variable t = −ln(cos θ + ε).
+const GRAZING_EPS: f64 = 0.01;
+/// Largest |d ln S / dt| allowed when extending to grazing.
+const MAX_GRAZING_SLOPE: f64 = 1.0;
+
+fn grazing_t(theta: f64) -> f64 {
+    -(theta.to_radians().cos().max(0.0) + GRAZING_EPS).ln()
+}
+
+/// One θi slice of the smooth part, resampled on the output (φr, θr) grid.
+struct SliceGrid {
+    ti: f64,
+    /// Largest θr the slice answers for (infinite for the slices reaching the top).
+    tr_max: f64,
+    /// ln S on the output grid, φr-major; NaN where θr > tr_max.
+    ln_s: Vec<f64>,
+}
+
+/// Inverse-distance weighting (power 2): the fallback for slices too small for Shepard.
+fn idw(x: &[f64], y: &[f64], f: &[f64], px: f64, py: f64) -> f64 {
+    let (mut sw, mut swf) = (0.0, 0.0);
+    for i in 0..x.len() {
+        let d2 = (px - x[i]).powi(2) + (py - y[i]).powi(2);
+        if d2 == 0.0 {
+            return f[i];
+        }
+        sw += 1.0 / d2;
+        swf += f[i] / d2;
+    }
+    swf / sw
+}
+
+/// Grids one slice's ln S on (phr_out, tr_out).
+///
+/// A slice answers up to the largest θr it has data for; a slice that reaches the largest θr
+/// of all the data (`tr_top`) also answers beyond it, holding its last value (no slice has
+/// data there, and q·cos θr vanishes at 90° anyway).
+fn grid_slice(
+    ti: f64,
+    nodes: &[Sample],
+    lobe: Option<&RetroLobe>,
+    phr_out: &[f64],
+    tr_out: &[f64],
+    tr_top: f64,
+) -> (SliceGrid, Option<String>) {
+    // Smooth part at the nodes; the pole merged into one node.
+    let mut pole: Vec<f64> = Vec::new();
+    let (mut x, mut y, mut f) = (Vec::new(), Vec::new(), Vec::new());
+    let floor = nodes
+        .iter()
+        .map(|s| s.q)
+        .filter(|&q| q > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let floor = if floor.is_finite() { floor * 0.1 } else { 1e-9 };
+    let mut tr_max: f64 = 0.0;
+    for s in nodes {
+        let l = lobe.map_or(0.0, |l| l.value(ti, s.phr, s.tr));
+        let smooth = (s.q - l).max(0.25 * s.q).max(floor);
+        let v = smooth.ln();
+        tr_max = tr_max.max(s.tr);
+        if s.tr == 0.0 {
+            pole.push(v);
+            continue;
+        }
+        let (c, sn) = (s.phr.to_radians().cos(), s.phr.to_radians().sin());
+        x.push(s.tr * c);
+        y.push(s.tr * sn);
+        f.push(v);
+        if s.phr > 0.0 && s.phr < 180.0 {
+            x.push(s.tr * c);
+            y.push(-s.tr * sn);
+            f.push(v);
+        }
+    }
+    if !pole.is_empty() {
+        x.push(0.0);
+        y.push(0.0);
+        f.push(pole.iter().sum::<f64>() / pole.len() as f64);
+    }
+    let (lo, hi) = f
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let shepard = CubicShepard::new(&x, &y, &f);
+    let warning = shepard.as_ref().err().map(|e| {
+        format!(
+            "θi = {ti}: cubic Shepard impossible ({e}); slice filled by inverse-distance weighting"
+        )
+    });
+    let reach = if tr_max >= tr_top - 1e-9 {
+        f64::INFINITY
+    } else {
+        tr_max
+    };
+    let value = |p: f64, t: f64| {
+        let t = t.min(tr_max);
+        let (px, py) = (t * p.to_radians().cos(), t * p.to_radians().sin());
+        let v = match &shepard {
+            Ok(s) => s
+                .eval_bounded(px, py)
+                .unwrap_or_else(|| idw(&x, &y, &f, px, py)),
+            Err(_) => idw(&x, &y, &f, px, py),
+        };
+        v.clamp(lo, hi)
+    };
+    // Intermediate grid: the output θr values it covers, and a φr axis fine enough for PCHIP
+    // (every 5° plus the output's own values near the lighting plane).
+    let trs: Vec<f64> = tr_out
+        .iter()
+        .copied()
+        .filter(|&t| t <= reach + 1e-9)
+        .collect();
+    let mut phis: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
+    phis.extend(
+        phr_out
+            .iter()
+            .copied()
+            .filter(|&p| !(10.0..=170.0).contains(&p)),
+    );
+    let phis = tabulate::axis(phis);
+    let mut mid = vec![0.0; phis.len() * trs.len()];
+    for (a, &p) in phis.iter().enumerate() {
+        for (b, &t) in trs.iter().enumerate() {
+            mid[a * trs.len() + b] = value(p, t);
+        }
+    }
+    // Resample along φr for each θr (values are exact on the θr axis already).
+    let mut ln_s = vec![f64::NAN; phr_out.len() * tr_out.len()];
+    let mut column = vec![0.0; phis.len()];
+    let mut out = vec![0.0; phr_out.len()];
+    for (b, &t) in trs.iter().enumerate() {
+        let k = tr_out.iter().position(|&v| v == t).expect("trs ⊂ tr_out");
+        for a in 0..phis.len() {
+            column[a] = mid[a * trs.len() + b];
+        }
+        pchip::eval_many(&phis, &column, phr_out, &mut out);
+        for (j, v) in out.iter().enumerate() {
+            ln_s[j * tr_out.len() + k] = *v;
+        }
+    }
+    (
+        SliceGrid {
+            ti,
+            tr_max: reach,
+            ln_s,
+        },
+        warning,
+    )
+}
+
+/// Completes tabulated samples on `axes` with the hemisphere method.
+pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTable {
+    let Axes { ti, phr, tr } = axes;
+    let mut slices: Vec<(f64, &[Sample])> = Vec::new();
+    let mut start = 0;
+    for i in 1..=samples.len() {
+        if i == samples.len()
+            || tabulate::key(samples[i].ti, 0.0, 0.0) != tabulate::key(samples[start].ti, 0.0, 0.0)
+        {
+            slices.push((samples[start].ti, &samples[start..i]));
+            start = i;
+        }
+    }
+    let lobe = lobe::fit(&slices);
+    if let Some(l) = &lobe {
+        tracing::debug!(
+            "retro lobe: shape {}, {} slices, grazing slope {:.2}",
+            l.shape,
+            l.knots.len(),
+            l.grazing_slope
+        );
+    }
+    let tr_top = samples.iter().map(|s| s.tr).fold(0.0, f64::max);
+    let grids: Vec<(SliceGrid, Option<String>)> = slices
+        .par_iter()
+        .map(|(t, nodes)| grid_slice(*t, nodes, lobe.as_ref(), &phr, &tr, tr_top))
+        .collect();
+    let mut g: Vec<SliceGrid> = Vec::with_capacity(grids.len());
+    for (s, w) in grids {
+        warnings.extend(w);
+        g.push(s);
+    }
+    let (np, nt) = (phr.len(), tr.len());
+    let mut table = BrdfTable::zeros(ti.clone(), phr.clone(), tr.clone());
+    // ln S along θi, per output θi block (parallel).
+    let blocks: Vec<Vec<f64>> = ti
+        .par_iter()
+        .map(|&t| {
+            let mut block = vec![0.0; np * nt];
+            for (k, &r) in tr.iter().enumerate() {
+                // Slices covering this θr.
+                let cover: Vec<&SliceGrid> = g.iter().filter(|s| s.tr_max + 1e-9 >= r).collect();
+                let weights = theta_i_weights(&cover, t);
+                for j in 0..np {
+                    let idx = j * nt + k;
+                    block[idx] = match weights {
+                        Combine::Linear(a, b, wa) => {
+                            wa * cover[a].ln_s[idx] + (1.0 - wa) * cover[b].ln_s[idx]
+                        }
+                        Combine::Grazing(a, b, u) => {
+                            let (va, vb) = (cover[a].ln_s[idx], cover[b].ln_s[idx]);
+                            let slope = ((vb - va)
+                                / (grazing_t(cover[b].ti) - grazing_t(cover[a].ti)))
+                            .clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
+                            vb + slope * u
+                        }
+                        Combine::Constant(a) => cover[a].ln_s[idx],
+                    };
+                }
+            }
+            block
+        })
+        .collect();
+    for (i, b) in blocks.into_iter().enumerate() {
+        table
+            .q
+            .index_axis_mut(ndarray::Axis(0), i)
+            .as_slice_mut()
+            .expect("standard layout")
+            .copy_from_slice(&b);
+    }
+    symmetrize(&mut table);
+    // q = S + L.
+    let reach = lobe.as_ref().map_or(0.0, |l| l.reach(1e-9));
+    table.q.indexed_iter_mut().for_each(|((i, j, k), v)| {
+        let mut q = v.exp();
+        if let Some(l) = &lobe {
+            let alpha = retro_angle(ti[i], phr[j], tr[k]);
+            if alpha < reach {
+                q += l.value_at(0.5 * (ti[i] + tr[k]), alpha);
+            }
+        }
+        *v = q;
+    });
+    table
+}
+
+/// How one output θi is obtained from the covering slices.
+enum Combine {
+    /// wa·a + (1 − wa)·b.
+    Linear(usize, usize, f64),
+    /// Extension beyond the last two slices a < b, by `u` in grazing variable.
+    Grazing(usize, usize, f64),
+    /// The one covering slice.
+    Constant(usize),
+}
+
+fn theta_i_weights(cover: &[&SliceGrid], t: f64) -> Combine {
+    let n = cover.len();
+    // Never empty: the slices reaching the top θr cover every θr.
+    if n == 1 || t <= cover[0].ti {
+        return Combine::Constant(0);
+    }
+    if t >= cover[n - 1].ti {
+        if t == cover[n - 1].ti {
+            return Combine::Constant(n - 1);
+        }
+        return Combine::Grazing(n - 2, n - 1, grazing_t(t) - grazing_t(cover[n - 1].ti));
+    }
+    let b = cover.partition_point(|s| s.ti <= t);
+    let a = b - 1;
+    let wa = (cover[b].ti - t) / (cover[b].ti - cover[a].ti);
+    Combine::Linear(a, b, wa)
+}
+
+/// Averages ln S with its reciprocal partner q(θr, φr, θi) where both are grid cells.
+fn symmetrize(t: &mut BrdfTable) {
+    let partner: Vec<Option<usize>> =
+        t.tr.iter()
+            .map(|&r| BrdfTable::node_index(&t.ti, r))
+            .collect();
+    let back: Vec<Option<usize>> =
+        t.ti.iter()
+            .map(|&i| BrdfTable::node_index(&t.tr, i))
+            .collect();
+    for (i, ki) in back.iter().enumerate() {
+        let Some(ki) = *ki else { continue };
+        for (k, ik) in partner.iter().enumerate() {
+            let Some(ik) = *ik else { continue };
+            if ik <= i {
+                continue;
+            }
+            for j in 0..t.phr.len() {
+                let m = 0.5 * (t.q[[i, j, k]] + t.q[[ik, j, ki]]);
+                t.q[[i, j, k]] = m;
+                t.q[[ik, j, ki]] = m;
+            }
+        }
+    }
+}

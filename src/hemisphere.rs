@@ -138,35 +138,53 @@ fn grid_slice(
         };
         v.clamp(lo, hi)
     };
-    // Intermediate grid: the output θr values it covers, and a φr axis fine enough for PCHIP
-    // (every 5° plus the output's own values near the lighting plane).
-    let trs: Vec<f64> = tr_out
+    // Intermediate grid, where the interpolant is evaluated: φr every 5° plus every degree
+    // near the lighting plane, θr every 2.5° plus the data's own values; PCHIP then resamples
+    // it to the output grid (ln S is smooth: the narrow retro lobe is not in it).
+    let mut phis: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
+    phis.extend([1.0, 2.0, 3.0, 4.0, 176.0, 177.0, 178.0, 179.0]);
+    phis.extend(phr_out.iter().copied().filter(|&p| p < 1.0 || p > 179.0));
+    let phis = tabulate::axis(phis);
+    let top = if reach.is_finite() { tr_max } else { tr_top };
+    let mut thetas: Vec<f64> = (0..=36)
+        .map(|i| 2.5 * i as f64)
+        .filter(|&t| t <= top)
+        .collect();
+    thetas.extend(nodes.iter().map(|s| s.tr));
+    thetas.push(top);
+    let thetas = tabulate::axis(thetas);
+    let covered: Vec<f64> = tr_out
         .iter()
         .copied()
         .filter(|&t| t <= reach + 1e-9)
         .collect();
-    let mut phis: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
-    phis.extend(
-        phr_out
-            .iter()
-            .copied()
-            .filter(|&p| !(10.0..=170.0).contains(&p)),
-    );
-    let phis = tabulate::axis(phis);
-    let mut mid = vec![0.0; phis.len() * trs.len()];
+    let (na, nb, nc) = (phis.len(), thetas.len(), covered.len());
+    let mut mid = vec![0.0; na * nb];
     for (a, &p) in phis.iter().enumerate() {
-        for (b, &t) in trs.iter().enumerate() {
-            mid[a * trs.len() + b] = value(p, t);
+        for (b, &t) in thetas.iter().enumerate() {
+            mid[a * nb + b] = value(p, t);
         }
     }
-    // Resample along φr for each θr (values are exact on the θr axis already).
+    // Along θr to the covered output θr, then along φr to the output φr.
+    let mut along_tr = vec![0.0; na * nc];
+    for a in 0..na {
+        pchip::eval_many(
+            &thetas,
+            &mid[a * nb..(a + 1) * nb],
+            &covered,
+            &mut along_tr[a * nc..(a + 1) * nc],
+        );
+    }
     let mut ln_s = vec![f64::NAN; phr_out.len() * tr_out.len()];
-    let mut column = vec![0.0; phis.len()];
+    let mut column = vec![0.0; na];
     let mut out = vec![0.0; phr_out.len()];
-    for (b, &t) in trs.iter().enumerate() {
-        let k = tr_out.iter().position(|&v| v == t).expect("trs ⊂ tr_out");
-        for a in 0..phis.len() {
-            column[a] = mid[a * trs.len() + b];
+    for (b, &t) in covered.iter().enumerate() {
+        let k = tr_out
+            .iter()
+            .position(|&v| v == t)
+            .expect("covered ⊂ tr_out");
+        for a in 0..na {
+            column[a] = along_tr[a * nc + b];
         }
         pchip::eval_many(&phis, &column, phr_out, &mut out);
         for (j, v) in out.iter().enumerate() {
@@ -255,18 +273,43 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
             .copy_from_slice(&b);
     }
     symmetrize(&mut table);
-    // q = S + L.
+    // q = S + L. The retro angle comes from precomputed sines and cosines of the axes (cos α
+    // = sin θi sin θr cos φr + cos θi cos θr), and only cells within the lobe's reach pay for
+    // an arc cosine.
+    let trig =
+        |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
+    let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
+    let phr_cos: Vec<f64> = phr.iter().map(|v| v.to_radians().cos()).collect();
     let reach = lobe.as_ref().map_or(0.0, |l| l.reach(1e-9));
-    table.q.indexed_iter_mut().for_each(|((i, j, k), v)| {
-        let mut q = v.exp();
-        if let Some(l) = &lobe {
-            let alpha = retro_angle(ti[i], phr[j], tr[k]);
-            if alpha < reach {
-                q += l.value_at(0.5 * (ti[i] + tr[k]), alpha);
+    let cos_reach = reach.to_radians().cos();
+    table
+        .q
+        .as_slice_mut()
+        .expect("standard layout")
+        .par_chunks_mut(np * nt)
+        .enumerate()
+        .for_each(|(i, block)| {
+            let (si, ci) = ti_sc[i];
+            for (j, row) in block.chunks_mut(nt).enumerate() {
+                for (k, v) in row.iter_mut().enumerate() {
+                    let mut q = v.exp();
+                    if let Some(l) = &lobe {
+                        let (sr, cr) = tr_sc[k];
+                        let cos_a = si * sr * phr_cos[j] + ci * cr;
+                        if cos_a > cos_reach {
+                            let alpha = if cos_a > 0.9999 {
+                                // Near 0 acos loses digits; the exact formula is cheap here.
+                                retro_angle(ti[i], phr[j], tr[k])
+                            } else {
+                                cos_a.acos().to_degrees()
+                            };
+                            q += l.value_at(0.5 * (ti[i] + tr[k]), alpha);
+                        }
+                    }
+                    *v = q;
+                }
             }
-        }
-        *v = q;
-    });
+        });
     table
 }
 

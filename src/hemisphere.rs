@@ -143,7 +143,7 @@ fn grid_slice(
     // it to the output grid (ln S is smooth: the narrow retro lobe is not in it).
     let mut phis: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
     phis.extend([1.0, 2.0, 3.0, 4.0, 176.0, 177.0, 178.0, 179.0]);
-    phis.extend(phr_out.iter().copied().filter(|&p| p < 1.0 || p > 179.0));
+    phis.extend(phr_out.iter().copied().filter(|&p| !(1.0..=179.0).contains(&p)));
     let phis = tabulate::axis(phis);
     let top = if reach.is_finite() { tr_max } else { tr_top };
     let mut thetas: Vec<f64> = (0..=36)

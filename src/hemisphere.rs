@@ -10,7 +10,8 @@
 //! 3. Per θi slice, ln S is gridded by cubic Shepard (each nodal cubic bounded by the data it
 //!    was fitted to, see `CubicShepard::eval_bounded`) in the azimuthal-equidistant disk
 //!    (x, y) = θr·(cos φr, sin φr), with every node mirrored across the lighting plane
-//!    (φr → −φr) and the θr = 0 nodes merged into one: distances are angles on the hemisphere
+//!    (φr → −φr) and the θr = 0 nodes merged into one (at θi = 0, where the azimuth means
+//!    nothing either, the slice is averaged over φr): distances are angles on the hemisphere
 //!    (up to the projection's scale), the retro point (θi, 0) is interior, not an edge. Values
 //!    are clamped to the slice's own range (no overshoot). A slice only answers up to the
 //!    largest θr it holds data for (reciprocal slices above 80° hold none near grazing).
@@ -139,11 +140,18 @@ fn grid_slice(
         v.clamp(lo, hi)
     };
     // Intermediate grid, where the interpolant is evaluated: φr every 5° plus every degree
-    // near the lighting plane, θr every 2.5° plus the data's own values; PCHIP then resamples
+    // near the lighting plane, θr every 2.5°, both plus the data's own values; PCHIP resamples
     // it to the output grid (ln S is smooth: the narrow retro lobe is not in it).
     let mut phis: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
     phis.extend([1.0, 2.0, 3.0, 4.0, 176.0, 177.0, 178.0, 179.0]);
-    phis.extend(phr_out.iter().copied().filter(|&p| !(1.0..=179.0).contains(&p)));
+    phis.extend(
+        phr_out
+            .iter()
+            .copied()
+            .filter(|&p| !(1.0..=179.0).contains(&p)),
+    );
+    // The slice's own azimuths too, so that measured values come back where they were measured.
+    phis.extend(nodes.iter().map(|s| s.phr));
     let phis = tabulate::axis(phis);
     let top = if reach.is_finite() { tr_max } else { tr_top };
     let mut thetas: Vec<f64> = (0..=36)
@@ -189,6 +197,20 @@ fn grid_slice(
         pchip::eval_many(&phis, &column, phr_out, &mut out);
         for (j, v) in out.iter().enumerate() {
             ln_s[j * tr_out.len() + k] = *v;
+        }
+    }
+    if ti == 0.0 {
+        // Light along the normal: the azimuth means nothing, every φr is the same geometry.
+        for k in 0..tr_out.len() {
+            let col: Vec<f64> = (0..phr_out.len())
+                .map(|j| ln_s[j * tr_out.len() + k])
+                .collect();
+            if col[0].is_finite() {
+                let mean = col.iter().sum::<f64>() / col.len() as f64;
+                for j in 0..phr_out.len() {
+                    ln_s[j * tr_out.len() + k] = mean;
+                }
+            }
         }
     }
     (

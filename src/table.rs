@@ -127,9 +127,10 @@ impl BrdfTable {
         self.q.iter().filter(|v| !v.is_finite()).count()
     }
 
-    /// Index of `v` on `axis` if it is a node (within 1e-9°).
+    /// Index of `v` on `axis` if it is a node: within half the 1e-6° that tabulation uses to
+    /// tell nodes apart.
     pub fn node_index(axis: &[f64], v: f64) -> Option<usize> {
-        axis.iter().position(|&a| (a - v).abs() < 1e-9)
+        axis.iter().position(|&a| (a - v).abs() < 5e-7)
     }
 }
 

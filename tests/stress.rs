@@ -1,0 +1,174 @@
+//! Numerical stress: awkward inputs must give finite tables, positive ones for the default
+//! method, the data back at the data, and never a panic.
+
+use gonio::complete::{complete, GridSpec, Method, Options};
+use gonio::raw::Sample;
+use gonio::table::BrdfTable;
+use gonio::tabulate::tabulate;
+use proptest::prelude::*;
+
+/// φr values including both edges, θr values including the pole.
+const PHR: [f64; 9] = [0.0, 2.0, 5.0, 30.0, 60.0, 90.0, 135.0, 175.0, 180.0];
+const TR: [f64; 10] = [0.0, 5.0, 15.0, 30.0, 45.0, 60.0, 70.0, 80.0, 88.0, 89.0];
+
+#[derive(Debug, Clone)]
+struct Case {
+    samples: Vec<Sample>,
+}
+
+fn case() -> impl Strategy<Value = Case> {
+    let slice = (
+        prop::sample::select(vec![0.0, 10.0, 25.0, 40.0, 55.0, 70.0, 80.0, 85.0]),
+        prop::collection::vec(
+            (
+                0usize..PHR.len(),
+                0usize..TR.len(),
+                -9.2f64..6.9,
+                any::<bool>(),
+            ),
+            1..70,
+        ),
+    );
+    (
+        prop::collection::vec(slice, 1..5),
+        any::<bool>(),
+        0.0f64..0.05,
+    )
+        .prop_map(|(slices, flat, noise)| {
+            let mut samples = Vec::new();
+            for (ti, pts) in slices {
+                for (i, (p, t, lnq, near_dup)) in pts.into_iter().enumerate() {
+                    let q = if flat {
+                        0.07
+                    } else {
+                        lnq.exp() * (1.0 + noise * ((i % 7) as f64 - 3.0) / 3.0)
+                    };
+                    let s = Sample {
+                        ti,
+                        phr: PHR[p],
+                        tr: TR[t],
+                        q,
+                    };
+                    samples.push(s);
+                    if near_dup {
+                        // A near-duplicate: the same point a hair away, another value.
+                        samples.push(Sample {
+                            phr: (s.phr + 1e-7).min(180.0),
+                            q: q * 1.01,
+                            ..s
+                        });
+                    }
+                }
+            }
+            Case { samples }
+        })
+}
+
+fn measured(method: Method) -> Options {
+    Options {
+        method,
+        grid: GridSpec::Measured,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    #[test]
+    fn tables_are_finite_and_the_default_is_positive(c in case()) {
+        let tab = tabulate(&c.samples);
+        for method in [Method::Hemisphere, Method::Paper] {
+            let t = complete(&tab, &measured(method)).unwrap().table;
+            prop_assert_eq!(t.count_non_finite(), 0, "{:?}", method);
+            if method == Method::Hemisphere {
+                prop_assert_eq!(t.count_negative(), 0);
+                prop_assert!(t.q.iter().all(|&v| v > 0.0));
+            }
+        }
+    }
+
+    #[test]
+    fn the_default_gives_the_data_back(c in case()) {
+        let tab = tabulate(&c.samples);
+        let t = complete(&tab, &measured(Method::Hemisphere)).unwrap().table;
+        // At θi = 0 or θr = 0 the azimuth means nothing: all φr are one direction there, and
+        // its value is the mean of what was measured at it (tested below), not each reading.
+        for s in tab.samples.iter().filter(|s| s.tr > 0.0 && s.ti > 0.0) {
+            let i = BrdfTable::node_index(&t.ti, s.ti).unwrap();
+            let j = BrdfTable::node_index(&t.phr, s.phr).unwrap();
+            let k = BrdfTable::node_index(&t.tr, s.tr).unwrap();
+            let v = t.q[[i, j, k]];
+            // Exact but where the retro lobe was floored (noise at its peak): within 25 %.
+            prop_assert!((v / s.q - 1.0).abs() < 0.25, "({}, {}, {}): {} vs {}", s.ti, s.phr, s.tr, v, s.q);
+        }
+    }
+}
+
+#[test]
+fn huge_dynamic_range_stays_positive_and_bounded() {
+    let mut samples = Vec::new();
+    for ti in [0.0, 20.0, 40.0, 60.0, 80.0] {
+        for phr in PHR {
+            for tr in TR {
+                // Six decades across the hemisphere, a spike at specular.
+                let spec = gonio::angles::specular_angle(ti, phr, tr);
+                let q = 1e-4 * 10f64.powf(6.0 * (-spec / 20.0).exp());
+                samples.push(Sample { ti, phr, tr, q });
+            }
+        }
+    }
+    let t = complete(
+        &tabulate(&samples),
+        &Options {
+            method: Method::Hemisphere,
+            grid: GridSpec::Uniform(5.0),
+        },
+    )
+    .unwrap()
+    .table;
+    let (lo, hi) =
+        t.q.iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!(lo > 0.0 && hi.is_finite(), "{lo} {hi}");
+    // Interpolation stays within the data's range (1e-4 … 1e2, in log); the extension to
+    // grazing may leave it, but by a bounded factor, not a spline's swing.
+    assert!(hi <= 1e2 * 1.5 && lo >= 1e-4 / 100.0, "{lo} {hi}");
+    let i80 = BrdfTable::node_index(&t.ti, 80.0).unwrap();
+    let inner = t.q.slice(ndarray::s![..=i80, .., ..]);
+    let lo80 = inner.iter().fold(f64::INFINITY, |a, &v| a.min(v));
+    assert!(lo80 >= 1e-4 / 1.5, "inside the measured θi: {lo80}");
+}
+
+#[test]
+fn the_pole_takes_the_mean_of_its_readings() {
+    let mut samples = Vec::new();
+    for phr in PHR {
+        for tr in TR {
+            samples.push(Sample {
+                ti: 30.0,
+                phr,
+                tr,
+                q: if tr == 0.0 {
+                    0.1 + 0.01 * phr / 180.0
+                } else {
+                    0.1
+                },
+            });
+        }
+    }
+    let t = complete(&tabulate(&samples), &measured(Method::Hemisphere))
+        .unwrap()
+        .table;
+    let i = BrdfTable::node_index(&t.ti, 30.0).unwrap();
+    // One direction, one value, between the lowest and highest reading.
+    let pole: Vec<f64> = (0..t.phr.len()).map(|j| t.q[[i, j, 0]]).collect();
+    assert!(
+        pole.iter().all(|&v| (v - pole[0]).abs() < 1e-12),
+        "{pole:?}"
+    );
+    assert!(
+        pole[0] >= 0.1 - 1e-12 && pole[0] <= 0.11 + 1e-12,
+        "{}",
+        pole[0]
+    );
+}

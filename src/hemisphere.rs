@@ -239,12 +239,14 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
     let lobe = lobe::fit(&slices);
     if let Some(l) = &lobe {
         tracing::debug!(
-            "retro lobe: shape {}, {} slices, grazing slope {:.2}",
+            "retro lobe: shape {}, width {:.2}°, peak {:.3} at 40°, grazing growth {:.2}",
             l.shape,
-            l.knots.len(),
-            l.grazing_slope
+            l.width,
+            l.peak(40.0),
+            l.grazing
         );
     }
+
     let tr_top = samples.iter().map(|s| s.tr).fold(0.0, f64::max);
     let grids: Vec<(SliceGrid, Option<String>)> = slices
         .par_iter()
@@ -302,6 +304,10 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
         |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
     let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
     let phr_cos: Vec<f64> = phr.iter().map(|v| v.to_radians().cos()).collect();
+    let (ti_t, tr_t): (Vec<f64>, Vec<f64>) = (
+        ti.iter().map(|&v| lobe::grazing_t(v)).collect(),
+        tr.iter().map(|&v| lobe::grazing_t(v)).collect(),
+    );
     let reach = lobe.as_ref().map_or(0.0, |l| l.reach(1e-9));
     let cos_reach = reach.to_radians().cos();
     table
@@ -325,7 +331,7 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
                             } else {
                                 cos_a.acos().to_degrees()
                             };
-                            q += l.value_at(0.5 * (ti[i] + tr[k]), alpha);
+                            q += l.value_at(ti_t[i], tr_t[k], alpha);
                         }
                     }
                     *v = q;

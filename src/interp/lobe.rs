@@ -1,27 +1,25 @@
-//! The retroreflective lobe, fitted to the ring of data around the retro hole.
+//! The retroreflective lobe, fitted jointly to the rings of data around the retro holes.
 //!
-//! Model: L(θi, φr, θr) = K(θm) · exp(−(α / w(θm))^s), with α the angle between lighting and
-//! viewing directions and θm = (θi + θr)/2. Both are symmetric in θi ↔ θr, so L is exactly
-//! reciprocal. The exponent s spans cusp-like (s = 1) to Gaussian (s = 2) lobes.
+//! Model: L(θi, φr, θr) = A · exp(b·(t(θi) + t(θr))/2) · exp(−(α/w)^s), with α the angle
+//! between the lighting and viewing directions and t(θ) = −ln(cos θ + 0.01). Every factor is
+//! symmetric in θi ↔ θr, so L is exactly reciprocal. The exponent s spans cusp-like (s = 1)
+//! to Gaussian (s = 2) lobes; b is how the lobe grows toward grazing (b = 1 is the 1/cos growth
+//! of glass beads, per direction as a geometric mean); w its width in degrees.
 //!
-//! Fit: in every slice whose data surround the retro direction (nodes on both sides of θr = θi
-//! within 8°), q ≈ B0 + B1·dx + B2·ρ² + K·g(α/w) is fitted by weighted linear least squares
-//! (relative errors) on the nodes within 20° of retro, for each w on a log grid and each s; the
-//! background terms (dx the radial offset from the retro point in the projected disk, ρ² the
-//! squared distance to it) absorb the smooth surroundings. The shape s and width w are chosen
-//! once for all slices (least total residual): a material has one lobe, and the one or two rim
-//! distances a slice sees cannot tell a narrow tall lobe from a wide low one, nor a cusp from a
-//! Gaussian, while all slices together can. Only K is per slice; between fitted slices ln K is
-//! interpolated linearly in θm and held below the first. From 40° on, ln K is replaced by a
-//! line in t = −ln(cos θm + 0.01) fitted to those slices (slope clamped to [0, 1.5]), which also
-//! extends it beyond the last slice; with fewer than three informative slices spanning 40–60°
-//! and more, the slope is the prior 1 (glass beads grow toward grazing roughly like 1/cos).
-//! A ring informs the height only if its nearest node sees at least 2 % of the fitted peak:
-//! on the paper's grid most slices' nearest nodes are 5° away, where a 2°-wide Gaussian lobe
-//! has vanished into the noise; those slices fit the background but not K.
+//! Fit: every slice whose data surround the retro direction (nodes on both sides of θr = θi
+//! within 8°) contributes its ring, the nodes within 20° of retro. One (A, b, w, s) serves the
+//! whole material, with a smooth background per ring (B0 + B1·dx + B2·ρ², dx the radial offset
+//! from the retro point in the projected disk, ρ² the squared distance to it). For each
+//! (s, w, b) on a grid the backgrounds are projected out ring by ring (weighted least squares on
+//! relative errors) and A follows in closed form; the least total residual wins. Fitting all
+//! slices at once is what makes the lobe identifiable: on the paper's grid a slice sees it at
+//! one or two rim distances only (3.2° and 5° at θi = 40), which cannot tell a narrow tall lobe
+//! from a wide low one, nor a cusp from a Gaussian — but the slices see it at different
+//! distances, and one smooth law in θ ties them together.
 //!
-//! Limits: a lobe narrower than 1° (w) cannot be told apart from a spike inside the 2.5° hole
-//! and is not fitted; a lobe weaker than 3 % of the background at the rim is ignored.
+//! Limits: widths below 1° are not tried (the hole is 2.5°: such a lobe is a spike the data
+//! cannot see); b is searched in [0, 1.5]; the lobe is kept only if it lowers the residual
+//! clearly more than noise would (by 2·sqrt(2/N) of the background-only residual, and ≥ 2 %).
 
 use crate::angles::retro_angle;
 use crate::raw::Sample;
@@ -31,147 +29,89 @@ const SHAPES: [f64; 5] = [1.0, 1.25, 1.5, 1.75, 2.0];
 /// Widths tried (degrees), log-spaced.
 const W_MIN: f64 = 1.0;
 const W_MAX: f64 = 12.0;
-const N_FINE: usize = 64;
-/// Nodes within this retro angle enter a slice's fit.
+const N_W: usize = 40;
+/// Grazing slopes tried.
+const N_B: usize = 13;
+const B_MAX: f64 = 1.5;
+/// Nodes within this retro angle enter a ring.
 const FIT_RADIUS: f64 = 20.0;
 /// ε of the grazing variable t = −ln(cos θ + ε).
 const GRAZING_EPS: f64 = 0.01;
-/// A ring informs the lobe height only if its nearest node sees this fraction of the peak.
-const INFORMATIVE: f64 = 0.02;
-/// d ln K / dt assumed when the data cannot tell (too few informative slices above 40°): the
-/// 1/cos growth of retroreflection by beads toward grazing.
-const PRIOR_GRAZING_SLOPE: f64 = 1.0;
 
-/// A fitted lobe.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RetroLobe {
-    /// Shape exponent s.
-    pub shape: f64,
-    /// Fitted slices: (θ, ln K, w), increasing θ.
-    pub knots: Vec<(f64, f64, f64)>,
-    /// d ln K / dt beyond the last knot.
-    pub grazing_slope: f64,
-}
-
-fn grazing_t(theta: f64) -> f64 {
+/// The grazing variable t(θ) = −ln(cos θ + 0.01).
+pub fn grazing_t(theta: f64) -> f64 {
     -(theta.to_radians().cos().max(0.0) + GRAZING_EPS).ln()
 }
 
-impl RetroLobe {
-    /// (ln K, w) at mean angle `theta_m`.
-    pub fn params(&self, theta_m: f64) -> (f64, f64) {
-        let k = &self.knots;
-        let first = k[0];
-        let last = k[k.len() - 1];
-        if theta_m <= first.0 {
-            return (first.1, first.2);
-        }
-        if theta_m >= last.0 {
-            let lnk = last.1 + self.grazing_slope * (grazing_t(theta_m) - grazing_t(last.0));
-            return (lnk, last.2);
-        }
-        let i = k.partition_point(|p| p.0 <= theta_m) - 1;
-        let (a, b) = (k[i], k[i + 1]);
-        let f = (theta_m - a.0) / (b.0 - a.0);
-        (a.1 + f * (b.1 - a.1), a.2 + f * (b.2 - a.2))
-    }
+/// A fitted lobe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RetroLobe {
+    /// Shape exponent s.
+    pub shape: f64,
+    /// Width w (degrees).
+    pub width: f64,
+    /// ln A.
+    pub ln_amplitude: f64,
+    /// Growth toward grazing b.
+    pub grazing: f64,
+}
 
+impl RetroLobe {
     /// The lobe at `(ti, phr, tr)`.
     pub fn value(&self, ti: f64, phr: f64, tr: f64) -> f64 {
-        self.value_at(0.5 * (ti + tr), retro_angle(ti, phr, tr))
+        self.value_at(grazing_t(ti), grazing_t(tr), retro_angle(ti, phr, tr))
     }
 
-    /// The lobe at mean angle `theta_m` and retro angle `alpha`.
-    pub fn value_at(&self, theta_m: f64, alpha: f64) -> f64 {
-        let (lnk, w) = self.params(theta_m);
-        (lnk - (alpha / w).powf(self.shape)).exp()
+    /// The lobe from the grazing variables of both angles and the retro angle `alpha`.
+    pub fn value_at(&self, t_i: f64, t_r: f64, alpha: f64) -> f64 {
+        (self.ln_amplitude + self.grazing * 0.5 * (t_i + t_r)
+            - (alpha / self.width).powf(self.shape))
+        .exp()
     }
 
-    /// Retro angle beyond which the lobe is below `rel` of its peak everywhere.
+    /// Peak height (α = 0) at θi = θr = θ.
+    pub fn peak(&self, theta: f64) -> f64 {
+        (self.ln_amplitude + self.grazing * grazing_t(theta)).exp()
+    }
+
+    /// Retro angle beyond which the lobe is below `rel` of its peak.
     pub fn reach(&self, rel: f64) -> f64 {
-        let wmax = self.knots.iter().map(|k| k.2).fold(0.0, f64::max);
-        wmax * (-rel.ln()).powf(1.0 / self.shape)
+        self.width * (-rel.ln()).powf(1.0 / self.shape)
     }
 }
 
-/// Solves the small symmetric system `a x = b` by Gaussian elimination with partial pivoting;
-/// `None` if singular.
-fn solve<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
-    for c in 0..N {
-        let p = (c..N).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[p][c].abs() < 1e-300 {
-            return None;
-        }
-        a.swap(c, p);
-        b.swap(c, p);
-        let pivot = a[c];
-        for r in c + 1..N {
-            let m = a[r][c] / pivot[c];
-            for (ark, &ack) in a[r].iter_mut().zip(&pivot).skip(c) {
-                *ark -= m * ack;
-            }
-            b[r] -= m * b[c];
+fn invert3(a: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let det = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+        - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
+    if det.is_nan() || det.abs() <= 1e-300 {
+        return None;
+    }
+    let mut r = [[0.0; 3]; 3];
+    for (i, ri) in r.iter_mut().enumerate() {
+        for (j, rij) in ri.iter_mut().enumerate() {
+            let (i1, i2) = ((j + 1) % 3, (j + 2) % 3);
+            let (j1, j2) = ((i + 1) % 3, (i + 2) % 3);
+            *rij = (a[i1][j1] * a[i2][j2] - a[i1][j2] * a[i2][j1]) / det;
         }
     }
-    let mut x = [0.0; N];
-    for r in (0..N).rev() {
-        let s: f64 = (r + 1..N).map(|k| a[r][k] * x[k]).sum();
-        x[r] = (b[r] - s) / a[r][r];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    Some(r)
 }
 
-/// One slice's ring: per node the background regressors, the retro angle and q.
+/// One ring, weighted for relative errors (√w = 1/q): per row the background columns, √w,
+/// ln α and t̄; the background columns' inverse normal matrix; the data with the background
+/// projected out.
 struct Ring {
-    ti: f64,
-    rows: Vec<([f64; 3], f64, f64)>,
-    /// The smallest retro angle among the nodes.
-    alpha_min: f64,
+    rows: Vec<([f64; 3], f64, f64, f64)>,
+    m: [[f64; 3]; 3],
+    py: Vec<f64>,
 }
 
-/// Weighted LS of q ≈ B·regressors + K·g; returns (relative residual², K, B0).
-fn fit_ring(ring: &Ring, shape: f64, w: f64) -> Option<(f64, f64, f64)> {
-    let mut a = [[0.0; 4]; 4];
-    let mut b = [0.0; 4];
-    let row = |r: &([f64; 3], f64, f64)| [r.0[0], r.0[1], r.0[2], (-(r.1 / w).powf(shape)).exp()];
-    for r in &ring.rows {
-        let v = row(r);
-        let wt = 1.0 / (r.2 * r.2).max(1e-300);
-        for i in 0..4 {
-            for j in 0..4 {
-                a[i][j] += wt * v[i] * v[j];
-            }
-            b[i] += wt * v[i] * r.2;
-        }
-    }
-    let mut x = solve(a, b)?;
-    if x[3] < 0.0 {
-        // No lobe: refit the background alone.
-        let a3 = [
-            [a[0][0], a[0][1], a[0][2]],
-            [a[1][0], a[1][1], a[1][2]],
-            [a[2][0], a[2][1], a[2][2]],
-        ];
-        let y = solve(a3, [b[0], b[1], b[2]])?;
-        x = [y[0], y[1], y[2], 0.0];
-    }
-    let res: f64 = ring
-        .rows
-        .iter()
-        .map(|r| {
-            let v = row(r);
-            let m: f64 = (0..4).map(|i| x[i] * v[i]).sum();
-            ((m - r.2) / r.2.max(1e-300)).powi(2)
-        })
-        .sum();
-    Some((res, x[3], x[0]))
-}
-
-/// Builds the ring of a slice, if its data surround the retro direction.
+/// The ring of a slice, if its data surround the retro direction.
 fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
-    let (rx, ry) = (ti, 0.0);
-    let mut rows = Vec::new();
     let (mut inside, mut outside) = (false, false);
+    let mut rows = Vec::new();
+    let mut q = Vec::new();
     for s in nodes {
         let alpha = retro_angle(ti, s.phr, s.tr);
         if alpha > FIT_RADIUS || s.q <= 0.0 {
@@ -185,94 +125,111 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
             s.tr * s.phr.to_radians().cos(),
             s.tr * s.phr.to_radians().sin(),
         );
-        let dx = x - rx;
-        rows.push(([1.0, dx, dx * dx + (y - ry).powi(2)], alpha, s.q));
+        let dx = x - ti;
+        let sw = 1.0 / s.q;
+        let t_bar = 0.5 * (grazing_t(ti) + grazing_t(s.tr));
+        rows.push((
+            [sw, dx * sw, (dx * dx + y * y) * sw],
+            sw,
+            alpha.max(1e-9).ln(),
+            t_bar,
+        ));
+        q.push(s.q);
     }
-    let alpha_min = rows.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
-    (inside && outside && rows.len() >= 8).then_some(Ring {
-        ti,
-        rows,
-        alpha_min,
-    })
+    if !(inside && outside && rows.len() >= 8) {
+        return None;
+    }
+    let mut g = [[0.0; 3]; 3];
+    let mut xy = [0.0; 3];
+    for ((x, sw, _, _), qi) in rows.iter().zip(&q) {
+        for i in 0..3 {
+            for j in 0..3 {
+                g[i][j] += x[i] * x[j];
+            }
+            xy[i] += x[i] * qi * sw;
+        }
+    }
+    let m = invert3(g)?;
+    let beta: Vec<f64> = (0..3)
+        .map(|i| (0..3).map(|j| m[i][j] * xy[j]).sum())
+        .collect();
+    let py = rows
+        .iter()
+        .zip(&q)
+        .map(|((x, sw, _, _), qi)| qi * sw - (0..3).map(|i| x[i] * beta[i]).sum::<f64>())
+        .collect();
+    Some(Ring { rows, m, py })
 }
 
-/// Fits the lobe to tabulated slices `(θi, nodes)`; `None` when no slice shows one.
+/// Fits the lobe to tabulated slices `(θi, nodes)`; `None` when the data show none.
 pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
     let rings: Vec<Ring> = slices.iter().filter_map(|(ti, n)| ring(*ti, n)).collect();
     if rings.is_empty() {
         return None;
     }
-    // One shape and one width for the material: least total residual over every ring, by a
-    // grid search on ln w refined by golden section.
-    let total = |shape: f64, w: f64| -> f64 {
-        rings
-            .iter()
-            .map(|r| fit_ring(r, shape, w).map_or(f64::INFINITY, |f| f.0))
-            .sum()
-    };
-    // Score every (shape, width) on a fine grid of ln w (steps of 4 %) and keep the best.
-    let best = SHAPES
+    let base: f64 = rings.iter().flat_map(|r| r.py.iter()).map(|v| v * v).sum();
+    let n_rows: usize = rings.iter().map(|r| r.rows.len()).sum();
+    let slopes: Vec<f64> = (0..N_B)
+        .map(|i| B_MAX * i as f64 / (N_B - 1) as f64)
+        .collect();
+    // e^{b·t̄} per slope and row, computed once.
+    let growth: Vec<Vec<Vec<f64>>> = slopes
         .iter()
-        .flat_map(|&shape| {
-            (0..N_FINE).map(move |i| {
-                (
-                    shape,
-                    W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_FINE - 1) as f64),
-                )
-            })
+        .map(|b| {
+            rings
+                .iter()
+                .map(|r| r.rows.iter().map(|row| (b * row.3).exp()).collect())
+                .collect()
         })
-        .map(|(shape, w)| (total(shape, w), shape, w))
-        .filter(|g| g.0.is_finite())
-        .min_by(|a, b| a.0.total_cmp(&b.0))?;
-    let (_, shape, w) = best;
-    let mut knots: Vec<(f64, f64, f64)> = rings
-        .iter()
-        .filter_map(|r| {
-            // A ring whose nearest node sees less than 2 % of the lobe cannot measure its height.
-            if (-(r.alpha_min / w).powf(shape)).exp() < INFORMATIVE {
-                return None;
+        .collect();
+    let mut best: Option<(f64, RetroLobe)> = None;
+    let mut g: Vec<Vec<f64>> = rings.iter().map(|r| vec![0.0; r.rows.len()]).collect();
+    for &shape in &SHAPES {
+        for i in 0..N_W {
+            let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
+            let lw = w.ln();
+            for (gr, r) in g.iter_mut().zip(&rings) {
+                for (gi, row) in gr.iter_mut().zip(&r.rows) {
+                    *gi = row.1 * (-(shape * (row.2 - lw)).exp()).exp();
+                }
             }
-            let (_, k, b0) = fit_ring(r, shape, w)?;
-            // Significant at the rim of the hole, relative to the background.
-            let rim = k * (-(2.5 / w).powf(shape)).exp();
-            (k > 0.0 && b0 > 0.0 && rim > 0.03 * b0).then_some((r.ti, k.ln(), w))
-        })
-        .collect();
-    if knots.is_empty() {
-        return None;
-    }
-    knots.sort_by(|a, b| a.0.total_cmp(&b.0));
-    // Toward grazing, ln K follows a line in t: fitted on the slices above 40°, it replaces their
-    // individual values (which the rings' growing asymmetry near grazing bias) and extends them.
-    let upper: Vec<(f64, f64)> = knots
-        .iter()
-        .filter(|k| k.0 >= 40.0)
-        .map(|k| (grazing_t(k.0), k.1))
-        .collect();
-    let mut grazing_slope = PRIOR_GRAZING_SLOPE;
-    let spread = upper.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max)
-        - upper.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
-    if upper.len() >= 3 && spread > grazing_t(60.0) - grazing_t(40.0) {
-        let n = upper.len() as f64;
-        let (mt, mk) = (
-            upper.iter().map(|p| p.0).sum::<f64>() / n,
-            upper.iter().map(|p| p.1).sum::<f64>() / n,
-        );
-        let (sxy, sxx) = upper.iter().fold((0.0, 0.0), |(a, b), p| {
-            (a + (p.0 - mt) * (p.1 - mk), b + (p.0 - mt).powi(2))
-        });
-        if sxx > 0.0 {
-            grazing_slope = (sxy / sxx).clamp(0.0, 1.5);
-            for k in knots.iter_mut().filter(|k| k.0 >= 40.0) {
-                k.1 = mk + grazing_slope * (grazing_t(k.0) - mt);
+            for (bi, &b) in slopes.iter().enumerate() {
+                let (mut sgy, mut sgg) = (0.0, 0.0);
+                for ((r, gr), e) in rings.iter().zip(&g).zip(&growth[bi]) {
+                    let (mut gy, mut gg, mut xg) = (0.0, 0.0, [0.0; 3]);
+                    for (((row, py), gi), ei) in r.rows.iter().zip(&r.py).zip(gr).zip(e) {
+                        let v = gi * ei;
+                        gy += v * py;
+                        gg += v * v;
+                        for k in 0..3 {
+                            xg[k] += row.0[k] * v;
+                        }
+                    }
+                    let proj: f64 = (0..3)
+                        .map(|a| (0..3).map(|c| xg[a] * r.m[a][c] * xg[c]).sum::<f64>())
+                        .sum();
+                    sgy += gy;
+                    sgg += (gg - proj).max(0.0);
+                }
+                if sgg <= 0.0 || sgy <= 0.0 {
+                    continue;
+                }
+                let res = base - sgy * sgy / sgg;
+                if best.as_ref().is_none_or(|x| res < x.0) {
+                    let lobe = RetroLobe {
+                        shape,
+                        width: w,
+                        ln_amplitude: (sgy / sgg).ln(),
+                        grazing: b,
+                    };
+                    best = Some((res, lobe));
+                }
             }
         }
     }
-    Some(RetroLobe {
-        shape,
-        knots,
-        grazing_slope,
-    })
+    let (res, lobe) = best?;
+    let needed = base * (2.0 * (2.0 / n_rows as f64).sqrt()).max(0.02);
+    (base - res >= needed).then_some(lobe)
 }
 
 #[cfg(test)]
@@ -304,28 +261,45 @@ mod tests {
             .collect()
     }
 
+    fn fit_of(q: impl Fn(f64, f64, f64) -> f64) -> Option<RetroLobe> {
+        let s = sample_slices(q);
+        let refs: Vec<(f64, &[Sample])> = s.iter().map(|(t, v)| (*t, v.as_slice())).collect();
+        fit(&refs)
+    }
+
     #[test]
-    fn recovers_a_gaussian_lobe_peak() {
-        let truth = |ti: f64, phr: f64, tr: f64| {
+    fn recovers_gaussian_and_cusp_lobes() {
+        let gauss = |ti: f64, phr: f64, tr: f64| {
             0.1 + 0.5 * (-(retro_angle(ti, phr, tr) / 3.0).powi(2)).exp()
         };
-        let s = sample_slices(truth);
-        let refs: Vec<(f64, &[Sample])> = s.iter().map(|(t, v)| (*t, v.as_slice())).collect();
-        let lobe = fit(&refs).expect("a lobe");
+        let l = fit_of(gauss).expect("a lobe");
+        assert_eq!(l.shape, 2.0);
         for ti in [30.0, 50.0, 70.0] {
-            let peak = 0.1 + lobe.value(ti, 0.0, ti);
-            assert!(
-                (peak / 0.6 - 1.0).abs() < 0.15,
-                "θi {ti}: peak {peak} (shape {})",
-                lobe.shape
-            );
+            assert!((l.peak(ti) / 0.5 - 1.0).abs() < 0.15, "θi {ti}: {l:?}");
         }
+        let cusp = |ti: f64, phr: f64, tr: f64| 0.1 + 0.5 * (-retro_angle(ti, phr, tr) / 2.0).exp();
+        let l = fit_of(cusp).expect("a lobe");
+        assert_eq!(l.shape, 1.0, "{l:?}");
+        assert!((l.peak(40.0) / 0.5 - 1.0).abs() < 0.15, "{l:?}");
     }
 
     #[test]
     fn no_lobe_no_fit() {
-        let s = sample_slices(|_, _, tr| 0.05 + 0.01 * tr / 90.0);
-        let refs: Vec<(f64, &[Sample])> = s.iter().map(|(t, v)| (*t, v.as_slice())).collect();
-        assert!(fit(&refs).is_none());
+        assert!(fit_of(|_, _, tr| 0.05 + 0.01 * tr / 90.0).is_none());
+    }
+
+    #[test]
+    fn reciprocal() {
+        let l = RetroLobe {
+            shape: 1.5,
+            width: 2.0,
+            ln_amplitude: -1.0,
+            grazing: 1.0,
+        };
+        for (a, p, b) in [(10.0, 3.0, 12.0), (80.0, 0.0, 85.0), (88.0, 1.0, 87.0)] {
+            assert!(
+                (l.value(a, p, b) - l.value(b, p, a)).abs() < 1e-15 * l.value(a, p, b).max(1.0)
+            );
+        }
     }
 }

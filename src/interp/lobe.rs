@@ -201,8 +201,8 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
                         let v = gi * ei;
                         gy += v * py;
                         gg += v * v;
-                        for k in 0..3 {
-                            xg[k] += row.0[k] * v;
+                        for (x, c) in xg.iter_mut().zip(&row.0) {
+                            *x += c * v;
                         }
                     }
                     let proj: f64 = (0..3)

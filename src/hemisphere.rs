@@ -35,6 +35,8 @@ use crate::tabulate;
 
 /// ε of the grazing variable t = −ln(cos θ + ε).
 const GRAZING_EPS: f64 = 0.01;
+/// Nodes within this azimuth (degrees) of the lighting plane are mirrored across it.
+const MIRROR_BAND: f64 = 70.0;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
 
@@ -101,7 +103,10 @@ fn grid_slice(
         x.push(s.tr * c);
         y.push(s.tr * sn);
         f.push(v);
-        if s.phr > 0.0 && s.phr < 180.0 {
+        // Mirrored across the lighting plane: the twins near φr = 0 and 180 are what surround
+        // the retro point and the specular side; far from the plane they never reach a
+        // neighbourhood that matters, and would only cost fitting time.
+        if s.phr > 0.0 && s.phr < 180.0 && !(MIRROR_BAND..=180.0 - MIRROR_BAND).contains(&s.phr) {
             x.push(s.tr * c);
             y.push(-s.tr * sn);
             f.push(v);
@@ -139,11 +144,13 @@ fn grid_slice(
         };
         v.clamp(lo, hi)
     };
-    // Intermediate grid, where the interpolant is evaluated: φr every 5° plus every degree
-    // near the lighting plane, θr every 2.5°, both plus the data's own values; PCHIP resamples
+    // Intermediate grid, where the interpolant is evaluated: φr every 10° and finer near the
+    // lighting plane, θr every 5°, both plus the data's own values; PCHIP resamples
     // it to the output grid (ln S is smooth: the narrow retro lobe is not in it).
-    let mut phis: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
-    phis.extend([1.0, 2.0, 3.0, 4.0, 176.0, 177.0, 178.0, 179.0]);
+    let mut phis: Vec<f64> = (0..=18).map(|i| 10.0 * i as f64).collect();
+    phis.extend([
+        1.0, 2.0, 3.0, 4.0, 5.0, 7.5, 15.0, 165.0, 172.5, 175.0, 176.0, 177.0, 178.0, 179.0,
+    ]);
     phis.extend(
         phr_out
             .iter()
@@ -154,8 +161,8 @@ fn grid_slice(
     phis.extend(nodes.iter().map(|s| s.phr));
     let phis = tabulate::axis(phis);
     let top = if reach.is_finite() { tr_max } else { tr_top };
-    let mut thetas: Vec<f64> = (0..=36)
-        .map(|i| 2.5 * i as f64)
+    let mut thetas: Vec<f64> = (0..=18)
+        .map(|i| 5.0 * i as f64)
         .filter(|&t| t <= top)
         .collect();
     thetas.extend(nodes.iter().map(|s| s.tr));

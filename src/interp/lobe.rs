@@ -21,6 +21,8 @@
 //! cannot see); b is searched in [0, 1.5]; the lobe is kept only if it lowers the residual
 //! clearly more than noise would (by 2·sqrt(2/N) of the background-only residual, and ≥ 2 %).
 
+use rayon::prelude::*;
+
 use crate::angles::retro_angle;
 use crate::raw::Sample;
 
@@ -182,13 +184,31 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
                 .collect()
         })
         .collect();
+    // Shapes in parallel; each keeps its best, then the best of those.
+    let best = SHAPES
+        .par_iter()
+        .filter_map(|&shape| best_for_shape(shape, &rings, &slopes, &growth, base))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    let (res, lobe) = best?;
+    let needed = base * (2.0 * (2.0 / n_rows as f64).sqrt()).max(0.02);
+    (base - res >= needed).then_some(lobe)
+}
+
+/// The best (residual, lobe) for one shape over the grid of widths and slopes.
+fn best_for_shape(
+    shape: f64,
+    rings: &[Ring],
+    slopes: &[f64],
+    growth: &[Vec<Vec<f64>>],
+    base: f64,
+) -> Option<(f64, RetroLobe)> {
     let mut best: Option<(f64, RetroLobe)> = None;
     let mut g: Vec<Vec<f64>> = rings.iter().map(|r| vec![0.0; r.rows.len()]).collect();
-    for &shape in &SHAPES {
+    {
         for i in 0..N_W {
             let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
             let lw = w.ln();
-            for (gr, r) in g.iter_mut().zip(&rings) {
+            for (gr, r) in g.iter_mut().zip(rings) {
                 for (gi, row) in gr.iter_mut().zip(&r.rows) {
                     *gi = row.1 * (-(shape * (row.2 - lw)).exp()).exp();
                 }
@@ -227,9 +247,7 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
             }
         }
     }
-    let (res, lobe) = best?;
-    let needed = base * (2.0 * (2.0 / n_rows as f64).sqrt()).max(0.02);
-    (base - res >= needed).then_some(lobe)
+    best
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! Method (docs/method.md has the reasoning):
 //! 1. The retro lobe L (see [`crate::interp::lobe`]) is fitted to the ring of data around the
 //!    retro hole of every slice that surrounds it, with one shape for the whole material.
-//! 2. What remains, S = q − L (floored at a quarter of q, so noise at the peak cannot make it
+//! 2. What remains, S = q − L (floored at 5 % of q, so noise at the peak cannot make it
 //!    negative), is smooth: it is interpolated in ln S, so values spanning decades keep their
 //!    ratios and the result is positive.
 //! 3. Per θi slice, ln S is gridded by cubic Shepard (each nodal cubic bounded by the data it
@@ -35,6 +35,9 @@ use crate::tabulate;
 
 /// ε of the grazing variable t = −ln(cos θ + ε).
 const GRAZING_EPS: f64 = 0.01;
+/// S = q − L is kept above this fraction of q (noise at a lobe's peak must not make ln S
+/// undefined).
+const SMOOTH_FLOOR: f64 = 0.05;
 /// Nodes within this azimuth (degrees) of the lighting plane are mirrored across it.
 const MIRROR_BAND: f64 = 70.0;
 /// Largest |d ln S / dt| allowed when extending to grazing.
@@ -88,11 +91,15 @@ fn grid_slice(
         .map(|s| s.q)
         .filter(|&q| q > 0.0)
         .fold(f64::INFINITY, f64::min);
-    let floor = if floor.is_finite() { floor * 0.1 } else { 1e-9 };
+    let floor = if floor.is_finite() {
+        floor * SMOOTH_FLOOR
+    } else {
+        1e-9
+    };
     let mut tr_max: f64 = 0.0;
     for s in nodes {
         let l = lobe.map_or(0.0, |l| l.value(ti, s.phr, s.tr));
-        let smooth = (s.q - l).max(0.25 * s.q).max(floor);
+        let smooth = (s.q - l).max(SMOOTH_FLOOR * s.q).max(floor);
         let v = smooth.ln();
         tr_max = tr_max.max(s.tr);
         if s.tr == 0.0 {
@@ -243,7 +250,7 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
             start = i;
         }
     }
-    let lobe = lobe::fit(&slices);
+    let lobe = lobe::fit(&slices).map(|l| l.capped(samples));
     if let Some(l) = &lobe {
         tracing::debug!(
             "retro lobe: shape {}, width {:.2}°, peak {:.3} at 40°, grazing growth {:.2}",

@@ -10,6 +10,8 @@ use proptest::prelude::*;
 /// φr values including both edges, θr values including the pole.
 const PHR: [f64; 9] = [0.0, 2.0, 5.0, 30.0, 60.0, 90.0, 135.0, 175.0, 180.0];
 const TR: [f64; 10] = [0.0, 5.0, 15.0, 30.0, 45.0, 60.0, 70.0, 80.0, 88.0, 89.0];
+/// proptest's seed: CI judges the same cases on every run.
+const SEED: u64 = 0x9e37_79b9;
 
 #[derive(Debug, Clone)]
 struct Case {
@@ -72,7 +74,11 @@ fn measured(method: Method) -> Options {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 96,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(SEED),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn tables_are_finite_and_the_default_is_positive(c in case()) {
@@ -98,8 +104,9 @@ proptest! {
             let j = BrdfTable::node_index(&t.phr, s.phr).unwrap();
             let k = BrdfTable::node_index(&t.tr, s.tr).unwrap();
             let v = t.q[[i, j, k]];
-            // Exact but where the retro lobe was floored (noise at its peak): within 25 %.
-            prop_assert!((v / s.q - 1.0).abs() < 0.25, "({}, {}, {}): {} vs {}", s.ti, s.phr, s.tr, v, s.q);
+            // Exact, but where the retro lobe reached the data and the smooth part was floored
+            // (at 5 % of q): within that.
+            prop_assert!((v / s.q - 1.0).abs() < 0.05 + 1e-6, "({}, {}, {}): {} vs {}", s.ti, s.phr, s.tr, v, s.q);
         }
     }
 }

@@ -19,7 +19,8 @@
 //!
 //! Limits: widths below 1° are not tried (the hole is 2.5°: such a lobe is a spike the data
 //! cannot see); b is searched in [0, 1.5]; the lobe is kept only if it lowers the residual
-//! clearly more than noise would (by 2·sqrt(2/N) of the background-only residual, and ≥ 2 %).
+//! clearly more than noise would (by 2·sqrt(2/N) of the background-only residual, and ≥ 2 %),
+//! and it is scaled down if it would exceed any of the measurements it was fitted to.
 
 use rayon::prelude::*;
 
@@ -74,6 +75,21 @@ impl RetroLobe {
     /// Peak height (α = 0) at θi = θr = θ.
     pub fn peak(&self, theta: f64) -> f64 {
         (self.ln_amplitude + self.grazing * grazing_t(theta)).exp()
+    }
+
+    /// The lobe scaled down, if needed, so that it exceeds none of `samples`: where it would,
+    /// the smooth part left over would be negative and the completed table could not give the
+    /// measurement back.
+    pub fn capped(mut self, samples: &[Sample]) -> Self {
+        let over = samples
+            .iter()
+            .filter(|s| s.q > 0.0)
+            .map(|s| self.value(s.ti, s.phr, s.tr) / s.q)
+            .fold(0.0, f64::max);
+        if over > 1.0 {
+            self.ln_amplitude -= over.ln();
+        }
+        self
     }
 
     /// Retro angle beyond which the lobe is below `rel` of its peak.

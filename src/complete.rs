@@ -18,7 +18,7 @@
 
 use rayon::prelude::*;
 
-use crate::interp::shepard::{CubicShepard, ShepardError};
+use crate::interp::shepard::{inverse_distance, CubicShepard, ShepardError};
 use crate::interp::spline::extrapolation_weights;
 use crate::raw::Sample;
 use crate::table::BrdfTable;
@@ -190,20 +190,6 @@ fn grid_axes(tab: &Tabulated, g: &GridSpec, method: Method) -> Result<Axes, Comp
     }
 }
 
-/// Inverse-distance weighting (power 2) over all nodes: exact at nodes, within [min, max].
-fn idw(x: &[f64], y: &[f64], f: &[f64], px: f64, py: f64) -> f64 {
-    let (mut sw, mut swf) = (0.0, 0.0);
-    for i in 0..x.len() {
-        let d2 = (px - x[i]).powi(2) + (py - y[i]).powi(2);
-        if d2 == 0.0 {
-            return f[i];
-        }
-        sw += 1.0 / d2;
-        swf += f[i] / d2;
-    }
-    swf / sw
-}
-
 /// One θi slice of the data gridded on `(phr, tr)` by the paper's cubic Shepard.
 fn paper_slice(
     ti: f64,
@@ -237,9 +223,9 @@ fn paper_slice(
                 Some(Some(v)) => v,
                 Some(None) => {
                     outside += 1;
-                    idw(&x, &y, &f, p, t)
+                    inverse_distance(&x, &y, &f, p, t)
                 }
-                None => idw(&x, &y, &f, p, t),
+                None => inverse_distance(&x, &y, &f, p, t),
             };
             out.push(v);
         }
@@ -257,16 +243,7 @@ fn paper_slice(
 fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTable {
     let Axes { ti, phr, tr } = axes;
     // Slices of the data by θi (samples are sorted by θi).
-    let mut slices: Vec<(f64, &[Sample])> = Vec::new();
-    let mut start = 0;
-    for i in 1..=samples.len() {
-        if i == samples.len()
-            || tabulate::key(samples[i].ti, 0.0, 0.0) != tabulate::key(samples[start].ti, 0.0, 0.0)
-        {
-            slices.push((samples[start].ti, &samples[start..i]));
-            start = i;
-        }
-    }
+    let slices = tabulate::slices(samples);
     // Slices are independent: one per task, warnings gathered in slice order.
     let (gridded, slice_warnings): (Vec<Vec<f64>>, Vec<Vec<String>>) = slices
         .par_iter()

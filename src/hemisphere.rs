@@ -28,7 +28,7 @@ use crate::angles::retro_angle;
 use crate::complete::Axes;
 use crate::interp::lobe::{self, RetroLobe};
 use crate::interp::pchip;
-use crate::interp::shepard::CubicShepard;
+use crate::interp::shepard::{inverse_distance, CubicShepard};
 use crate::raw::Sample;
 use crate::table::BrdfTable;
 use crate::tabulate;
@@ -54,20 +54,6 @@ struct SliceGrid {
     tr_max: f64,
     /// ln S on the output grid, φr-major; NaN where θr > tr_max.
     ln_s: Vec<f64>,
-}
-
-/// Inverse-distance weighting (power 2): the fallback for slices too small for Shepard.
-fn idw(x: &[f64], y: &[f64], f: &[f64], px: f64, py: f64) -> f64 {
-    let (mut sw, mut swf) = (0.0, 0.0);
-    for i in 0..x.len() {
-        let d2 = (px - x[i]).powi(2) + (py - y[i]).powi(2);
-        if d2 == 0.0 {
-            return f[i];
-        }
-        sw += 1.0 / d2;
-        swf += f[i] / d2;
-    }
-    swf / sw
 }
 
 /// Grids one slice's ln S on (phr_out, tr_out).
@@ -146,8 +132,8 @@ fn grid_slice(
         let v = match &shepard {
             Ok(s) => s
                 .eval_bounded(px, py)
-                .unwrap_or_else(|| idw(&x, &y, &f, px, py)),
-            Err(_) => idw(&x, &y, &f, px, py),
+                .unwrap_or_else(|| inverse_distance(&x, &y, &f, px, py)),
+            Err(_) => inverse_distance(&x, &y, &f, px, py),
         };
         v.clamp(lo, hi)
     };
@@ -240,16 +226,7 @@ fn grid_slice(
 /// Completes tabulated samples on `axes` with the hemisphere method.
 pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTable {
     let Axes { ti, phr, tr } = axes;
-    let mut slices: Vec<(f64, &[Sample])> = Vec::new();
-    let mut start = 0;
-    for i in 1..=samples.len() {
-        if i == samples.len()
-            || tabulate::key(samples[i].ti, 0.0, 0.0) != tabulate::key(samples[start].ti, 0.0, 0.0)
-        {
-            slices.push((samples[start].ti, &samples[start..i]));
-            start = i;
-        }
-    }
+    let slices = tabulate::slices(samples);
     let lobe = lobe::fit(&slices).map(|l| l.capped(samples));
     if let Some(l) = &lobe {
         tracing::debug!(

@@ -131,6 +131,19 @@ fn worst_reciprocity(measured: &[Sample]) -> Option<ReciprocityMismatch> {
     worst
 }
 
+/// The θi slices of sorted samples: `(θi, its samples)` in increasing θi.
+pub fn slices(samples: &[Sample]) -> Vec<(f64, &[Sample])> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..=samples.len() {
+        if i == samples.len() || key(samples[i].ti, 0.0, 0.0) != key(samples[start].ti, 0.0, 0.0) {
+            out.push((samples[start].ti, &samples[start..i]));
+            start = i;
+        }
+    }
+    out
+}
+
 /// Sorted distinct values of one coordinate (rounded like node keys).
 pub fn axis(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
     let mut m: BTreeMap<i64, f64> = BTreeMap::new();

@@ -61,6 +61,16 @@ fn small_plan() -> String {
 
 const FAST_DRIVER: &str = "timeout_secs = 0.3\nmotion_timeout_secs = 1.0\nmeasure_timeout_secs = 1.0\nretry_initial_secs = 0.001\nreconnect_initial_secs = 0.05\nreconnect_max_secs = 0.5\nreconnect_attempts = 40";
 
+/// Runs `gonio run CFG ARGS…` and requires success, showing its stderr otherwise.
+fn run_ok(cfg: &Path, args: &[&str]) {
+    let out = gonio().arg("run").arg(cfg).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn only_run(dir: &Path) -> PathBuf {
     let runs: Vec<PathBuf> = std::fs::read_dir(dir.join("runs/c"))
         .unwrap()
@@ -232,12 +242,7 @@ fn disconnects_mid_run_are_survived() {
         "noise = 0.0\nfaults = \"disconnect=0.02,reconnect-secs=0.1\"\nseed = 4",
         FAST_DRIVER,
     );
-    let out = gonio().arg("run").arg(&cfg).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&cfg, &[]);
     let run = only_run(d.path());
     assert_exactly_once(&run);
     assert_complete_table(&run);
@@ -256,12 +261,7 @@ fn dropped_garbled_and_reset_faults_leave_values_exact() {
         "noise = 0.0\nfaults = \"drop=0.03,garble=0.03,reset=0.01\"\nseed = 9",
         FAST_DRIVER,
     );
-    let out = gonio().arg("run").arg(&cfg).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&cfg, &[]);
     let run = only_run(d.path());
     assert_exactly_once(&run);
     let model = gonio_sim::models::Model::preset("asphalt").unwrap();
@@ -290,12 +290,7 @@ fn noisy_values_are_within_the_noise() {
         "noise = 0.02\nsample = \"marking\"",
         FAST_DRIVER,
     );
-    let out = gonio().arg("run").arg(&cfg).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&cfg, &[]);
     let model = gonio_sim::models::Model::preset("marking").unwrap();
     let raw = read_raw(&only_run(d.path()).join("raw.txt"), Layout::Paper).unwrap();
     let rel: Vec<f64> = raw

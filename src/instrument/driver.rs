@@ -433,38 +433,31 @@ impl<C: Connector> Instrument<C> {
         self.wait_motion().await
     }
 
-    /// The device's limits.
-    pub async fn limits(&mut self) -> Result<Limits, DriverError> {
+    /// A quick query that survives a lost link: reconnects and asks again.
+    async fn ask_recovering<T>(
+        &mut self,
+        query: &str,
+        parse: impl Fn(&str) -> Result<T, String> + Copy,
+    ) -> Result<T, DriverError> {
         loop {
-            let r = self
-                .ask_retrying(
-                    "GONI:LIM?",
-                    secs(self.settings.timeout_secs),
-                    protocol::parse_limits,
-                )
-                .await;
-            match r {
-                Ok(l) => return Ok(l),
+            let wait = secs(self.settings.timeout_secs);
+            match self.ask_retrying(query, wait, parse).await {
+                Ok(v) => return Ok(v),
                 Err(e) => self.recover(e).await?,
             }
         }
     }
 
+    /// The device's limits.
+    pub async fn limits(&mut self) -> Result<Limits, DriverError> {
+        self.ask_recovering("GONI:LIM?", protocol::parse_limits)
+            .await
+    }
+
     /// Instrument time the device accounted so far (s), if it reports one.
     pub async fn instrument_time(&mut self) -> Result<Option<f64>, DriverError> {
-        loop {
-            let r = self
-                .ask_retrying(
-                    "SYST:TIME?",
-                    secs(self.settings.timeout_secs),
-                    protocol::parse_number,
-                )
-                .await;
-            match r {
-                Ok(t) => return Ok(t),
-                Err(e) => self.recover(e).await?,
-            }
-        }
+        self.ask_recovering("SYST:TIME?", protocol::parse_number)
+            .await
     }
 
     /// Handles a failed step: a lost link is reopened; anything else is final.

@@ -18,6 +18,22 @@
 //! of Renka's cell search order (a cell grid still bounds the search); the selected sets are
 //! the same because both rules include every node tied at the cut-off distance.
 
+/// Shepard's original method, inverse-distance weighting with power 2 over all nodes: exact at
+/// the nodes, bounded by their smallest and largest values, defined for any node set. The
+/// completions' fallback where the cubic method cannot be built or does not reach.
+pub fn inverse_distance(x: &[f64], y: &[f64], f: &[f64], px: f64, py: f64) -> f64 {
+    let (mut sw, mut swf) = (0.0, 0.0);
+    for i in 0..x.len() {
+        let d2 = (px - x[i]).powi(2) + (py - y[i]).powi(2);
+        if d2 == 0.0 {
+            return f[i];
+        }
+        sw += 1.0 / d2;
+        swf += f[i] / d2;
+    }
+    swf / sw
+}
+
 /// Parameters of the interpolant.
 #[derive(Debug, Clone, Copy)]
 pub struct Params {

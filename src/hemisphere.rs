@@ -39,7 +39,7 @@ const GRAZING_EPS: f64 = 0.01;
 /// undefined).
 const SMOOTH_FLOOR: f64 = 0.05;
 /// Nodes within this azimuth (degrees) of the lighting plane are mirrored across it.
-const MIRROR_BAND: f64 = 70.0;
+const MIRROR_BAND: f64 = 45.0;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
 
@@ -54,6 +54,22 @@ struct SliceGrid {
     tr_max: f64,
     /// ln S on the output grid, φr-major; NaN where θr > tr_max.
     ln_s: Vec<f64>,
+}
+
+/// At θi = 0 the light is along the normal and the azimuth means nothing: every φr is the same
+/// geometry, so each θr column takes its mean over φr.
+fn azimuth_mean_at_normal(ti: f64, ln_s: &mut [f64], np: usize, nt: usize) {
+    if ti != 0.0 {
+        return;
+    }
+    for k in 0..nt {
+        if ln_s[k].is_finite() {
+            let mean = (0..np).map(|j| ln_s[j * nt + k]).sum::<f64>() / np as f64;
+            for j in 0..np {
+                ln_s[j * nt + k] = mean;
+            }
+        }
+    }
 }
 
 /// Grids one slice's ln S on (phr_out, tr_out).
@@ -167,6 +183,28 @@ fn grid_slice(
         .filter(|&t| t <= reach + 1e-9)
         .collect();
     let (na, nb, nc) = (phis.len(), thetas.len(), covered.len());
+    let mut ln_s = vec![f64::NAN; phr_out.len() * tr_out.len()];
+    if phr_out.len() * nc <= na * nb {
+        // A coarse output grid (the paper's): evaluate on it directly, no resampling.
+        for (j, &p) in phr_out.iter().enumerate() {
+            for (k, &t) in tr_out
+                .iter()
+                .enumerate()
+                .take_while(|(_, &t)| t <= reach + 1e-9)
+            {
+                ln_s[j * tr_out.len() + k] = value(p, t);
+            }
+        }
+        azimuth_mean_at_normal(ti, &mut ln_s, phr_out.len(), tr_out.len());
+        return (
+            SliceGrid {
+                ti,
+                tr_max: reach,
+                ln_s,
+            },
+            warning,
+        );
+    }
     let mut mid = vec![0.0; na * nb];
     for (a, &p) in phis.iter().enumerate() {
         for (b, &t) in thetas.iter().enumerate() {
@@ -183,7 +221,6 @@ fn grid_slice(
             &mut along_tr[a * nc..(a + 1) * nc],
         );
     }
-    let mut ln_s = vec![f64::NAN; phr_out.len() * tr_out.len()];
     let mut column = vec![0.0; na];
     let mut out = vec![0.0; phr_out.len()];
     for (b, &t) in covered.iter().enumerate() {
@@ -199,20 +236,7 @@ fn grid_slice(
             ln_s[j * tr_out.len() + k] = *v;
         }
     }
-    if ti == 0.0 {
-        // Light along the normal: the azimuth means nothing, every φr is the same geometry.
-        for k in 0..tr_out.len() {
-            let col: Vec<f64> = (0..phr_out.len())
-                .map(|j| ln_s[j * tr_out.len() + k])
-                .collect();
-            if col[0].is_finite() {
-                let mean = col.iter().sum::<f64>() / col.len() as f64;
-                for j in 0..phr_out.len() {
-                    ln_s[j * tr_out.len() + k] = mean;
-                }
-            }
-        }
-    }
+    azimuth_mean_at_normal(ti, &mut ln_s, phr_out.len(), tr_out.len());
     (
         SliceGrid {
             ti,

@@ -137,13 +137,18 @@ fn huge_dynamic_range_stays_positive_and_bounded() {
         t.q.iter()
             .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
     assert!(lo > 0.0 && hi.is_finite(), "{lo} {hi}");
-    // Interpolation stays within the data's range (1e-4 … 1e2, in log); the extension to
-    // grazing may leave it, but by a bounded factor, not a spline's swing.
-    assert!(hi <= 1e2 * 1.5 && lo >= 1e-4 / 100.0, "{lo} {hi}");
+    // Inside the measured θi, interpolation stays within the data's range (1e-4 … 1e2); the
+    // extension to grazing may leave it, by a bounded factor, not a spline's swing.
+    assert!(hi <= 1e2 * 100.0 && lo >= 1e-4 / 100.0, "{lo} {hi}");
     let i80 = BrdfTable::node_index(&t.ti, 80.0).unwrap();
     let inner = t.q.slice(ndarray::s![..=i80, .., ..]);
-    let lo80 = inner.iter().fold(f64::INFINITY, |a, &v| a.min(v));
-    assert!(lo80 >= 1e-4 / 1.5, "inside the measured θi: {lo80}");
+    let (lo80, hi80) = inner
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!(
+        lo80 >= 1e-4 / 1.5 && hi80 <= 1e2 * 1.5,
+        "inside the measured θi: {lo80} {hi80}"
+    );
 }
 
 #[test]

@@ -3,6 +3,7 @@
 //! never a torn one, even across a crash.
 
 use std::io::Write;
+use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 
 /// Writes `bytes` to `path` atomically.
@@ -21,8 +22,11 @@ fn replace(path: &Path, bytes: &[u8], durable: bool) -> std::io::Result<()> {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
+    // A temporary file is private (0600) by default; the result is a normal output file, so it
+    // gets the mode any new file gets here (0666 less the umask), readable by the lab's tools.
     let mut tmp = tempfile::Builder::new()
         .prefix(".gonio-tmp-")
+        .permissions(std::fs::Permissions::from_mode(0o666))
         .tempfile_in(dir)?;
     tmp.write_all(bytes)?;
     if durable {
@@ -42,6 +46,8 @@ pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
 
 #[cfg(test)]
 mod tests {
+    use std::os::unix::fs::PermissionsExt;
+
     #[test]
     fn replaces_content() {
         let d = tempfile::tempdir().unwrap();
@@ -50,5 +56,10 @@ mod tests {
         super::write(&p, b"two").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+        // The same mode as any file created here (not the temporary file's private 0600).
+        let plain = d.path().join("plain.txt");
+        std::fs::write(&plain, b"x").unwrap();
+        let mode = |p: &std::path::Path| p.metadata().unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&p), mode(&plain));
     }
 }

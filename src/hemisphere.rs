@@ -26,15 +26,13 @@ use rayon::prelude::*;
 
 use crate::angles::retro_angle;
 use crate::complete::Axes;
-use crate::interp::lobe::{self, RetroLobe};
+use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::pchip;
 use crate::interp::shepard::{inverse_distance, CubicShepard};
 use crate::raw::Sample;
 use crate::table::BrdfTable;
 use crate::tabulate;
 
-/// ε of the grazing variable t = −ln(cos θ + ε).
-const GRAZING_EPS: f64 = 0.01;
 /// S = q − L is kept above this fraction of q (noise at a lobe's peak must not make ln S
 /// undefined).
 const SMOOTH_FLOOR: f64 = 0.05;
@@ -42,10 +40,6 @@ const SMOOTH_FLOOR: f64 = 0.05;
 const MIRROR_BAND: f64 = 45.0;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
-
-fn grazing_t(theta: f64) -> f64 {
-    -(theta.to_radians().cos().max(0.0) + GRAZING_EPS).ln()
-}
 
 /// One θi slice of the smooth part, resampled on the output (φr, θr) grid.
 struct SliceGrid {
@@ -274,11 +268,14 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
     }
     let (np, nt) = (phr.len(), tr.len());
     let mut table = BrdfTable::zeros(ti.clone(), phr.clone(), tr.clone());
-    // ln S along θi, per output θi block (parallel).
-    let blocks: Vec<Vec<f64>> = ti
-        .par_iter()
-        .map(|&t| {
-            let mut block = vec![0.0; np * nt];
+    // ln S along θi, written block by block (one θi per task) into the table.
+    table
+        .q
+        .as_slice_mut()
+        .expect("standard layout")
+        .par_chunks_mut(np * nt)
+        .zip(ti.par_iter())
+        .for_each(|(block, &t)| {
             for (k, &r) in tr.iter().enumerate() {
                 // Slices covering this θr.
                 let cover: Vec<&SliceGrid> = g.iter().filter(|s| s.tr_max + 1e-9 >= r).collect();
@@ -300,17 +297,7 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
                     };
                 }
             }
-            block
-        })
-        .collect();
-    for (i, b) in blocks.into_iter().enumerate() {
-        table
-            .q
-            .index_axis_mut(ndarray::Axis(0), i)
-            .as_slice_mut()
-            .expect("standard layout")
-            .copy_from_slice(&b);
-    }
+        });
     symmetrize(&mut table);
     // q = S + L. The retro angle comes from precomputed sines and cosines of the axes (cos α
     // = sin θi sin θr cos φr + cos θi cos θr), and only cells within the lobe's reach pay for
@@ -320,8 +307,8 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
     let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
     let phr_cos: Vec<f64> = phr.iter().map(|v| v.to_radians().cos()).collect();
     let (ti_t, tr_t): (Vec<f64>, Vec<f64>) = (
-        ti.iter().map(|&v| lobe::grazing_t(v)).collect(),
-        tr.iter().map(|&v| lobe::grazing_t(v)).collect(),
+        ti.iter().map(|&v| grazing_t(v)).collect(),
+        tr.iter().map(|&v| grazing_t(v)).collect(),
     );
     let reach = lobe.as_ref().map_or(0.0, |l| l.reach(1e-9));
     let cos_reach = reach.to_radians().cos();

@@ -28,7 +28,7 @@ use crate::angles::retro_angle;
 use crate::complete::Axes;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::pchip;
-use crate::interp::shepard::{inverse_distance, CubicShepard};
+use crate::interp::shepard::{inverse_distance, CubicShepard, Params};
 use crate::raw::Sample;
 use crate::table::BrdfTable;
 use crate::tabulate;
@@ -38,6 +38,10 @@ use crate::tabulate;
 const SMOOTH_FLOOR: f64 = 0.05;
 /// Nodes within this azimuth (degrees) of the lighting plane are mirrored across it.
 const MIRROR_BAND: f64 = 45.0;
+/// Nodes per nodal fit and per weight radius. Smaller than Scilab's 17 and 30: ln S is smooth
+/// once the lobe is out, the mirrored disks are dense, and the fits are most of the run time.
+const FIT_NODES: usize = 13;
+const WEIGHT_NODES: usize = 20;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
 
@@ -125,7 +129,12 @@ fn grid_slice(
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
             (a.min(v), b.max(v))
         });
-    let shepard = CubicShepard::new(&x, &y, &f);
+    let n1 = x.len().saturating_sub(1);
+    let params = Params {
+        nc: FIT_NODES.min(n1),
+        nw: WEIGHT_NODES.min(n1),
+    };
+    let shepard = CubicShepard::with_params(&x, &y, &f, params);
     let warning = shepard.as_ref().err().map(|e| {
         format!(
             "θi = {ti}: cubic Shepard impossible ({e}); slice filled by inverse-distance weighting"

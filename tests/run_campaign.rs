@@ -450,6 +450,27 @@ async fn a_second_run_on_the_same_port_fails_fast() {
 }
 
 #[test]
+fn a_missing_port_fails_at_once_with_its_name() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("plan.txt"), small_plan()).unwrap();
+    let text = "output = \"runs\"\n[instruments.lab]\nport = \"/dev/ttyNOPE7\"\n[[campaign]]\nname = \"a\"\nsample = \"s\"\nplan = \"plan.txt\"\n";
+    std::fs::write(d.path().join("lab.toml"), text).unwrap();
+    let t = Instant::now();
+    let out = gonio()
+        .arg("run")
+        .arg(d.path().join("lab.toml"))
+        .output()
+        .unwrap();
+    assert!(
+        t.elapsed() < Duration::from_secs(10),
+        "took {:?}",
+        t.elapsed()
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/dev/ttyNOPE7 does not exist"));
+}
+
+#[test]
 fn bad_configs_are_refused_naming_the_key() {
     let d = tempfile::tempdir().unwrap();
     let cfg = config(d.path(), &small_plan(), "speed = \"warp\"", "");

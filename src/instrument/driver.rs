@@ -228,8 +228,9 @@ impl<C: Connector> Instrument<C> {
         }
     }
 
-    /// Opens the link (first time: a busy port fails at once, a missing one is waited for
-    /// like a reconnect), identifies the device, clears its queue and homes it if needed.
+    /// Opens the link (a port that is busy or missing fails at once; one that opens but does
+    /// not answer is retried like a reconnect), identifies the device, clears its queue and
+    /// homes it if needed.
     pub async fn connect(&mut self) -> Result<Identity, DriverError> {
         self.reopen(true).await?;
         self.identity.clone().ok_or(DriverError::Gone(0))
@@ -261,7 +262,10 @@ impl<C: Connector> Instrument<C> {
                         }
                     }
                 }
-                Err(e) if !e.is_transient() => return Err(e.into()),
+                // A busy port never frees itself; at the very first attempt a missing one is a
+                // wrong path or an unplugged adapter, which the user must hear about now, not
+                // after minutes of backoff. Once it has opened, a vanished port is waited for.
+                Err(e) if (first && attempt == 1) || !e.is_transient() => return Err(e.into()),
                 Err(e) => tracing::warn!("{e}; retrying"),
             }
             if attempt >= self.settings.reconnect_attempts {

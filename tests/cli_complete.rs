@@ -146,3 +146,47 @@ fn crlf_tabs_and_no_final_newline_are_fine() {
     std::fs::write(&p, text.trim_end()).unwrap();
     gonio().arg("complete").arg(&p).assert().success();
 }
+
+#[test]
+fn default_method_on_a_uniform_grid_is_positive_and_reciprocal() {
+    let d = tempfile::tempdir().unwrap();
+    let tsv = d.path().join("t.tsv");
+    gonio()
+        .arg("complete")
+        .arg(fixture_raw())
+        .args(["--grid", "5", "--table"])
+        .arg(&tsv)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("19×37×19"));
+    let t = gonio::formats::tsv::read(&tsv).unwrap();
+    assert!(t.q.iter().all(|&v| v > 0.0 && v.is_finite()));
+    // Reciprocity holds wherever both cells are on the grid.
+    for (i, &ti) in t.ti.iter().enumerate() {
+        for (k, &tr) in t.tr.iter().enumerate() {
+            let (Some(i2), Some(k2)) = (
+                gonio::table::BrdfTable::node_index(&t.ti, tr),
+                gonio::table::BrdfTable::node_index(&t.tr, ti),
+            ) else {
+                continue;
+            };
+            for j in 0..t.phr.len() {
+                let (a, b) = (t.q[[i, j, k]], t.q[[i2, j, k2]]);
+                assert!((a - b).abs() <= 1e-12 * a, "({ti}, {j}, {tr}): {a} vs {b}");
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_method_or_grid_is_a_usage_error() {
+    for args in [["--method", "magic"], ["--grid", "0"], ["--grid", "fine"]] {
+        gonio()
+            .arg("complete")
+            .arg(fixture_raw())
+            .args(args)
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains(args[1]));
+    }
+}

@@ -130,11 +130,13 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             w.b.tr
         ));
     }
-    let rho: Vec<String> =
-        t.ti.iter()
-            .zip(t.rho_all())
-            .map(|(ti, r)| format!("{ti}: {r:.4}"))
-            .collect();
+    // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them all.
+    let rho_all = t.rho_all();
+    let step = t.ti.len().div_ceil(20).max(1);
+    let rho: Vec<String> = (0..t.ti.len())
+        .filter(|&i| i % step == 0 || i + 1 == t.ti.len())
+        .map(|i| format!("{}: {:.4}", t.ti[i], rho_all[i]))
+        .collect();
     lines.push(format!("ρ(θi): {}", rho.join(", ")));
     let bsdf_path = match (&job.bsdf, &job.tsv) {
         (None, None) => Some(job.raw.with_extension("bsdf")),

@@ -20,7 +20,7 @@
 //! Limits: widths below 1° are not tried (the hole is 2.5°: such a lobe is a spike the data
 //! cannot see); b is searched in [0, 1.5]; the lobe is kept only if it lowers the residual
 //! clearly more than noise would (by 2·sqrt(2/N) of the background-only residual, and ≥ 2 %),
-//! and it is scaled down if it would exceed any of the measurements it was fitted to.
+//! and it is scaled down if it would exceed any measurement ([`RetroLobe::capped`]).
 
 use rayon::prelude::*;
 

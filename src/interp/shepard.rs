@@ -384,8 +384,18 @@ impl CubicShepard {
         let mut order: Vec<(f64, usize)> = Vec::with_capacity(lmax);
         let mut keys: Vec<u64> = Vec::with_capacity(8 * lmax);
         for k in 0..n {
-            cells.nearest(x, y, k, lmax, &mut keys, &mut order);
-            let (rwk, coeffs) = fit_node(k, x, y, f, &order, p, lmax)?;
+            // Most fits stop a few neighbours past max(NC, NW); fetch that many first and the
+            // full LMAX only for the fits that need more (an ill-conditioned neighbourhood).
+            let want = (p.nc.max(p.nw) + 8).min(lmax);
+            cells.nearest(x, y, k, want, &mut keys, &mut order);
+            let fitted = match fit_node(k, x, y, f, &order, p, lmax)? {
+                Some(fit) => fit,
+                None => {
+                    cells.nearest(x, y, k, lmax, &mut keys, &mut order);
+                    fit_node(k, x, y, f, &order, p, lmax)?.expect("all LMAX neighbours given")
+                }
+            };
+            let (rwk, coeffs) = fitted;
             rw[k] = rwk;
             a[k] = coeffs;
             local[k] = order
@@ -470,7 +480,8 @@ impl CubicShepard {
 }
 
 /// Fits the nodal cubic of node `k` from its neighbours `near` (sorted by distance, at most
-/// `lmax` long) and returns its weight radius and coefficients. Follows CSHEP2's selection:
+/// `lmax` long) and returns its weight radius and coefficients, or `None` if `near` is shorter
+/// than `lmax` and the selection needed more of them. Follows CSHEP2's selection:
 /// the fit takes every node strictly inside Rc, the distance of the first neighbour beyond the
 /// NC-th that is not tied with its predecessor; when the fit is ill-conditioned, equations are
 /// added one distance-group at a time (earlier rows keep their weights, as in CSHEP2), and at
@@ -483,7 +494,7 @@ fn fit_node(
     near: &[(f64, usize)],
     p: Params,
     lmax: usize,
-) -> Result<(f64, [f64; 9]), ShepardError> {
+) -> Result<Option<(f64, [f64; 9])>, ShepardError> {
     let tied = |rs: f64, rsold: f64| (rs - rsold) / rs < TIE_TOLERANCE;
     // Pass 1: neighbour count, radii and the column scale.
     let (mut rs, mut sum, mut rws, mut rc) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -503,6 +514,9 @@ fn fit_node(
             break;
         }
         lnp += 1;
+        if lnp > near.len() {
+            return Ok(None);
+        }
         let rsold = rs;
         rs = near[lnp - 1].0;
         if rs == 0.0 {
@@ -567,7 +581,9 @@ fn fit_node(
                 rc = (1.1 * rs).sqrt();
                 break;
             }
-            // near[neq] exists: neq < lmax == near.len().
+            if neq >= near.len() {
+                return Ok(None);
+            }
             rs = near[neq].0;
             if !tied(rs, rsold) {
                 rc = rs.sqrt();
@@ -594,7 +610,7 @@ fn fit_node(
     if c.iter().any(|v| !v.is_finite()) {
         return Err(ShepardError::Collinear);
     }
-    Ok((rw, c))
+    Ok(Some((rw, c)))
 }
 
 #[cfg(test)]

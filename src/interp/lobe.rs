@@ -220,46 +220,44 @@ fn best_for_shape(
 ) -> Option<(f64, RetroLobe)> {
     let mut best: Option<(f64, RetroLobe)> = None;
     let mut g: Vec<Vec<f64>> = rings.iter().map(|r| vec![0.0; r.rows.len()]).collect();
-    {
-        for i in 0..N_W {
-            let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
-            let lw = w.ln();
-            for (gr, r) in g.iter_mut().zip(rings) {
-                for (gi, row) in gr.iter_mut().zip(&r.rows) {
-                    *gi = row.1 * (-(shape * (row.2 - lw)).exp()).exp();
-                }
+    for i in 0..N_W {
+        let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
+        let lw = w.ln();
+        for (gr, r) in g.iter_mut().zip(rings) {
+            for (gi, row) in gr.iter_mut().zip(&r.rows) {
+                *gi = row.1 * (-(shape * (row.2 - lw)).exp()).exp();
             }
-            for (bi, &b) in slopes.iter().enumerate() {
-                let (mut sgy, mut sgg) = (0.0, 0.0);
-                for ((r, gr), e) in rings.iter().zip(&g).zip(&growth[bi]) {
-                    let (mut gy, mut gg, mut xg) = (0.0, 0.0, [0.0; 3]);
-                    for (((row, py), gi), ei) in r.rows.iter().zip(&r.py).zip(gr).zip(e) {
-                        let v = gi * ei;
-                        gy += v * py;
-                        gg += v * v;
-                        for (x, c) in xg.iter_mut().zip(&row.0) {
-                            *x += c * v;
-                        }
+        }
+        for (bi, &b) in slopes.iter().enumerate() {
+            let (mut sgy, mut sgg) = (0.0, 0.0);
+            for ((r, gr), e) in rings.iter().zip(&g).zip(&growth[bi]) {
+                let (mut gy, mut gg, mut xg) = (0.0, 0.0, [0.0; 3]);
+                for (((row, py), gi), ei) in r.rows.iter().zip(&r.py).zip(gr).zip(e) {
+                    let v = gi * ei;
+                    gy += v * py;
+                    gg += v * v;
+                    for (x, c) in xg.iter_mut().zip(&row.0) {
+                        *x += c * v;
                     }
-                    let proj: f64 = (0..3)
-                        .map(|a| (0..3).map(|c| xg[a] * r.m[a][c] * xg[c]).sum::<f64>())
-                        .sum();
-                    sgy += gy;
-                    sgg += (gg - proj).max(0.0);
                 }
-                if sgg <= 0.0 || sgy <= 0.0 {
-                    continue;
-                }
-                let res = base - sgy * sgy / sgg;
-                if best.as_ref().is_none_or(|x| res < x.0) {
-                    let lobe = RetroLobe {
-                        shape,
-                        width: w,
-                        ln_amplitude: (sgy / sgg).ln(),
-                        grazing: b,
-                    };
-                    best = Some((res, lobe));
-                }
+                let proj: f64 = (0..3)
+                    .map(|a| (0..3).map(|c| xg[a] * r.m[a][c] * xg[c]).sum::<f64>())
+                    .sum();
+                sgy += gy;
+                sgg += (gg - proj).max(0.0);
+            }
+            if sgg <= 0.0 || sgy <= 0.0 {
+                continue;
+            }
+            let res = base - sgy * sgy / sgg;
+            if best.as_ref().is_none_or(|x| res < x.0) {
+                let lobe = RetroLobe {
+                    shape,
+                    width: w,
+                    ln_amplitude: (sgy / sgg).ln(),
+                    grazing: b,
+                };
+                best = Some((res, lobe));
             }
         }
     }

@@ -19,6 +19,7 @@ use crate::journal::{self, Journal, NoValue};
 use crate::progress::Progress;
 use crate::raw::{self, PlanPoint, Sample};
 use crate::rundir::{self, files, CompletionSummary, RunState, Status};
+use crate::table::BrdfTable;
 use crate::tabulate;
 
 /// How `gonio run` was asked to start.
@@ -197,17 +198,20 @@ pub async fn run(
     }
     state.status = Status::Acquired;
     rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-    if let Err(e) = complete_run(campaign, &dir, &mut state) {
-        state.status = Status::Failed;
-        state.message = Some(e.to_string());
-        rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-        return Err(e);
-    }
+    let table = match complete_run(campaign, &dir, &mut state) {
+        Ok(t) => t,
+        Err(e) => {
+            state.status = Status::Failed;
+            state.message = Some(e.to_string());
+            rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
+            return Err(e);
+        }
+    };
     state.status = Status::Completed;
     state.message = None;
     state.finished = Some(jiff::Timestamp::now());
     rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-    write_report(&dir, &state)?;
+    write_report(&dir, &state, &table)?;
     Ok(RunOutcome { dir, state })
 }
 
@@ -432,8 +436,12 @@ async fn measure_all(
     Ok(())
 }
 
-/// Completes the run's journal into its tables.
-fn complete_run(campaign: &Campaign, dir: &Path, state: &mut RunState) -> Result<(), RunError> {
+/// Completes the run's journal into its tables; returns the table for the report.
+fn complete_run(
+    campaign: &Campaign,
+    dir: &Path,
+    state: &mut RunState,
+) -> Result<BrdfTable, RunError> {
     let raw_path = dir.join(files::RAW);
     let samples = raw::read_raw(&raw_path, raw::Layout::Paper)
         .map_err(|e| RunError::Completion(e.to_string()))?;
@@ -457,12 +465,10 @@ fn complete_run(campaign: &Campaign, dir: &Path, state: &mut RunState) -> Result
         warnings: done.warnings,
         seconds,
     });
-    Ok(())
+    Ok(done.table)
 }
 
-fn write_report(dir: &Path, s: &RunState) -> Result<(), RunError> {
-    let table =
-        tsv::read(&dir.join(files::TSV)).map_err(|e| RunError::Completion(e.to_string()))?;
+fn write_report(dir: &Path, s: &RunState, table: &BrdfTable) -> Result<(), RunError> {
     let mut r = String::new();
     r.push_str(&format!(
         "# Run {} of campaign {}\n\n",

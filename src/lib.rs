@@ -14,6 +14,7 @@
 //! - [`config`]: campaign configuration (TOML), validated.
 //! - [`campaign`]: one acquisition run: plan, journals, completion, report.
 //! - [`journal`]: append-only fsynced journals, torn-line recovery.
+//! - [`plan`]: measurement plans, their order and instrument time.
 //! - [`rundir`]: run directories and their state file.
 //! - [`progress`]: progress bar or log lines.
 //! - [`atomic`]: atomic, fsynced file writes.
@@ -31,6 +32,7 @@ pub mod hemisphere;
 pub mod instrument;
 pub mod interp;
 pub mod journal;
+pub mod plan;
 pub mod progress;
 pub mod raw;
 pub mod rundir;

@@ -65,6 +65,21 @@ enum Command {
         #[arg(long)]
         table: Option<PathBuf>,
     },
+    /// Write a measurement plan (reachable points, ordered to save motor time).
+    Plan {
+        /// Instrument limits: max θi, max θr, min angle from retroreflection.
+        #[arg(long, default_value = "85,89,2.5")]
+        limits: String,
+        /// Strategy: `paper` (the founding paper's uniform grid).
+        #[arg(long, default_value = "paper", value_parser = ["paper"])]
+        strategy: String,
+        /// Integration time per point (s), for the instrument-time estimate.
+        #[arg(long, default_value_t = 1.0)]
+        integration: f64,
+        /// Plan file to write (default: standard output).
+        #[arg(short = 'o', long = "output")]
+        output: Option<PathBuf>,
+    },
     /// Run one acquisition campaign: measure the plan, journal every point, complete the table.
     Run {
         /// Campaign configuration (TOML).
@@ -146,6 +161,49 @@ fn main() -> ExitCode {
                 }
                 Err(e) => fail(&e, e.is_input_error()),
             }
+        }
+        Command::Plan {
+            limits,
+            strategy: _,
+            integration,
+            output,
+        } => {
+            let limits = match gonio::instrument::protocol::parse_limits(&limits) {
+                Ok(l) if l.ti_max > 0.0 && l.tr_max > 0.0 && l.retro_min >= 0.0 => l,
+                _ => {
+                    return fail(
+                        &format!("--limits '{limits}': expected TI_MAX,TR_MAX,RETRO_MIN"),
+                        true,
+                    )
+                }
+            };
+            if !(integration.is_finite() && integration > 0.0) {
+                return fail(&"--integration must be a positive number of seconds", true);
+            }
+            let motors = gonio_sim::motion::MotorModel::default();
+            let naive = gonio::plan::paper_grid(&limits);
+            let ordered = gonio::plan::order(&naive, &motors, integration);
+            let t =
+                |p: &[gonio::raw::PlanPoint]| gonio::plan::instrument_time(p, &motors, integration);
+            let summary = format!(
+                "{} points; instrument time {:.0} s ({:.2} h) ordered, {:.0} s in grid order, lower bound {:.0} s",
+                ordered.len(),
+                t(&ordered),
+                t(&ordered) / 3600.0,
+                t(&naive),
+                gonio::plan::lower_bound(&ordered, &motors, integration)
+            );
+            let text = gonio::plan::to_text(&ordered, &format!("paper plan: {summary}"));
+            match output {
+                Some(p) => {
+                    if let Err(e) = gonio::atomic::write(&p, text.as_bytes()) {
+                        return fail(&format!("cannot write {}: {e}", p.display()), false);
+                    }
+                    println!("{summary}\nwrote {}", p.display());
+                }
+                None => print!("{text}"),
+            }
+            ExitCode::SUCCESS
         }
         Command::Run {
             config,

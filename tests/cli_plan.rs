@@ -1,0 +1,50 @@
+//! `gonio plan` as a process: the plan file parses, every point is reachable, the summary
+//! names the instrument time; bad limits are a usage error.
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+
+#[test]
+fn paper_plan_is_reachable_and_ordered() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("plan.txt");
+    Command::cargo_bin("gonio")
+        .unwrap()
+        .args(["plan", "--strategy", "paper", "-o"])
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("instrument time"));
+    let plan = gonio::raw::read_plan(&out).unwrap();
+    assert!((3600..3780).contains(&plan.len()), "{}", plan.len());
+    let lab = gonio::instrument::protocol::Limits::LAB;
+    assert!(plan.iter().all(|p| lab.reachable(p.ti, p.phr, p.tr)));
+    // Tighter limits give fewer points, all within them.
+    let small = d.path().join("small.txt");
+    Command::cargo_bin("gonio")
+        .unwrap()
+        .args(["plan", "--limits", "60,80,5", "-o"])
+        .arg(&small)
+        .assert()
+        .success();
+    let tight = gonio::instrument::protocol::Limits {
+        ti_max: 60.0,
+        tr_max: 80.0,
+        retro_min: 5.0,
+    };
+    let plan2 = gonio::raw::read_plan(&small).unwrap();
+    assert!(plan2.len() < plan.len() && plan2.iter().all(|p| tight.reachable(p.ti, p.phr, p.tr)));
+}
+
+#[test]
+fn bad_limits_are_refused() {
+    for bad in ["85,89", "x,89,2.5", "-1,89,2.5"] {
+        Command::cargo_bin("gonio")
+            .unwrap()
+            .arg("plan")
+            .arg(format!("--limits={bad}"))
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains("--limits"));
+    }
+}

@@ -12,12 +12,15 @@
 
 use std::time::Instant;
 
+#[path = "common/mod.rs"]
+mod common;
+
 use gonio::angles::retro_angle;
 use gonio::complete::{complete, GridSpec, Method, Options};
 use gonio::raw::Sample;
 use gonio::tabulate::tabulate;
 use gonio_sim::models::Model;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -46,69 +49,9 @@ fn paper_samples(m: &Model, noise: f64, seed: u64) -> Vec<Sample> {
     v
 }
 
-struct Region {
-    name: &'static str,
-    points: Vec<(f64, f64, f64)>,
-}
-
-fn regions(seed: u64) -> Vec<Region> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut retro = Vec::new();
-    while retro.len() < 400 {
-        let ti: f64 = rng.gen_range(5.0..80.0);
-        let (phr, tr) = (rng.gen_range(0.0..6.0), ti + rng.gen_range(-2.5..2.5));
-        if retro_angle(ti, phr, tr) < 2.5 {
-            retro.push((ti, phr, tr));
-        }
-    }
-    let grazing = (0..400)
-        .map(|_| {
-            (
-                rng.gen_range(85.0..90.0),
-                rng.gen_range(0.0..180.0),
-                rng.gen_range(0.0..89.0),
-            )
-        })
-        .collect();
-    let mut interior = Vec::new();
-    while interior.len() < 1000 {
-        let p = (
-            rng.gen_range(0.0..80.0),
-            rng.gen_range(0.0..180.0),
-            rng.gen_range(0.0..80.0),
-        );
-        if retro_angle(p.0, p.1, p.2) >= 5.0 {
-            interior.push(p);
-        }
-    }
-    vec![
-        Region {
-            name: "retro hole",
-            points: retro,
-        },
-        Region {
-            name: "grazing",
-            points: grazing,
-        },
-        Region {
-            name: "RL 30 m",
-            points: vec![(88.76, 0.0, 87.71)],
-        },
-        Region {
-            name: "interior",
-            points: interior,
-        },
-    ]
-}
-
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
-}
-
 fn main() {
     // `cargo bench` passes --bench; a name filter is ignored.
-    let regions = regions(2);
+    let regions = common::regions(2);
     let cases = [
         ("paper", Method::Paper, "measured", GridSpec::Measured),
         (
@@ -130,16 +73,7 @@ fn main() {
             GridSpec::Uniform(1.0),
         ),
     ];
-    let heads: Vec<String> = regions
-        .iter()
-        .map(|r| {
-            if r.points.len() == 1 {
-                r.name.to_string()
-            } else {
-                format!("{} median / p95", r.name)
-            }
-        })
-        .collect();
+    let heads = common::heads(&regions);
     println!(
         "| material | method | grid | cells | time (ms) | {} |",
         heads.join(" | ")
@@ -147,7 +81,11 @@ fn main() {
     println!("|---|---|---|---|---|{}", "---|".repeat(heads.len()));
     for material in ["asphalt", "marking", "marking-cusp"] {
         let model = Model::preset(material).unwrap();
-        let samples = paper_samples(&model, 0.02, 1);
+        let seed: u64 = std::env::var("GONIO_NOISE_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(1);
+        let samples = paper_samples(&model, 0.02, seed);
         for (mname, method, gname, grid) in &cases {
             let opts = Options {
                 method: *method,
@@ -163,23 +101,7 @@ fn main() {
                 table = Some(c.table);
             }
             let table = table.unwrap();
-            let mut cells = Vec::new();
-            for r in &regions {
-                let mut e: Vec<f64> = r
-                    .points
-                    .iter()
-                    .map(|&(a, b, c)| {
-                        let truth = model.q(a, b, c);
-                        (table.lookup(a, b, c) - truth).abs() / truth
-                    })
-                    .collect();
-                if e.len() == 1 {
-                    cells.push(format!("{:.1} %", 100.0 * e[0]));
-                } else {
-                    let (m, p) = (quantile(&mut e, 0.5), quantile(&mut e, 0.95));
-                    cells.push(format!("{:.1} / {:.1} %", 100.0 * m, 100.0 * p));
-                }
-            }
+            let cells = common::score(&table, &model, &regions);
             println!(
                 "| {material} | {mname} | {gname} | {} | {:.1} | {} |",
                 table.len(),

@@ -42,6 +42,141 @@ pub fn paper_grid(limits: &Limits) -> Vec<PlanPoint> {
     v
 }
 
+/// The direction at angle `alpha` (degrees) from the unit vector `c`, rotated by `psi` around it,
+/// as (φr, θr) folded into φr ∈ [0, 180] (the mirror image across the lighting plane is the
+/// same point of an isotropic sample).
+fn around(c: [f64; 3], alpha: f64, psi: f64) -> Option<(f64, f64)> {
+    // An orthonormal frame (c, u, v): u in the plane of c and the normal, or x if c is vertical.
+    let z = [0.0, 0.0, 1.0];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let norm = |a: [f64; 3]| {
+        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        [a[0] / n, a[1] / n, a[2] / n]
+    };
+    let v0 = cross(c, z);
+    let v = if (v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]).sqrt() < 1e-9 {
+        [0.0, 1.0, 0.0]
+    } else {
+        norm(v0)
+    };
+    let u = cross(v, c);
+    let (a, p) = (alpha.to_radians(), psi.to_radians());
+    let d: Vec<f64> = (0..3)
+        .map(|i| a.cos() * c[i] + a.sin() * (p.cos() * u[i] + p.sin() * v[i]))
+        .collect();
+    if d[2] < 0.0 {
+        return None;
+    }
+    let tr = d[2].clamp(-1.0, 1.0).acos().to_degrees();
+    let phr = d[1].atan2(d[0]).to_degrees().abs();
+    Some((phr, tr))
+}
+
+/// A plan of about `budget` reachable points, denser where the completion needs data: on the
+/// rim of the retroreflection cone (several distances and azimuths around it, so the lobe's
+/// shape can be told), around the specular direction, toward grazing (θi up to the limit, θr
+/// up to 89°), near the road-marking 30 m geometry, and a coarse background elsewhere.
+/// Reciprocity is used: of a point and its mirror (θi ↔ θr) on the plan's θi levels, only one is
+/// kept. With a budget below the full candidate set, each kind of point is thinned evenly,
+/// the rim least and the background most.
+pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
+    let mut levels: Vec<f64> = [
+        0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 75.0, 80.0, 85.0,
+    ]
+    .into_iter()
+    .filter(|&t| t <= limits.ti_max)
+    .collect();
+    if limits.ti_max > 0.0 && !levels.contains(&limits.ti_max) {
+        levels.push(limits.ti_max);
+    }
+    // (priority, point): 3 rim and RL, 2 specular, 1 background.
+    let mut cand: Vec<(u8, PlanPoint)> = Vec::new();
+    for &ti in &levels {
+        let l = crate::angles::light_dir(ti);
+        let mirror = [-l[0], -l[1], l[2]];
+        for alpha in [limits.retro_min + 0.1, 3.0, 3.5, 4.5, 6.0, 8.0, 11.0] {
+            for psi in [0.0, 45.0, 90.0, 135.0, 180.0] {
+                if let Some((phr, tr)) = around(l, alpha, psi) {
+                    cand.push((3, PlanPoint { ti, phr, tr }));
+                }
+            }
+        }
+        for sigma in [0.0, 3.0, 6.0, 10.0, 15.0, 22.0, 30.0] {
+            for psi in [0.0, 60.0, 120.0, 180.0] {
+                if let Some((phr, tr)) = around(mirror, sigma, psi) {
+                    cand.push((2, PlanPoint { ti, phr, tr }));
+                }
+            }
+        }
+        for phr in [0.0, 20.0, 45.0, 70.0, 90.0, 110.0, 135.0, 160.0, 180.0] {
+            for tr in [
+                0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 78.0, 84.0, 87.0, 89.0,
+            ] {
+                cand.push((1, PlanPoint { ti, phr, tr }));
+            }
+        }
+    }
+    // Closest reachable points to the 30 m road-marking geometry.
+    let top = levels.last().copied().unwrap_or(0.0);
+    for tr in [86.0, 87.0, 88.0, 89.0] {
+        for phr in [0.0, 3.0, 6.0, 10.0, 20.0] {
+            cand.push((3, PlanPoint { ti: top, phr, tr }));
+        }
+    }
+    // Reachable, rounded to 0.01°, unique; of two reciprocal points, the one with θi ≥ θr.
+    let mut seen = std::collections::BTreeSet::new();
+    let round = |v: f64| (v * 100.0).round() / 100.0;
+    let mut groups: [Vec<PlanPoint>; 3] = Default::default();
+    for (prio, p) in cand {
+        let p = PlanPoint {
+            ti: round(p.ti),
+            phr: round(p.phr).min(180.0),
+            tr: round(p.tr).min(limits.tr_max),
+        };
+        if !limits.reachable(p.ti, p.phr, p.tr) {
+            continue;
+        }
+        let k =
+            |a: f64, b: f64, c: f64| ((a * 100.0) as i64, (b * 100.0) as i64, (c * 100.0) as i64);
+        let partner_on_plan = levels.iter().any(|&l| (l - p.tr).abs() < 1e-9);
+        let key = if partner_on_plan && p.tr > p.ti {
+            k(p.tr, p.phr, p.ti)
+        } else {
+            k(p.ti, p.phr, p.tr)
+        };
+        if seen.insert(key) {
+            groups[(prio - 1) as usize].push(p);
+        }
+    }
+    // Thin to the budget: keep fractions f^1.5, f, f^0.5 of background, specular and rim, with
+    // f found by bisection so that the total meets the budget.
+    let kept = |f: f64| -> [usize; 3] {
+        let share = [f.powf(1.5), f, f.powf(0.5)];
+        [0, 1, 2]
+            .map(|i| ((groups[i].len() as f64 * share[i]).round() as usize).min(groups[i].len()))
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if kept(mid).iter().sum::<usize>() <= budget {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let mut out = Vec::new();
+    for (g, keep) in groups.iter().zip(kept(lo)) {
+        out.extend((0..keep).map(|i| g[i * g.len() / keep.max(1)]));
+    }
+    out
+}
+
 fn at(p: &PlanPoint) -> [f64; 3] {
     [p.ti, p.phr, p.tr]
 }
@@ -171,6 +306,28 @@ mod tests {
         );
         assert!(ordered < naive, "{ordered} vs naive {naive}");
         assert!(ordered >= bound);
+    }
+
+    #[test]
+    fn adaptive_plans_are_reachable_and_fit_the_budget() {
+        for budget in [500, 1500, 3000, 100_000] {
+            let p = adaptive(&Limits::LAB, budget);
+            assert!(p.iter().all(|q| Limits::LAB.reachable(q.ti, q.phr, q.tr)));
+            assert!(p.len() <= budget, "{} > {budget}", p.len());
+            assert!(!p.is_empty());
+        }
+        // The rim is sampled at several retro angles in a slice.
+        let p = adaptive(&Limits::LAB, 100_000);
+        let mut alphas: Vec<i64> = p
+            .iter()
+            .filter(|q| q.ti == 40.0)
+            .map(|q| crate::angles::retro_angle(q.ti, q.phr, q.tr))
+            .filter(|&a| a < 9.0)
+            .map(|a| (a * 2.0).round() as i64)
+            .collect();
+        alphas.sort();
+        alphas.dedup();
+        assert!(alphas.len() >= 5, "{alphas:?}");
     }
 
     #[test]

@@ -1,0 +1,108 @@
+//! What the accuracy and planner harnesses share: held-out angles by region, and their errors
+//! read from a completed table by trilinear interpolation, as lighting software reads it.
+
+use gonio::angles::retro_angle;
+use gonio::table::BrdfTable;
+use gonio_sim::models::Model;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A set of held-out angles.
+pub struct Region {
+    pub name: &'static str,
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// Retro hole (within 2.5° of retroreflection, θi 5…80), grazing (θi 85…90), the RL 30 m
+/// geometry, interior (θi, θr ≤ 80, at least 5° from retro).
+pub fn regions(seed: u64) -> Vec<Region> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut retro = Vec::new();
+    while retro.len() < 400 {
+        let ti: f64 = rng.gen_range(5.0..80.0);
+        let (phr, tr) = (rng.gen_range(0.0..6.0), ti + rng.gen_range(-2.5..2.5));
+        if retro_angle(ti, phr, tr) < 2.5 {
+            retro.push((ti, phr, tr));
+        }
+    }
+    let grazing = (0..400)
+        .map(|_| {
+            (
+                rng.gen_range(85.0..90.0),
+                rng.gen_range(0.0..180.0),
+                rng.gen_range(0.0..89.0),
+            )
+        })
+        .collect();
+    let mut interior = Vec::new();
+    while interior.len() < 1000 {
+        let p = (
+            rng.gen_range(0.0..80.0),
+            rng.gen_range(0.0..180.0),
+            rng.gen_range(0.0..80.0),
+        );
+        if retro_angle(p.0, p.1, p.2) >= 5.0 {
+            interior.push(p);
+        }
+    }
+    vec![
+        Region {
+            name: "retro hole",
+            points: retro,
+        },
+        Region {
+            name: "grazing",
+            points: grazing,
+        },
+        Region {
+            name: "RL 30 m",
+            points: vec![(88.76, 0.0, 87.71)],
+        },
+        Region {
+            name: "interior",
+            points: interior,
+        },
+    ]
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Median and 95th percentile (or the one error) of each region, as table cells.
+pub fn score(table: &BrdfTable, model: &Model, regions: &[Region]) -> Vec<String> {
+    regions
+        .iter()
+        .map(|r| {
+            let mut e: Vec<f64> = r
+                .points
+                .iter()
+                .map(|&(a, b, c)| {
+                    let truth = model.q(a, b, c);
+                    (table.lookup(a, b, c) - truth).abs() / truth
+                })
+                .collect();
+            if e.len() == 1 {
+                format!("{:.1} %", 100.0 * e[0])
+            } else {
+                let (m, p) = (quantile(&mut e, 0.5), quantile(&mut e, 0.95));
+                format!("{:.1} / {:.1} %", 100.0 * m, 100.0 * p)
+            }
+        })
+        .collect()
+}
+
+/// The table header cells of the regions.
+pub fn heads(regions: &[Region]) -> Vec<String> {
+    regions
+        .iter()
+        .map(|r| {
+            if r.points.len() == 1 {
+                r.name.to_string()
+            } else {
+                format!("{} median / p95", r.name)
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,70 @@
+//! Error versus instrument time of measurement plans: for each simulator material, the paper's
+//! plan against adaptive plans of 25, 40, 60 and 100 % of its point count, each "measured" with
+//! the simulator's model and noise (2 %, seeded), completed with the default method and grid,
+//! scored on the held-out regions of the accuracy harness. `cargo bench --bench planner`.
+
+#[path = "common/mod.rs"]
+mod common;
+
+use gonio::complete::{complete, Options};
+use gonio::instrument::protocol::Limits;
+use gonio::plan;
+use gonio::raw::{PlanPoint, Sample};
+use gonio::tabulate::tabulate;
+use gonio_sim::models::Model;
+use gonio_sim::motion::MotorModel;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+fn measure(points: &[PlanPoint], m: &Model, seed: u64) -> Vec<Sample> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    points
+        .iter()
+        .map(|p| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            Sample {
+                ti: p.ti,
+                phr: p.phr,
+                tr: p.tr,
+                q: m.q(p.ti, p.phr, p.tr) * (1.0 + 0.02 * z).max(0.0),
+            }
+        })
+        .collect()
+}
+
+fn main() {
+    let regions = common::regions(2);
+    let motors = MotorModel::default();
+    let paper = plan::paper_grid(&Limits::LAB);
+    println!(
+        "| material | plan | points | instrument time (h) | {} |",
+        common::heads(&regions).join(" | ")
+    );
+    println!("|---|---|---|---|{}", "---|".repeat(regions.len()));
+    for material in ["asphalt", "marking", "marking-cusp"] {
+        let model = Model::preset(material).unwrap();
+        let mut plans: Vec<(String, Vec<PlanPoint>)> = vec![("paper".into(), paper.clone())];
+        for pct in [25, 40, 60, 100] {
+            plans.push((
+                format!("adaptive {pct} %"),
+                plan::adaptive(&Limits::LAB, paper.len() * pct / 100),
+            ));
+        }
+        for (name, points) in plans {
+            let ordered = plan::order(&points, &motors, 1.0);
+            let hours = plan::instrument_time(&ordered, &motors, 1.0) / 3600.0;
+            let table = complete(
+                &tabulate(&measure(&ordered, &model, 1)),
+                &Options::default(),
+            )
+            .unwrap()
+            .table;
+            println!(
+                "| {material} | {name} | {} | {hours:.2} | {} |",
+                points.len(),
+                common::score(&table, &model, &regions).join(" | ")
+            );
+        }
+    }
+}

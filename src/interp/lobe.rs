@@ -11,7 +11,10 @@
 //! whole material, with a smooth background per ring (B0 + B1·dx + B2·ρ², dx the radial offset
 //! from the retro point in the projected disk, ρ² the squared distance to it). For each
 //! (s, w, b) on a grid the backgrounds are projected out ring by ring (weighted least squares on
-//! relative errors) and A follows in closed form; the least total residual wins. Fitting all
+//! relative errors) and A follows in closed form; the least total residual wins, in noise units,
+//! plus a penalty of one unit per unit of (2.5°/w)^s — the log height of the peak over the
+//! lobe's value at the rim — so that along a ridge of fits the data cannot tell apart the lower
+//! peak wins. Fitting all
 //! slices at once is what makes the lobe identifiable: on the paper's grid a slice sees it at
 //! one or two rim distances only (3.2° and 5° at θi = 40), which cannot tell a narrow tall lobe
 //! from a wide low one, nor a cusp from a Gaussian — but the slices see it at different
@@ -33,6 +36,10 @@ const SHAPES: [f64; 5] = [1.0, 1.25, 1.5, 1.75, 2.0];
 const W_MIN: f64 = 1.0;
 const W_MAX: f64 = 12.0;
 const N_W: usize = 40;
+/// Radius of the retro hole the penalty refers to (degrees).
+const HOLE: f64 = 2.5;
+/// Weight of the peak-height penalty, in units of the noise χ².
+const PEAK_PENALTY: f64 = 1.0;
 /// Grazing slopes tried.
 const N_B: usize = 13;
 const B_MAX: f64 = 1.5;
@@ -203,10 +210,14 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
     // Shapes in parallel; each keeps its best, then the best of those.
     let best = SHAPES
         .par_iter()
-        .filter_map(|&shape| best_for_shape(shape, &rings, &slopes, &growth, base))
+        .filter_map(|&shape| {
+            best_for_shape(shape, &rings, &slopes, &growth, base, base / n_rows as f64)
+        })
         .min_by(|a, b| a.0.total_cmp(&b.0));
-    let (res, lobe) = best?;
+    let (score, lobe) = best?;
+    let sigma2 = base / n_rows as f64;
     let needed = base * (2.0 * (2.0 / n_rows as f64).sqrt()).max(0.02);
+    let res = (score - PEAK_PENALTY * (HOLE / lobe.width).powf(lobe.shape)) * sigma2;
     (base - res >= needed).then_some(lobe)
 }
 
@@ -217,6 +228,7 @@ fn best_for_shape(
     slopes: &[f64],
     growth: &[Vec<Vec<f64>>],
     base: f64,
+    sigma2: f64,
 ) -> Option<(f64, RetroLobe)> {
     let mut best: Option<(f64, RetroLobe)> = None;
     let mut g: Vec<Vec<f64>> = rings.iter().map(|r| vec![0.0; r.rows.len()]).collect();
@@ -250,14 +262,18 @@ fn best_for_shape(
                 continue;
             }
             let res = base - sgy * sgy / sgg;
-            if best.as_ref().is_none_or(|x| res < x.0) {
+            // In units of the noise, plus a penalty on how far the peak rises above the lobe's
+            // value at the rim of the hole: along the ridge of fits the data cannot tell
+            // apart, the lower peak wins.
+            let score = res / sigma2 + PEAK_PENALTY * (HOLE / w).powf(shape);
+            if best.as_ref().is_none_or(|x| score < x.0) {
                 let lobe = RetroLobe {
                     shape,
                     width: w,
                     ln_amplitude: (sgy / sgg).ln(),
                     grazing: b,
                 };
-                best = Some((res, lobe));
+                best = Some((score, lobe));
             }
         }
     }

@@ -207,30 +207,41 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
                 .collect()
         })
         .collect();
-    // Shapes in parallel; each keeps its best, then the best of those.
-    let best = SHAPES
+    // Every (shape, width, slope) with its residual, shapes in parallel.
+    let all: Vec<(f64, RetroLobe)> = SHAPES
         .par_iter()
-        .filter_map(|&shape| {
-            best_for_shape(shape, &rings, &slopes, &growth, base, base / n_rows as f64)
+        .flat_map_iter(|&shape| fits_for_shape(shape, &rings, &slopes, &growth, base))
+        .collect();
+    let res_min = all.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+    if !res_min.is_finite() {
+        return None;
+    }
+    // Residuals in units of the noise (estimated from the best fit), plus a penalty on how far
+    // the peak rises above the lobe's value at the rim of the hole: along a ridge of fits the
+    // data cannot tell apart, the lower peak wins. On noiseless data the penalty vanishes.
+    let sigma2 = (res_min / n_rows as f64).max(base * 1e-12);
+    let (res, lobe) = all
+        .into_iter()
+        .min_by(|a, b| {
+            let score = |c: &(f64, RetroLobe)| {
+                c.0 / sigma2 + PEAK_PENALTY * (HOLE / c.1.width).powf(c.1.shape)
+            };
+            score(a).total_cmp(&score(b))
         })
-        .min_by(|a, b| a.0.total_cmp(&b.0));
-    let (score, lobe) = best?;
-    let sigma2 = base / n_rows as f64;
+        .expect("finite candidates exist");
     let needed = base * (2.0 * (2.0 / n_rows as f64).sqrt()).max(0.02);
-    let res = (score - PEAK_PENALTY * (HOLE / lobe.width).powf(lobe.shape)) * sigma2;
     (base - res >= needed).then_some(lobe)
 }
 
-/// The best (residual, lobe) for one shape over the grid of widths and slopes.
-fn best_for_shape(
+/// Every (residual, lobe) for one shape over the grid of widths and slopes.
+fn fits_for_shape(
     shape: f64,
     rings: &[Ring],
     slopes: &[f64],
     growth: &[Vec<Vec<f64>>],
     base: f64,
-    sigma2: f64,
-) -> Option<(f64, RetroLobe)> {
-    let mut best: Option<(f64, RetroLobe)> = None;
+) -> Vec<(f64, RetroLobe)> {
+    let mut fits = Vec::with_capacity(N_W * slopes.len());
     let mut g: Vec<Vec<f64>> = rings.iter().map(|r| vec![0.0; r.rows.len()]).collect();
     for i in 0..N_W {
         let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
@@ -262,22 +273,18 @@ fn best_for_shape(
                 continue;
             }
             let res = base - sgy * sgy / sgg;
-            // In units of the noise, plus a penalty on how far the peak rises above the lobe's
-            // value at the rim of the hole: along the ridge of fits the data cannot tell
-            // apart, the lower peak wins.
-            let score = res / sigma2 + PEAK_PENALTY * (HOLE / w).powf(shape);
-            if best.as_ref().is_none_or(|x| score < x.0) {
-                let lobe = RetroLobe {
+            fits.push((
+                res,
+                RetroLobe {
                     shape,
                     width: w,
                     ln_amplitude: (sgy / sgg).ln(),
                     grazing: b,
-                };
-                best = Some((score, lobe));
-            }
+                },
+            ));
         }
     }
-    best
+    fits
 }
 
 #[cfg(test)]

@@ -21,18 +21,30 @@ pub fn view_dir(phr: f64, tr: f64) -> Vec3 {
     [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()]
 }
 
-fn dot(a: Vec3, b: Vec3) -> f64 {
+/// Dot product.
+pub fn dot(a: Vec3, b: Vec3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Cross product.
+pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// The unit vector along `a` (`a` not zero).
+pub fn normalize(a: Vec3) -> Vec3 {
+    let n = dot(a, a).sqrt();
+    [a[0] / n, a[1] / n, a[2] / n]
 }
 
 /// Angle (degrees) between two unit vectors, accurate also for tiny angles (atan2 of the cross
 /// and dot products rather than acos, which loses half the digits near 0).
 pub fn angle_between(a: Vec3, b: Vec3) -> f64 {
-    let c = [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ];
+    let c = cross(a, b);
     dot(c, c).sqrt().atan2(dot(a, b)).to_degrees()
 }
 

@@ -46,24 +46,14 @@ pub fn paper_grid(limits: &Limits) -> Vec<PlanPoint> {
 /// as (φr, θr) folded into φr ∈ [0, 180] (the mirror image across the lighting plane is the
 /// same point of an isotropic sample).
 fn around(c: [f64; 3], alpha: f64, psi: f64) -> Option<(f64, f64)> {
-    // An orthonormal frame (c, u, v): u in the plane of c and the normal, or x if c is vertical.
-    let z = [0.0, 0.0, 1.0];
-    let cross = |a: [f64; 3], b: [f64; 3]| {
-        [
-            a[1] * b[2] - a[2] * b[1],
-            a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0],
-        ]
-    };
-    let norm = |a: [f64; 3]| {
-        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-        [a[0] / n, a[1] / n, a[2] / n]
-    };
-    let v0 = cross(c, z);
-    let v = if (v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]).sqrt() < 1e-9 {
+    // An orthonormal frame (c, u, v): v normal to c and the surface normal (or y if c is the
+    // normal itself), u completing it.
+    use crate::angles::{cross, dot, normalize};
+    let v0 = cross(c, [0.0, 0.0, 1.0]);
+    let v = if dot(v0, v0).sqrt() < 1e-9 {
         [0.0, 1.0, 0.0]
     } else {
-        norm(v0)
+        normalize(v0)
     };
     let u = cross(v, c);
     let (a, p) = (alpha.to_radians(), psi.to_radians());

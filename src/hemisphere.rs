@@ -102,7 +102,6 @@ fn grid_slice(
     tr_top: f64,
     want_phr: &[usize],
     want_tr: &[usize],
-    whole: bool,
 ) -> (SliceGrid, Option<String>) {
     // Smooth part at the nodes; the pole merged into one node.
     let mut pole: Vec<f64> = Vec::new();
@@ -198,11 +197,9 @@ fn grid_slice(
     let mut mid_needed = vec![false; na * nb];
     let mut points: Vec<(f64, f64)> = Vec::new();
     if direct {
-        if !whole {
-            for &j in want_phr {
-                for &k in &want_tr {
-                    points.push(point(phr_out[j], tr_out[k]));
-                }
+        for &j in want_phr {
+            for &k in &want_tr {
+                points.push(point(phr_out[j], tr_out[k]));
             }
         }
     } else {
@@ -217,17 +214,11 @@ fn grid_slice(
         for a in (0..na).filter(|&a| rows[a]) {
             for b in (0..nb).filter(|&b| cols[b]) {
                 mid_needed[a * nb + b] = true;
-                if !whole {
-                    points.push(point(phis[a], thetas[b]));
-                }
+                points.push(point(phis[a], thetas[b]));
             }
         }
     }
-    let shepard = if whole {
-        CubicShepard::with_params_tolerant(&x, &y, &f, params)
-    } else {
-        CubicShepard::for_points(&x, &y, &f, params, &points)
-    };
+    let shepard = CubicShepard::for_points(&x, &y, &f, params, &points);
     let warning = shepard.as_ref().err().map(|e| {
         format!(
             "θi = {ti}: cubic Shepard impossible ({e}); slice filled by inverse-distance weighting"
@@ -453,7 +444,6 @@ pub fn complete_subset(
                 tr_top,
                 want_phr,
                 want_tr,
-                whole,
             ))
         })
         .collect();

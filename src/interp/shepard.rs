@@ -188,13 +188,25 @@ impl Cells {
         &self.idx[self.start[c]..self.start[c + 1]]
     }
 
-    /// An upper bound on node `k`'s weight radius, cheaper than its neighbour search: the
-    /// radius is at most √1.1 times the distance to the LMAX-th neighbour (see `select`), and
-    /// that is at most the LMAX-th smallest distance to the nodes of any block of cells around
-    /// k (the smallest block holding LMAX other nodes), found by selection rather than a
-    /// sorted search; a margin covers the f32 ranking of neighbours in `nearest`.
-    fn radius_bound(&self, x: &[f64], y: &[f64], k: usize, lmax: usize, d2: &mut Vec<f64>) -> f64 {
-        let (ci, cj) = (self.cx(x[k]), self.cy(y[k]));
+    /// Whether node `k`'s weight disk may reach a point, `reaches(r)` telling whether some
+    /// point lies closer than `r`; cheaper than the neighbour search that gives the radius.
+    /// The radius is at most √1.1 times the distance to the LMAX-th neighbour (see `select`),
+    /// and that is at most the LMAX-th smallest distance to the nodes of any block of cells
+    /// around k (the smallest block holding LMAX other nodes). Two bounds in turn: the block's
+    /// farthest corner (from cell counts only), then that LMAX-th distance itself (found by
+    /// selection rather than a sorted search); a margin covers the f32 ranking of neighbours
+    /// in `nearest`.
+    fn may_reach(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        k: usize,
+        lmax: usize,
+        d2: &mut Vec<f64>,
+        reaches: impl Fn(f64) -> bool,
+    ) -> bool {
+        let (px, py) = (x[k], y[k]);
+        let (ci, cj) = (self.cx(px), self.cy(py));
         let mut r = 0usize;
         loop {
             let (i0, i1) = (ci.saturating_sub(r), (ci + r).min(self.nx - 1));
@@ -203,6 +215,21 @@ impl Cells {
                 .map(|j| self.start[j * self.nx + i1 + 1] - self.start[j * self.nx + i0])
                 .sum();
             if count > lmax {
+                // Nodes in border cells may lie outside the cells' box only by rounding.
+                let (xlo, xhi) = (
+                    self.x0 + i0 as f64 * self.dx,
+                    self.x0 + (i1 + 1) as f64 * self.dx,
+                );
+                let (ylo, yhi) = (
+                    self.y0 + j0 as f64 * self.dy,
+                    self.y0 + (j1 + 1) as f64 * self.dy,
+                );
+                let far_x = (px - xlo).abs().max((xhi - px).abs());
+                let far_y = (py - ylo).abs().max((yhi - py).abs());
+                let corner = (1.1 * (far_x * far_x + far_y * far_y)).sqrt() * (1.0 + 1e-6);
+                if !reaches(corner) {
+                    return false;
+                }
                 d2.clear();
                 for j in j0..=j1 {
                     let row =
@@ -210,14 +237,14 @@ impl Cells {
                     d2.extend(
                         row.iter()
                             .filter(|&&p| p != k)
-                            .map(|&p| (x[p] - x[k]).powi(2) + (y[p] - y[k]).powi(2)),
+                            .map(|&p| (x[p] - px).powi(2) + (y[p] - py).powi(2)),
                     );
                 }
                 let (_, nth, _) = d2.select_nth_unstable_by(lmax - 1, f64::total_cmp);
-                return (1.1 * *nth).sqrt() * (1.0 + 1e-6);
+                return reaches((1.1 * *nth).sqrt() * (1.0 + 1e-6));
             }
             if i0 == 0 && j0 == 0 && i1 == self.nx - 1 && j1 == self.ny - 1 {
-                return f64::INFINITY;
+                return reaches(f64::INFINITY);
             }
             r += 1;
         }
@@ -339,6 +366,58 @@ impl Cells {
             }
         }
         (start, flat)
+    }
+}
+
+/// Evaluation points bucketed in the node cells (CSR lists), to ask which points lie near a
+/// node without scanning them all.
+struct PointBuckets {
+    start: Vec<usize>,
+    idx: Vec<usize>,
+}
+
+impl PointBuckets {
+    fn new(cells: &Cells, points: &[(f64, f64)]) -> PointBuckets {
+        let ncell = cells.nx * cells.ny;
+        let cell: Vec<usize> = points
+            .iter()
+            .map(|&(px, py)| cells.cy(py) * cells.nx + cells.cx(px))
+            .collect();
+        let mut start = vec![0usize; ncell + 1];
+        for &c in &cell {
+            start[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut idx = vec![0usize; points.len()];
+        for (i, &c) in cell.iter().enumerate() {
+            idx[fill[c]] = i;
+            fill[c] += 1;
+        }
+        PointBuckets { start, idx }
+    }
+
+    /// Whether some point lies strictly closer than `r` to (`qx`, `qy`). Points outside the
+    /// cells' box are in the border cells (lookups clamp), which the clamped range visits.
+    fn any_within(&self, cells: &Cells, points: &[(f64, f64)], qx: f64, qy: f64, r: f64) -> bool {
+        if points.is_empty() {
+            return false;
+        }
+        let r2 = r * r;
+        let (i0, i1) = (cells.cx(qx - r), cells.cx(qx + r));
+        let (j0, j1) = (cells.cy(qy - r), cells.cy(qy + r));
+        for j in j0..=j1 {
+            let row = &self.idx[self.start[j * cells.nx + i0]..self.start[j * cells.nx + i1 + 1]];
+            if row.iter().any(|&p| {
+                let (px, py) = points[p];
+                (px - qx).powi(2) + (py - qy).powi(2) < r2
+            }) {
+                return true;
+            }
+        }
+        false
     }
 }
 
@@ -494,15 +573,23 @@ impl CubicShepard {
         let needed: Vec<bool> = match points {
             None => vec![true; n],
             Some(points) => {
+                // A point that is a node is answered with the node's value before any weight
+                // is computed (`eval_with`): no fit is needed for it.
+                let is_node = |&&(px, py): &&(f64, f64)| {
+                    cells
+                        .nodes(cells.cx(px), cells.cy(py))
+                        .iter()
+                        .any(|&k| x[k] == px && y[k] == py)
+                };
+                let points: Vec<(f64, f64)> =
+                    points.iter().filter(|p| !is_node(p)).copied().collect();
+                let buckets = PointBuckets::new(&cells, &points);
                 // Pass 1 only, for the weight radii — and not even that for a node provably
                 // too far from every point for its disk to reach one.
                 let mut d2 = Vec::new();
                 for (k, rwk) in rw.iter_mut().enumerate() {
-                    let dmin2 = points
-                        .iter()
-                        .map(|&(px, py)| (px - x[k]).powi(2) + (py - y[k]).powi(2))
-                        .fold(f64::INFINITY, f64::min);
-                    if dmin2 >= cells.radius_bound(x, y, k, lmax, &mut d2).powi(2) {
+                    let reaches = |r: f64| buckets.any_within(&cells, &points, x[k], y[k], r);
+                    if !cells.may_reach(x, y, k, lmax, &mut d2, reaches) {
                         continue;
                     }
                     cells.nearest(x, y, k, want, &mut keys, &mut order);
@@ -518,7 +605,7 @@ impl CubicShepard {
                 }
                 let (start, cover) = cells.cover(x, y, &rw);
                 let mut needed = vec![false; n];
-                for &(px, py) in points {
+                for &(px, py) in &points {
                     let c = cells.cy(py) * cells.nx + cells.cx(px);
                     for &k in &cover[start[c]..start[c + 1]] {
                         let k = k as usize;
@@ -929,6 +1016,31 @@ mod tests {
         for (a, b) in lazy.rw.iter().zip(&full.rw) {
             assert!(*a == 0.0 || a == b);
         }
+    }
+
+    #[test]
+    fn points_on_nodes_need_no_fit() {
+        let (x, y) = halton(200);
+        let f: Vec<f64> = x.iter().zip(&y).map(|(&a, &b)| franke(a, b)).collect();
+        let p = Params { nc: 13, nw: 20 };
+        let pts: Vec<(f64, f64)> = x.iter().zip(&y).map(|(&a, &b)| (a, b)).collect();
+        let lazy = CubicShepard::for_points(&x, &y, &f, p, &pts).unwrap();
+        assert!(lazy.a.iter().all(|c| c[0].is_nan()), "a fit was made");
+        for (k, &(a, b)) in pts.iter().enumerate() {
+            assert_eq!(lazy.eval_bounded(a, b), Some(f[k]));
+        }
+        // One point off the nodes: only the nodes whose disks hold it are fitted.
+        let full = CubicShepard::with_params(&x, &y, &f, p).unwrap();
+        let lazy = CubicShepard::for_points(&x, &y, &f, p, &[(0.51, 0.49)]).unwrap();
+        let fitted = lazy.a.iter().filter(|c| c[0].is_finite()).count();
+        let reach = (0..200)
+            .filter(|&k| ((0.51 - x[k]).powi(2) + (0.49 - y[k]).powi(2)).sqrt() < full.rw[k])
+            .count();
+        assert_eq!(fitted, reach);
+        assert_eq!(
+            lazy.eval_bounded(0.51, 0.49).map(f64::to_bits),
+            full.eval_bounded(0.51, 0.49).map(f64::to_bits)
+        );
     }
 
     #[test]

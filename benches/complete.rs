@@ -47,6 +47,14 @@ fn bench(c: &mut Criterion) {
     c.bench_function("hemisphere, adaptive grid, tabulated once", |b| {
         b.iter(|| complete(&tab, &opts).unwrap())
     });
+    // The phases every completion pays for, scene or not.
+    c.bench_function("tabulate (reciprocity, duplicates)", |b| {
+        b.iter(|| tabulate(&samples))
+    });
+    let slices = gonio::tabulate::slices(&tab.samples);
+    c.bench_function("retro lobe fit", |b| {
+        b.iter(|| gonio::interp::lobe::fit(&slices))
+    });
     c.bench_function("parse raw file", |b| {
         b.iter(|| read_raw(&raw, Layout::Paper).unwrap())
     });

@@ -42,6 +42,7 @@ const HOLE: f64 = 2.5;
 const PEAK_PENALTY: f64 = 1.0;
 /// Grazing slopes tried.
 const N_B: usize = 13;
+const _: () = assert!(N_B <= LANES);
 const B_MAX: f64 = 1.5;
 /// Nodes within this retro angle enter a ring.
 const FIT_RADIUS: f64 = 20.0;
@@ -137,9 +138,8 @@ struct Ring {
     rows: Vec<([f64; 3], f64, f64, f64)>,
     m: [[f64; 3]; 3],
     py: Vec<f64>,
-    /// The rows' background columns and √w, one array each (the fit's inner loop streams them).
+    /// The rows' background columns, one array each.
     c: [Vec<f64>; 3],
-    sw: Vec<f64>,
 }
 
 /// The ring of a slice, if its data surround the retro direction.
@@ -148,6 +148,10 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
     let mut rows = Vec::new();
     let mut q = Vec::new();
     for s in nodes {
+        // The retro angle is at least |θr − θi|: most nodes are out of reach without it.
+        if (s.tr - ti).abs() > FIT_RADIUS {
+            continue;
+        }
         let alpha = retro_angle(ti, s.phr, s.tr);
         if alpha > FIT_RADIUS || s.q <= 0.0 {
             continue;
@@ -194,8 +198,7 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
         .map(|((x, sw, _, _), qi)| qi * sw - (0..3).map(|i| x[i] * beta[i]).sum::<f64>())
         .collect();
     let c = [0, 1, 2].map(|i| rows.iter().map(|r| r.0[i]).collect());
-    let sw = rows.iter().map(|r| r.1).collect();
-    Some(Ring { rows, m, py, c, sw })
+    Some(Ring { rows, m, py, c })
 }
 
 /// Fits the lobe to tabulated slices `(θi, nodes)`; `None` when the data show none.
@@ -209,39 +212,15 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
     let slopes: Vec<f64> = (0..N_B)
         .map(|i| B_MAX * i as f64 / (N_B - 1) as f64)
         .collect();
-    // e^{b·t̄} per slope and row, computed once.
-    let growth: Vec<Vec<Vec<f64>>> = slopes
-        .iter()
-        .map(|b| {
-            rings
-                .iter()
-                .map(|r| r.rows.iter().map(|row| (b * row.3).exp()).collect())
-                .collect()
-        })
-        .collect();
+    let rows = Rows::new(&rings, &slopes);
     // Every (shape, width, slope) with its residual, (shape, width) pairs in parallel; the
     // collected order is the grid's, so ties resolve the same way on any number of threads.
-    let pairs: Vec<(f64, usize)> = SHAPES
-        .iter()
-        .flat_map(|&shape| (0..N_W).map(move |i| (shape, i)))
-        .collect();
-    // α^s per shape and row, so that each width costs one exponential per row:
-    // exp(−(α/w)^s) = exp(−α^s · w^−s).
-    let powed: Vec<Vec<Vec<f64>>> = SHAPES
-        .iter()
-        .map(|&shape| {
-            rings
-                .iter()
-                .map(|r| r.rows.iter().map(|row| (shape * row.2).exp()).collect())
-                .collect()
-        })
+    let pairs: Vec<(usize, usize)> = (0..SHAPES.len())
+        .flat_map(|s| (0..N_W).map(move |i| (s, i)))
         .collect();
     let all: Vec<(f64, RetroLobe)> = pairs
         .par_iter()
-        .enumerate()
-        .flat_map_iter(|(k, &(shape, i))| {
-            fits_for(shape, i, &rings, &powed[k / N_W], &slopes, &growth, base)
-        })
+        .flat_map_iter(|&(s, i)| fits_for(s, i, &rings, &rows, &slopes, base))
         .collect();
     let res_min = all.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
     if !res_min.is_finite() {
@@ -264,74 +243,130 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
     (base - res >= needed).then_some(lobe)
 }
 
-/// Σ v·py, Σ v², Σ c₀v, Σ c₁v, Σ c₂v with v = g·e, over one ring's rows, in four
-/// independent lanes: the compiler keeps them in SIMD registers (a single running sum could
-/// not be vectorised without reordering the additions); the order is fixed, so the result is
-/// the same on every run.
-// Indexed lanes are the point here: the compiler maps them onto SIMD registers.
-#[allow(clippy::needless_range_loop)]
-fn ring_sums(r: &Ring, g: &[f64], e: &[f64]) -> [f64; 5] {
-    const L: usize = 4;
-    let n = g.len();
-    let mut acc = [[0.0f64; L]; 5];
-    let whole = n - n % L;
-    for base in (0..whole).step_by(L) {
-        for l in 0..L {
-            let i = base + l;
-            let v = g[i] * e[i];
-            acc[0][l] += v * r.py[i];
-            acc[1][l] += v * v;
-            acc[2][l] += r.c[0][i] * v;
-            acc[3][l] += r.c[1][i] * v;
-            acc[4][l] += r.c[2][i] * v;
-        }
-    }
-    let mut out = acc.map(|a| (a[0] + a[1]) + (a[2] + a[3]));
-    for i in whole..n {
-        let v = g[i] * e[i];
-        out[0] += v * r.py[i];
-        out[1] += v * v;
-        out[2] += r.c[0][i] * v;
-        out[3] += r.c[1][i] * v;
-        out[4] += r.c[2][i] * v;
-    }
-    out
+/// Slopes per row in the fit's inner loop: N_B padded to a multiple of any SIMD width.
+const LANES: usize = 16;
+
+/// Every ring's rows, concatenated, in the layout the fit's inner loop streams.
+struct Rows {
+    /// Ring k's rows are `start[k]..start[k + 1]`.
+    start: Vec<usize>,
+    /// Per row: the data with the background projected out, then the background columns.
+    x: Vec<[f64; 4]>,
+    /// Per row, √w.
+    sw: Vec<f64>,
+    /// Per row, e^{b·t̄} for every slope b (zero in the padding lanes).
+    growth: Vec<[f64; LANES]>,
+    /// Per shape, per row, α^s: each width then costs one exponential per row, since
+    /// exp(−(α/w)^s) = exp(−α^s · w^−s).
+    powed: Vec<Vec<f64>>,
 }
 
-/// Every (residual, lobe) for one shape and the `i`-th width, over the grid of slopes.
+impl Rows {
+    fn new(rings: &[Ring], slopes: &[f64]) -> Rows {
+        let mut start = vec![0];
+        let (mut x, mut sw, mut growth) = (Vec::new(), Vec::new(), Vec::new());
+        for r in rings {
+            for (i, row) in r.rows.iter().enumerate() {
+                x.push([r.py[i], r.c[0][i], r.c[1][i], r.c[2][i]]);
+                sw.push(row.1);
+                let mut e = [0.0; LANES];
+                for (e, b) in e.iter_mut().zip(slopes) {
+                    *e = (b * row.3).exp();
+                }
+                growth.push(e);
+            }
+            start.push(x.len());
+        }
+        let powed = SHAPES
+            .iter()
+            .map(|&shape| {
+                rings
+                    .iter()
+                    .flat_map(|r| r.rows.iter().map(move |row| (shape * row.2).exp()))
+                    .collect()
+            })
+            .collect();
+        Rows {
+            start,
+            x,
+            sw,
+            growth,
+            powed,
+        }
+    }
+}
+
+/// Per slope b, over rows with v = g·e_b: Σ v·py, Σ v², Σ c₀v, Σ c₁v, Σ c₂v. The slopes are
+/// the inner loop, a fixed-length array the compiler keeps in SIMD registers; each sum runs
+/// over the rows in order, so the result is the same on every run and machine.
+#[inline(always)]
+fn slope_sums_generic(g: &[f64], x: &[[f64; 4]], growth: &[[f64; LANES]]) -> [[f64; LANES]; 5] {
+    let mut acc = [[0.0f64; LANES]; 5];
+    for ((&gi, xi), e) in g.iter().zip(x).zip(growth) {
+        for b in 0..LANES {
+            let v = gi * e[b];
+            acc[0][b] += v * xi[0];
+            acc[1][b] += v * v;
+            acc[2][b] += v * xi[1];
+            acc[3][b] += v * xi[2];
+            acc[4][b] += v * xi[3];
+        }
+    }
+    acc
+}
+
+/// [`slope_sums_generic`] compiled for AVX2: twice the lanes per instruction, the same
+/// operations in the same order (Rust never fuses a multiply and an add on its own), so the
+/// same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn slope_sums_avx2(g: &[f64], x: &[[f64; 4]], growth: &[[f64; LANES]]) -> [[f64; LANES]; 5] {
+    slope_sums_generic(g, x, growth)
+}
+
+fn slope_sums(g: &[f64], x: &[[f64; 4]], growth: &[[f64; LANES]]) -> [[f64; LANES]; 5] {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU was just found to support AVX2.
+        return unsafe { slope_sums_avx2(g, x, growth) };
+    }
+    slope_sums_generic(g, x, growth)
+}
+
+/// Every (residual, lobe) for shape `SHAPES[s]` and the `i`-th width, over the grid of slopes.
 fn fits_for(
-    shape: f64,
+    s: usize,
     i: usize,
     rings: &[Ring],
-    powed: &[Vec<f64>],
+    rows: &Rows,
     slopes: &[f64],
-    growth: &[Vec<Vec<f64>>],
     base: f64,
 ) -> Vec<(f64, RetroLobe)> {
-    let mut fits = Vec::with_capacity(slopes.len());
+    let shape = SHAPES[s];
     let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
     let w_s = w.powf(-shape);
-    let g: Vec<Vec<f64>> = rings
+    let g: Vec<f64> = rows
+        .sw
         .iter()
-        .zip(powed)
-        .map(|(r, p)| {
-            r.sw.iter()
-                .zip(p)
-                .map(|(sw, a_s)| sw * (-a_s * w_s).exp())
-                .collect()
-        })
+        .zip(&rows.powed[s])
+        .map(|(sw, a_s)| sw * (-a_s * w_s).exp())
         .collect();
-    for (bi, &b) in slopes.iter().enumerate() {
-        let (mut sgy, mut sgg) = (0.0, 0.0);
-        for ((r, gr), e) in rings.iter().zip(&g).zip(&growth[bi]) {
-            let [gy, gg, x0, x1, x2] = ring_sums(r, gr, e);
-            let xg = [x0, x1, x2];
+    let (mut sgy, mut sgg) = ([0.0f64; LANES], [0.0f64; LANES]);
+    for (k, r) in rings.iter().enumerate() {
+        let span = rows.start[k]..rows.start[k + 1];
+        let sums = slope_sums(&g[span.clone()], &rows.x[span.clone()], &rows.growth[span]);
+        for b in 0..slopes.len() {
+            let xg = [sums[2][b], sums[3][b], sums[4][b]];
             let proj: f64 = (0..3)
                 .map(|a| (0..3).map(|c| xg[a] * r.m[a][c] * xg[c]).sum::<f64>())
                 .sum();
-            sgy += gy;
-            sgg += (gg - proj).max(0.0);
+            sgy[b] += sums[0][b];
+            sgg[b] += (sums[1][b] - proj).max(0.0);
         }
+    }
+    let mut fits = Vec::with_capacity(slopes.len());
+    for (b, &slope) in slopes.iter().enumerate() {
+        let (sgy, sgg) = (sgy[b], sgg[b]);
         if sgg <= 0.0 || sgy <= 0.0 {
             continue;
         }
@@ -342,7 +377,7 @@ fn fits_for(
                 shape,
                 width: w,
                 ln_amplitude: (sgy / sgg).ln(),
-                grazing: b,
+                grazing: slope,
             },
         ));
     }

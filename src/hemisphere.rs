@@ -50,7 +50,8 @@ const MAX_GRAZING_SLOPE: f64 = 1.0;
 /// One θi slice of the smooth part, resampled on the output (φr, θr) grid.
 struct SliceGrid {
     ti: f64,
-    /// ln S on the output grid, φr-major; NaN where θr > tr_max.
+    /// ln S on the output grid, θr-major (index k·nφ + j: a θr row is contiguous in φr, as
+    /// the combination along θi reads it); NaN where θr > tr_max.
     ln_s: Vec<f64>,
 }
 
@@ -61,11 +62,10 @@ fn azimuth_mean_at_normal(ti: f64, ln_s: &mut [f64], np: usize, nt: usize) {
         return;
     }
     for k in 0..nt {
-        if ln_s[k].is_finite() {
-            let mean = (0..np).map(|j| ln_s[j * nt + k]).sum::<f64>() / np as f64;
-            for j in 0..np {
-                ln_s[j * nt + k] = mean;
-            }
+        let row = &mut ln_s[k * np..(k + 1) * np];
+        if row[0].is_finite() {
+            let mean = row.iter().sum::<f64>() / np as f64;
+            row.fill(mean);
         }
     }
 }
@@ -233,13 +233,13 @@ fn grid_slice(
         };
         v.clamp(lo, hi)
     };
-    let nt = tr_out.len();
+    let (np, nt) = (phr_out.len(), tr_out.len());
     let mut ln_s = vec![f64::NAN; phr_out.len() * nt];
     if direct {
         // A coarse output grid (the paper's): evaluate on it directly, no resampling.
         for &j in want_phr {
             for &k in &want_tr {
-                ln_s[j * nt + k] = value(point(phr_out[j], tr_out[k]));
+                ln_s[k * np + j] = value(point(phr_out[j], tr_out[k]));
             }
         }
     } else {
@@ -271,7 +271,7 @@ fn grid_slice(
             }
             pchip::eval_many(&phis, &column, &phr_want, &mut out);
             for (&j, v) in want_phr.iter().zip(&out) {
-                ln_s[j * nt + k] = *v;
+                ln_s[k * np + j] = *v;
             }
         }
     }
@@ -464,25 +464,36 @@ pub fn complete_subset(
     };
     // ln S along θi on the needed pairs: ext[pair * nj + je].
     let mut ext = vec![0.0; pairs.len() * nj];
+    let np = phr.len();
     ext.par_chunks_mut(nj)
         .zip(&pairs)
         .for_each(|(row, &(i, k))| {
             let (cover, per_ti) = combos[k].as_ref().expect("a column asked for");
-            for (je, &j) in j_out.iter().enumerate() {
-                let idx = j * nt + k;
-                row[je] = match per_ti[i] {
-                    Combine::Linear(a, b, wa) => {
-                        wa * grid(cover[a]).ln_s[idx] + (1.0 - wa) * grid(cover[b]).ln_s[idx]
+            // Slice s's θr row k, contiguous in φr.
+            let at = |s: usize| &grid(cover[s]).ln_s[k * np..(k + 1) * np];
+            let picked = j_out.iter().zip(row.iter_mut());
+            match per_ti[i] {
+                Combine::Linear(a, b, wa) => {
+                    let (ra, rb) = (at(a), at(b));
+                    for (&j, out) in picked {
+                        *out = wa * ra[j] + (1.0 - wa) * rb[j];
                     }
-                    Combine::Grazing(a, b, u) => {
-                        let (sa, sb) = (grid(cover[a]), grid(cover[b]));
-                        let (va, vb) = (sa.ln_s[idx], sb.ln_s[idx]);
-                        let slope = ((vb - va) / (grazing_t(sb.ti) - grazing_t(sa.ti)))
-                            .clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
-                        vb + slope * u
+                }
+                Combine::Grazing(a, b, u) => {
+                    let (ra, rb) = (at(a), at(b));
+                    let dt = grazing_t(grid(cover[b]).ti) - grazing_t(grid(cover[a]).ti);
+                    for (&j, out) in picked {
+                        let slope =
+                            ((rb[j] - ra[j]) / dt).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
+                        *out = rb[j] + slope * u;
                     }
-                    Combine::Constant(a) => grid(cover[a]).ln_s[idx],
-                };
+                }
+                Combine::Constant(a) => {
+                    let ra = at(a);
+                    for (&j, out) in picked {
+                        *out = ra[j];
+                    }
+                }
             }
         });
     let sparse: Vec<bool> = ti

@@ -54,6 +54,25 @@ pub fn grazing_t(theta: f64) -> f64 {
     -(theta.to_radians().cos().max(0.0) + GRAZING_EPS).ln()
 }
 
+/// u^s, without a general power for the shapes fitted (quarters from 1 to 2): this runs per
+/// table cell, and square roots cost a fraction of `powf` (the results agree to a few ulps).
+fn power(u: f64, s: f64) -> f64 {
+    if s == 1.0 {
+        u
+    } else if s == 2.0 {
+        u * u
+    } else if s == 1.5 {
+        u * u.sqrt()
+    } else if s == 1.25 {
+        u * u.sqrt().sqrt()
+    } else if s == 1.75 {
+        let r = u.sqrt();
+        u * r * r.sqrt()
+    } else {
+        u.powf(s)
+    }
+}
+
 /// A fitted lobe.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RetroLobe {
@@ -76,15 +95,7 @@ impl RetroLobe {
     /// The lobe from the grazing variables of both angles and the retro angle `alpha`.
     pub fn value_at(&self, t_i: f64, t_r: f64, alpha: f64) -> f64 {
         let u = alpha / self.width;
-        // The cusp and the Gaussian without a general power (this runs per table cell).
-        let p = if self.shape == 1.0 {
-            u
-        } else if self.shape == 2.0 {
-            u * u
-        } else {
-            u.powf(self.shape)
-        };
-        (self.ln_amplitude + self.grazing * 0.5 * (t_i + t_r) - p).exp()
+        (self.ln_amplitude + self.grazing * 0.5 * (t_i + t_r) - power(u, self.shape)).exp()
     }
 
     /// Peak height (α = 0) at θi = θr = θ.
@@ -438,6 +449,19 @@ mod tests {
     #[test]
     fn no_lobe_no_fit() {
         assert!(fit_of(|_, _, tr| 0.05 + 0.01 * tr / 90.0).is_none());
+    }
+
+    #[test]
+    fn power_agrees_with_powf() {
+        for s in SHAPES.into_iter().chain([1.1, 3.0]) {
+            for u in [0.0, 1e-6, 0.3, 1.0, 2.7, 40.0] {
+                let (a, b) = (power(u, s), u.powf(s));
+                assert!(
+                    (a - b).abs() <= 4.0 * f64::EPSILON * b,
+                    "{u}^{s}: {a} vs {b}"
+                );
+            }
+        }
     }
 
     #[test]

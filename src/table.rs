@@ -111,14 +111,19 @@ impl BrdfTable {
         }
         let phr: Vec<f64> = self.phr.iter().map(|p| p.to_radians()).collect();
         let span = phr.last().unwrap_or(&0.0) - phr.first().unwrap_or(&0.0);
+        // ∫ q sinθ cosθ dθ per φr, each row once.
         let slice = self.q.index_axis(ndarray::Axis(0), i);
-        let along_tr = |j: usize| -> f64 { (0..tr.len()).map(|k| wt[k] * slice[[j, k]]).sum() };
+        let along: Vec<f64> = slice
+            .rows()
+            .into_iter()
+            .map(|row| row.iter().zip(&wt).map(|(q, w)| w * q).sum())
+            .collect();
         let integral_phi = if phr.len() < 2 || span <= 0.0 {
-            along_tr(0) * std::f64::consts::PI
+            along[0] * std::f64::consts::PI
         } else {
             let mut s = 0.0;
             for j in 0..phr.len() - 1 {
-                s += 0.5 * (phr[j + 1] - phr[j]) * (along_tr(j) + along_tr(j + 1));
+                s += 0.5 * (phr[j + 1] - phr[j]) * (along[j] + along[j + 1]);
             }
             s * std::f64::consts::PI / span
         };
@@ -127,7 +132,11 @@ impl BrdfTable {
 
     /// ρ(θi) for every incidence block.
     pub fn rho_all(&self) -> Vec<f64> {
-        (0..self.ti.len()).map(|i| self.rho(i)).collect()
+        use rayon::prelude::*;
+        (0..self.ti.len())
+            .into_par_iter()
+            .map(|i| self.rho(i))
+            .collect()
     }
 
     /// Number of negative cells.

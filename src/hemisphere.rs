@@ -29,6 +29,7 @@ use crate::complete::Axes;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::pchip;
 use crate::interp::shepard::{inverse_distance, CubicShepard, Params};
+use crate::interp::vexp;
 use crate::raw::Sample;
 use crate::table::BrdfTable;
 use crate::tabulate;
@@ -527,15 +528,19 @@ pub fn complete_subset(
         .for_each(|(io, block)| {
             let i = t_out[io];
             let (si, ci) = ti_sc[i];
+            let mut smooth = vec![0.0; nj];
+            let (mut lobe_at, mut lobe_ln, mut lobe_q) = (Vec::new(), Vec::new(), Vec::new());
             // Per θr, the pair's row of `ext` is contiguous in φr; the block (≤ one θi of the
             // table) stays in cache for the strided writes.
             for (ko, &k) in k_out.iter().enumerate() {
                 let row = slot[i * nt + k].expect("an output cell is computed");
-                let src = &ext[row * nj..(row + 1) * nj];
-                let (sr, cr) = tr_sc[k];
-                for (je, &j) in j_out.iter().enumerate() {
-                    let mut q = src[je].exp();
-                    if let Some(l) = &lobe {
+                vexp::exp_into(&ext[row * nj..(row + 1) * nj], &mut smooth);
+                if let Some(l) = &lobe {
+                    // The lobe where it reaches, its exponentials in one call.
+                    let (sr, cr) = tr_sc[k];
+                    lobe_at.clear();
+                    lobe_ln.clear();
+                    for (je, &j) in j_out.iter().enumerate() {
                         let cos_a = si * sr * phr_cos[j] + ci * cr;
                         if cos_a > cos_reach {
                             let alpha = if cos_a > 0.9999 {
@@ -544,10 +549,18 @@ pub fn complete_subset(
                             } else {
                                 cos_a.acos().to_degrees()
                             };
-                            q += l.value_at(ti_t[i], tr_t[k], alpha);
+                            lobe_at.push(je);
+                            lobe_ln.push(l.ln_value_at(ti_t[i], tr_t[k], alpha));
                         }
                     }
-                    block[je * nko + ko] = q;
+                    lobe_q.resize(lobe_ln.len(), 0.0);
+                    vexp::exp_into(&lobe_ln, &mut lobe_q);
+                    for (&je, v) in lobe_at.iter().zip(&lobe_q) {
+                        smooth[je] += v;
+                    }
+                }
+                for (je, q) in smooth.iter().enumerate() {
+                    block[je * nko + ko] = *q;
                 }
             }
         });

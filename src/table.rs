@@ -116,7 +116,11 @@ impl BrdfTable {
         let along: Vec<f64> = slice
             .rows()
             .into_iter()
-            .map(|row| row.iter().zip(&wt).map(|(q, w)| w * q).sum())
+            .map(|row| match row.as_slice() {
+                // Contiguous rows (every table gonio builds) as a plain slice: vectorised.
+                Some(r) => r.iter().zip(&wt).map(|(q, w)| w * q).sum(),
+                None => row.iter().zip(&wt).map(|(q, w)| w * q).sum(),
+            })
             .collect();
         let integral_phi = if phr.len() < 2 || span <= 0.0 {
             along[0] * std::f64::consts::PI
@@ -141,7 +145,10 @@ impl BrdfTable {
 
     /// Number of negative cells.
     pub fn count_negative(&self) -> usize {
-        self.q.iter().filter(|&&v| v < 0.0).count()
+        match self.q.as_slice() {
+            Some(q) => q.iter().filter(|&&v| v < 0.0).count(),
+            None => self.q.iter().filter(|&&v| v < 0.0).count(),
+        }
     }
 
     /// Number of cells that are NaN or infinite.

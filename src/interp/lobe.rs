@@ -94,8 +94,13 @@ impl RetroLobe {
 
     /// The lobe from the grazing variables of both angles and the retro angle `alpha`.
     pub fn value_at(&self, t_i: f64, t_r: f64, alpha: f64) -> f64 {
+        self.ln_value_at(t_i, t_r, alpha).exp()
+    }
+
+    /// ln of [`value_at`](Self::value_at).
+    pub fn ln_value_at(&self, t_i: f64, t_r: f64, alpha: f64) -> f64 {
         let u = alpha / self.width;
-        (self.ln_amplitude + self.grazing * 0.5 * (t_i + t_r) - power(u, self.shape)).exp()
+        self.ln_amplitude + self.grazing * 0.5 * (t_i + t_r) - power(u, self.shape)
     }
 
     /// Peak height (α = 0) at θi = θr = θ.

@@ -4,3 +4,4 @@ pub mod lobe;
 pub mod pchip;
 pub mod shepard;
 pub mod spline;
+pub mod vexp;

@@ -118,8 +118,14 @@ fn grid_slice(
         1e-9
     };
     let mut tr_max: f64 = 0.0;
+    // The lobe is left out beyond the angle where it falls below 1e-9 of its peak, as in the
+    // table fill (the retro angle is at least |θr − θi|: most nodes need no trigonometry).
+    let lobe_reach = lobe.map_or(0.0, |l| l.reach(1e-9));
     for s in nodes {
-        let l = lobe.map_or(0.0, |l| l.value(ti, s.phr, s.tr));
+        let l = match lobe {
+            Some(l) if (s.tr - ti).abs() <= lobe_reach => l.value(ti, s.phr, s.tr),
+            _ => 0.0,
+        };
         let smooth = (s.q - l).max(SMOOTH_FLOOR * s.q).max(floor);
         let v = smooth.ln();
         tr_max = tr_max.max(s.tr);

@@ -253,10 +253,12 @@ impl Cells {
     /// The `m` nearest nodes to node `k` (excluding it), sorted by distance, ties by index.
     ///
     /// Cells are visited in order of their smallest possible distance (the precomputed spiral)
-    /// until that distance exceeds the m-th best found, keeping the best m in a sorted array.
-    /// Candidates are ranked on integer keys (distance² rounded to f32, then index): distances
-    /// closer than f32's 1e-7 are ties for CSHEP2 anyway (its tie tolerance is 1e-5), and u64
-    /// comparisons keep this inner loop cheap.
+    /// until that distance exceeds the m-th best found. Candidates are gathered unsorted and cut
+    /// back to the best m by selection whenever they reach 2m (which also tightens the bound),
+    /// and only the final m are sorted: cheaper than keeping a sorted list through every
+    /// insertion. Candidates are ranked on integer keys (distance² rounded to f32, then index):
+    /// distances closer than f32's 1e-7 are ties for CSHEP2 anyway (its tie tolerance is 1e-5),
+    /// and u64 comparisons keep this inner loop cheap.
     fn nearest(
         &self,
         x: &[f64],
@@ -269,17 +271,27 @@ impl Cells {
         keys.clear();
         let (px, py) = (x[k], y[k]);
         let d2 = |p: usize| (x[p] - px).powi(2) + (y[p] - py).powi(2);
+        let key_of = |p: usize| (((d2(p) as f32).to_bits() as u64) << 32) | p as u64;
         let (ci, cj) = (self.cx(px) as i32, self.cy(py) as i32);
+        // The m-th best key so far and its exact distance²; none until m are found.
+        let mut worst_key = u64::MAX;
         let mut worst = f64::INFINITY;
+        // Keeps the best m keys (unordered) and updates the bound.
+        let cut = |keys: &mut Vec<u64>, worst_key: &mut u64, worst: &mut f64| {
+            keys.select_nth_unstable(m - 1);
+            keys.truncate(m);
+            *worst_key = *keys.iter().max().expect("m ≥ 1");
+            *worst = d2((*worst_key & 0xffff_ffff) as usize);
+        };
         for &(lb, di, dj) in &self.spiral {
-            if keys.len() == m && lb > worst {
+            if lb > worst {
                 break;
             }
             let (i, j) = (ci + di, cj + dj);
             if i < 0 || j < 0 || i >= self.nx as i32 || j >= self.ny as i32 {
                 continue;
             }
-            if keys.len() == m {
+            if worst < f64::INFINITY {
                 // The exact gap from p to this cell, tighter than the spiral's bound.
                 let xlo = self.x0 + i as f64 * self.dx;
                 let ylo = self.y0 + j as f64 * self.dy;
@@ -293,20 +305,20 @@ impl Cells {
                 if p == k {
                     continue;
                 }
-                let key = (((d2(p) as f32).to_bits() as u64) << 32) | p as u64;
-                if keys.len() == m {
-                    if key >= keys[m - 1] {
-                        continue;
-                    }
-                    keys.pop();
-                }
-                let at = keys.partition_point(|&q| q < key);
-                keys.insert(at, key);
-                if keys.len() == m {
-                    worst = d2((keys[m - 1] & 0xffff_ffff) as usize);
+                let key = key_of(p);
+                if key < worst_key {
+                    keys.push(key);
                 }
             }
+            if keys.len() >= 2 * m || (worst_key == u64::MAX && keys.len() >= m) {
+                cut(keys, &mut worst_key, &mut worst);
+            }
         }
+        if keys.len() > m {
+            keys.select_nth_unstable(m - 1);
+            keys.truncate(m);
+        }
+        keys.sort_unstable();
         out.clear();
         out.extend(keys.iter().map(|&key| {
             let p = (key & 0xffff_ffff) as usize;
@@ -1041,6 +1053,39 @@ mod tests {
             lazy.eval_bounded(0.51, 0.49).map(f64::to_bits),
             full.eval_bounded(0.51, 0.49).map(f64::to_bits)
         );
+    }
+
+    #[test]
+    fn nearest_equals_a_sorted_scan() {
+        // Scattered nodes, and a polar grid full of exact ties.
+        let (hx, hy) = halton(300);
+        let mut gx = Vec::new();
+        let mut gy = Vec::new();
+        for r in 1..=12 {
+            for a in 0..24 {
+                let t = (a as f64 * 15.0).to_radians();
+                gx.push(r as f64 * 5.0 * t.cos());
+                gy.push(r as f64 * 5.0 * t.sin());
+            }
+        }
+        for (x, y) in [(hx, hy), (gx, gy)] {
+            let cells = Cells::new(&x, &y);
+            let (mut keys, mut out) = (Vec::new(), Vec::new());
+            for k in (0..x.len()).step_by(7) {
+                for m in [1, 13, 28, 40] {
+                    cells.nearest(&x, &y, k, m, &mut keys, &mut out);
+                    let d2 = |p: usize| (x[p] - x[k]).powi(2) + (y[p] - y[k]).powi(2);
+                    let mut all: Vec<(u64, usize)> = (0..x.len())
+                        .filter(|&p| p != k)
+                        .map(|p| ((((d2(p) as f32).to_bits() as u64) << 32) | p as u64, p))
+                        .collect();
+                    all.sort_unstable();
+                    let want: Vec<(f64, usize)> =
+                        all.iter().take(m).map(|&(_, p)| (d2(p), p)).collect();
+                    assert_eq!(out, want, "node {k}, m = {m}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -28,6 +28,7 @@
 use rayon::prelude::*;
 
 use crate::angles::retro_angle;
+use crate::interp::vexp;
 use crate::raw::Sample;
 
 /// Shape exponents tried.
@@ -112,9 +113,23 @@ impl RetroLobe {
     /// the smooth part left over would be negative and the completed table could not give the
     /// measurement back.
     pub fn capped(mut self, samples: &[Sample]) -> Self {
+        // Only samples the lobe can exceed matter. Its value is below exp(top − (α/w)^s), top
+        // its log peak over all θ (t̄ lies between t(0) and t(90)), and α ≥ |θr − θi|: beyond the angle where that bound falls under
+        // the smallest measurement, no sample needs its retro angle.
+        let q_min = samples
+            .iter()
+            .map(|s| s.q)
+            .filter(|&q| q > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let top =
+            self.ln_amplitude + (self.grazing * grazing_t(0.0)).max(self.grazing * grazing_t(90.0));
+        if !(q_min.is_finite() && top > q_min.ln()) {
+            return self;
+        }
+        let within = self.width * (top - q_min.ln()).powf(1.0 / self.shape) * (1.0 + 1e-9);
         let over = samples
             .iter()
-            .filter(|s| s.q > 0.0)
+            .filter(|s| s.q > 0.0 && (s.tr - s.ti).abs() <= within)
             .map(|s| self.value(s.ti, s.phr, s.tr) / s.q)
             .fold(0.0, f64::max);
         if over > 1.0 {
@@ -361,12 +376,13 @@ fn fits_for(
     let shape = SHAPES[s];
     let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
     let w_s = w.powf(-shape);
-    let g: Vec<f64> = rows
-        .sw
-        .iter()
-        .zip(&rows.powed[s])
-        .map(|(sw, a_s)| sw * (-a_s * w_s).exp())
-        .collect();
+    // g = √w · exp(−α^s · w^−s), the exponentials in one vectorised call.
+    let arg: Vec<f64> = rows.powed[s].iter().map(|a_s| -a_s * w_s).collect();
+    let mut g = vec![0.0; arg.len()];
+    vexp::exp_into(&arg, &mut g);
+    for (g, sw) in g.iter_mut().zip(&rows.sw) {
+        *g *= sw;
+    }
     let (mut sgy, mut sgg) = ([0.0f64; LANES], [0.0f64; LANES]);
     for (k, r) in rings.iter().enumerate() {
         let span = rows.start[k]..rows.start[k + 1];
@@ -466,6 +482,42 @@ mod tests {
                     "{u}^{s}: {a} vs {b}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn capping_reads_only_samples_it_can_exceed() {
+        let brute = |l: RetroLobe, samples: &[Sample]| {
+            let over = samples
+                .iter()
+                .filter(|s| s.q > 0.0)
+                .map(|s| l.value(s.ti, s.phr, s.tr) / s.q)
+                .fold(0.0, f64::max);
+            if over > 1.0 {
+                l.ln_amplitude - over.ln()
+            } else {
+                l.ln_amplitude
+            }
+        };
+        let samples: Vec<Sample> =
+            sample_slices(|ti, phr, tr| 0.01 + 0.001 * (ti + tr) / 90.0 + 1e-4 * (phr / 180.0))
+                .into_iter()
+                .flat_map(|(_, v)| v)
+                .collect();
+        for (ln_a, b, w, s) in [
+            (-6.0, 0.0, 2.0, 2.0),
+            (-3.0, 1.0, 3.0, 1.0),
+            (0.0, 1.5, 8.0, 1.75),
+            (-4.5, -0.5, 5.0, 1.25),
+            (-12.0, 1.0, 2.0, 1.5),
+        ] {
+            let l = RetroLobe {
+                shape: s,
+                width: w,
+                ln_amplitude: ln_a,
+                grazing: b,
+            };
+            assert_eq!(l.capped(&samples).ln_amplitude, brute(l, &samples), "{l:?}");
         }
     }
 

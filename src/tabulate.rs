@@ -105,14 +105,15 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
     }
 }
 
+/// `measured` is sorted by key with unique keys (as `average_duplicates` returns it), so a
+/// partner is found by binary search.
 fn worst_reciprocity(measured: &[Sample]) -> Option<ReciprocityMismatch> {
-    let index: BTreeMap<Key, &Sample> = measured
-        .iter()
-        .map(|s| (key(s.ti, s.phr, s.tr), s))
-        .collect();
+    let keys: Vec<Key> = measured.iter().map(|s| key(s.ti, s.phr, s.tr)).collect();
+    debug_assert!(keys.windows(2).all(|w| w[0] < w[1]), "sorted unique keys");
     let mut worst: Option<ReciprocityMismatch> = None;
     for a in measured.iter().filter(|s| s.ti < s.tr) {
-        if let Some(b) = index.get(&key(a.tr, a.phr, a.ti)) {
+        if let Ok(at) = keys.binary_search(&key(a.tr, a.phr, a.ti)) {
+            let b = &measured[at];
             let mean = 0.5 * (a.q + b.q);
             let relative = if mean > 0.0 {
                 (a.q - b.q).abs() / mean
@@ -123,7 +124,7 @@ fn worst_reciprocity(measured: &[Sample]) -> Option<ReciprocityMismatch> {
                 worst = Some(ReciprocityMismatch {
                     relative,
                     a: *a,
-                    b: **b,
+                    b: *b,
                 });
             }
         }

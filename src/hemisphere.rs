@@ -375,9 +375,15 @@ pub fn complete_subset(
             pairs.push((i, k));
         }
     };
+    // The output cells first, in the table's block order (row io·nko + ko: each θi block of
+    // `ext` then has the size and place of the table's), their partners after.
     for &i in t_out {
         for &k in k_out {
             add(i, k, &mut pairs);
+        }
+    }
+    for &i in t_out {
+        for &k in k_out {
             if let (Some(ik), Some(ki)) = (ti_of_tr[k], tr_of_ti[i]) {
                 add(ik, ki, &mut pairs);
             }
@@ -523,15 +529,14 @@ pub fn complete_subset(
     );
     let lobe_reach = lobe.as_ref().map_or(0.0, |l| l.reach(1e-9));
     let cos_reach = lobe_reach.to_radians().cos();
-    let mut table = out.empty_table(&ti, &phr, &tr);
+    // The table is written over the output rows of `ext` (the first n_out·nj values), one θi
+    // block at a time through a copy: no second table-sized buffer to allocate and fault in.
     let nko = k_out.len();
-    table
-        .q
-        .as_slice_mut()
-        .expect("standard layout")
-        .par_chunks_mut(nj * nko)
+    ext.truncate(t_out.len() * nko * nj);
+    ext.par_chunks_mut(nj * nko)
         .enumerate()
         .for_each(|(io, block)| {
+            let rows = block.to_vec();
             let i = t_out[io];
             let (si, ci) = ti_sc[i];
             let mut smooth = vec![0.0; nj];
@@ -539,8 +544,8 @@ pub fn complete_subset(
             // Per θr, the pair's row of `ext` is contiguous in φr; the block (≤ one θi of the
             // table) stays in cache for the strided writes.
             for (ko, &k) in k_out.iter().enumerate() {
-                let row = slot[i * nt + k].expect("an output cell is computed");
-                vexp::exp_into(&ext[row * nj..(row + 1) * nj], &mut smooth);
+                debug_assert_eq!(slot[i * nt + k], Some(io * nko + ko));
+                vexp::exp_into(&rows[ko * nj..(ko + 1) * nj], &mut smooth);
                 if let Some(l) = &lobe {
                     // The lobe where it reaches, its exponentials in one call.
                     let (sr, cr) = tr_sc[k];
@@ -570,7 +575,8 @@ pub fn complete_subset(
                 }
             }
         });
-    table
+    let pick = |a: &[f64], idx: &[usize]| idx.iter().map(|&i| a[i]).collect::<Vec<f64>>();
+    BrdfTable::from_vec(pick(&ti, t_out), pick(&phr, j_out), pick(&tr, k_out), ext)
 }
 
 /// How one output θi is obtained from the covering slices.

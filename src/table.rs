@@ -36,6 +36,16 @@ impl BrdfTable {
         BrdfTable { ti, phr, tr, q }
     }
 
+    /// A table on the given axes with values `q`, θi-major then φr then θr.
+    ///
+    /// # Panics
+    /// If `q` does not hold one value per cell.
+    pub fn from_vec(ti: Vec<f64>, phr: Vec<f64>, tr: Vec<f64>, q: Vec<f64>) -> Self {
+        let q =
+            Array3::from_shape_vec((ti.len(), phr.len(), tr.len()), q).expect("one value per cell");
+        BrdfTable { ti, phr, tr, q }
+    }
+
     /// Number of cells.
     pub fn len(&self) -> usize {
         self.q.len()

@@ -10,6 +10,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use rayon::prelude::*;
+
 use super::{format_err, parse_f64, read_text, FormatError};
 use crate::table::BrdfTable;
 
@@ -43,15 +45,27 @@ pub fn to_string(t: &BrdfTable, source: &str) -> String {
     axis_line(&mut s, "ScatterAzimuth", &t.phr);
     axis_line(&mut s, "ScatterRadial", &t.tr);
     s.push_str("Monochrome\nDataBegin\n");
-    for (i, rho) in t.rho_all().into_iter().enumerate() {
-        let _ = writeln!(s, "TIS {rho}");
-        for j in 0..t.phr.len() {
-            let row: Vec<String> = (0..t.tr.len())
-                .map(|k| t.q[[i, j, k]].to_string())
-                .collect();
-            let _ = writeln!(s, "{}", row.join(" "));
-        }
-    }
+    // θi blocks formatted in parallel, joined in order.
+    let blocks: Vec<String> = t
+        .rho_all()
+        .into_par_iter()
+        .enumerate()
+        .map(|(i, rho)| {
+            let mut b = String::with_capacity(t.phr.len() * t.tr.len() * 22 + 32);
+            let _ = writeln!(b, "TIS {rho}");
+            for j in 0..t.phr.len() {
+                for k in 0..t.tr.len() {
+                    if k > 0 {
+                        b.push(' ');
+                    }
+                    let _ = write!(b, "{}", t.q[[i, j, k]]);
+                }
+                b.push('\n');
+            }
+            b
+        })
+        .collect();
+    blocks.iter().for_each(|b| s.push_str(b));
     s.push_str("DataEnd\n");
     s
 }

@@ -1,19 +1,34 @@
 //! Flat TSV table: header `ti\tphr\ttr\tq`, one row per grid node, θi slowest, θr fastest.
 
 use std::fmt::Write as _;
+
+use rayon::prelude::*;
 use std::path::Path;
 
 use super::{format_err, parse_f64, read_text, FormatError};
 use crate::table::BrdfTable;
 use crate::tabulate;
 
-/// The TSV text of a table.
+/// The TSV text of a table. The axis values are formatted once and the θi blocks in
+/// parallel, then joined in order (a 1° table has 1.5 million rows).
 pub fn to_string(t: &BrdfTable) -> String {
-    let mut s = String::with_capacity(t.len() * 32 + 16);
+    let text = |a: &[f64]| a.iter().map(|v| v.to_string()).collect::<Vec<String>>();
+    let (ti, phr, tr) = (text(&t.ti), text(&t.phr), text(&t.tr));
+    let blocks: Vec<String> = (0..t.ti.len())
+        .into_par_iter()
+        .map(|i| {
+            let mut s = String::with_capacity(t.phr.len() * t.tr.len() * 32);
+            for (j, p) in phr.iter().enumerate() {
+                for (k, r) in tr.iter().enumerate() {
+                    let _ = writeln!(s, "{}\t{p}\t{r}\t{}", ti[i], t.q[[i, j, k]]);
+                }
+            }
+            s
+        })
+        .collect();
+    let mut s = String::with_capacity(blocks.iter().map(String::len).sum::<usize>() + 16);
     s.push_str("ti\tphr\ttr\tq\n");
-    for ((i, j, k), q) in t.q.indexed_iter() {
-        let _ = writeln!(s, "{}\t{}\t{}\t{}", t.ti[i], t.phr[j], t.tr[k], q);
-    }
+    blocks.iter().for_each(|b| s.push_str(b));
     s
 }
 

@@ -541,8 +541,8 @@ pub fn complete_subset(
             let (si, ci) = ti_sc[i];
             let mut smooth = vec![0.0; nj];
             let (mut lobe_at, mut lobe_ln, mut lobe_q) = (Vec::new(), Vec::new(), Vec::new());
-            // Per θr, the pair's row of `ext` is contiguous in φr; the block (≤ one θi of the
-            // table) stays in cache for the strided writes.
+            // Per θr, the pair's row (in the block's copy) is contiguous in φr; the block (≤ one
+            // θi of the table) stays in cache for the strided writes.
             for (ko, &k) in k_out.iter().enumerate() {
                 debug_assert_eq!(slot[i * nt + k], Some(io * nko + ko));
                 vexp::exp_into(&rows[ko * nj..(ko + 1) * nj], &mut smooth);

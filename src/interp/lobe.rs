@@ -522,6 +522,37 @@ mod tests {
     }
 
     #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_slope_sums_give_the_same_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let n = 37;
+        let g: Vec<f64> = (0..n).map(|i| 0.3 + 0.01 * i as f64).collect();
+        let x: Vec<[f64; 4]> = (0..n)
+            .map(|i| {
+                [
+                    i as f64 * 0.1,
+                    1.0 / (1.0 + i as f64),
+                    -0.5,
+                    0.25 * i as f64,
+                ]
+            })
+            .collect();
+        let e: Vec<[f64; LANES]> = (0..n)
+            .map(|i| std::array::from_fn(|b| (0.01 * (i * b) as f64).exp()))
+            .collect();
+        let a = slope_sums_generic(&g, &x, &e);
+        // SAFETY: AVX2 was just detected.
+        let b = unsafe { slope_sums_avx2(&g, &x, &e) };
+        assert!(a
+            .iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .all(|(u, v)| u.to_bits() == v.to_bits()));
+    }
+
+    #[test]
     fn reciprocal() {
         let l = RetroLobe {
             shape: 1.5,

@@ -114,6 +114,20 @@ mod tests {
     }
 
     #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_kernel_gives_the_same_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let xs: Vec<f64> = (0..10_001).map(|i| -40.0 + 0.0047 * i as f64).collect();
+        let (mut a, mut b) = (vec![0.0; xs.len()], vec![0.0; xs.len()]);
+        exp_lanes(&xs, &mut a);
+        // SAFETY: AVX2 was just detected.
+        unsafe { exp_lanes_avx2(&xs, &mut b) };
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
+
+    #[test]
     fn out_of_range_and_nan_as_libm() {
         let xs = [
             f64::NAN,

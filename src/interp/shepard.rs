@@ -621,6 +621,9 @@ impl CubicShepard {
                     let c = cells.cy(py) * cells.nx + cells.cx(px);
                     for &k in &cover[start[c]..start[c + 1]] {
                         let k = k as usize;
+                        if needed[k] {
+                            continue;
+                        }
                         // The test `eval_with` makes, to the bit.
                         let (dx, dy) = (px - x[k], py - y[k]);
                         if (dx * dx + dy * dy).sqrt() < rw[k] {

@@ -114,8 +114,9 @@ impl RetroLobe {
     /// measurement back.
     pub fn capped(mut self, samples: &[Sample]) -> Self {
         // Only samples the lobe can exceed matter. Its value is below exp(top − (α/w)^s), top
-        // its log peak over all θ (t̄ lies between t(0) and t(90)), and α ≥ |θr − θi|: beyond the angle where that bound falls under
-        // the smallest measurement, no sample needs its retro angle.
+        // its log peak over all θ (t̄ lies between t(0) and t(90)), and α ≥ |θr − θi|: beyond
+        // the angle where that bound falls under the smallest measurement, no sample needs
+        // its retro angle.
         let q_min = samples
             .iter()
             .map(|s| s.q)

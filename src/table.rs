@@ -1,6 +1,7 @@
 //! The completed BRDF table: q on a rectilinear (θi, φr, θr) grid, with lookup and checks.
 
 use ndarray::Array3;
+use rayon::prelude::*;
 
 /// q(θi, φr, θr) tabulated on the product of three increasing axes (degrees).
 #[derive(Debug, Clone, PartialEq)]
@@ -146,7 +147,6 @@ impl BrdfTable {
 
     /// ρ(θi) for every incidence block.
     pub fn rho_all(&self) -> Vec<f64> {
-        use rayon::prelude::*;
         (0..self.ti.len())
             .into_par_iter()
             .map(|i| self.rho(i))

@@ -79,6 +79,19 @@ fn s<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// The legend of a chart's labelled series, in the charts' common style.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FAMILY, 12))
+        .draw()
+        .map_err(s)
+}
+
 /// A perceptually ordered colour ramp (dark blue → green → yellow) for t ∈ [0, 1].
 fn ramp(t: f64) -> RGBColor {
     const STOPS: [(f64, [f64; 3]); 5] = [
@@ -228,13 +241,7 @@ pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, 
             .map_err(s)?
             .label("measured")
             .legend(|(x, y)| Circle::new((x + 8, y), 3, RED.filled()));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((FAMILY, 12))
-            .draw()
-            .map_err(s)?;
+        draw_legend(&mut chart)?;
         Ok(())
     })
 }
@@ -305,13 +312,7 @@ pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
                 .label(format!("β = {beta}°"))
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((FAMILY, 12))
-            .draw()
-            .map_err(s)?;
+        draw_legend(&mut chart)?;
         Ok(())
     })
 }

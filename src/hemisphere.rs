@@ -45,6 +45,9 @@ const FIT_NODES: usize = 13;
 const WEIGHT_NODES: usize = 20;
 /// Slices with fewer nodes are not gridded.
 const MIN_SLICE_NODES: usize = 30;
+/// The lobe is left out (at the nodes and in the table) beyond the retro angle where it falls
+/// below this fraction of its peak.
+const LOBE_CUT: f64 = 1e-9;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
 
@@ -118,9 +121,9 @@ fn grid_slice(
         1e-9
     };
     let mut tr_max: f64 = 0.0;
-    // The lobe is left out beyond the angle where it falls below 1e-9 of its peak, as in the
-    // table fill (the retro angle is at least |θr − θi|: most nodes need no trigonometry).
-    let lobe_reach = lobe.map_or(0.0, |l| l.reach(1e-9));
+    // The lobe is left out beyond its reach (`LOBE_CUT`), as in the table fill; the retro
+    // angle is at least |θr − θi|, so most nodes need no trigonometry.
+    let lobe_reach = lobe.map_or(0.0, |l| l.reach(LOBE_CUT));
     for s in nodes {
         let l = match lobe {
             Some(l) if (s.tr - ti).abs() <= lobe_reach => l.value(ti, s.phr, s.tr),
@@ -298,10 +301,16 @@ pub struct Subset {
 }
 
 impl Subset {
+    /// This subset's values of the axes `ti`, `phr`, `tr`.
+    pub fn axes(&self, ti: &[f64], phr: &[f64], tr: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let pick = |a: &[f64], idx: &[usize]| idx.iter().map(|&i| a[i]).collect::<Vec<f64>>();
+        (pick(ti, &self.ti), pick(phr, &self.phr), pick(tr, &self.tr))
+    }
+
     /// A zero table on this subset of the axes `ti`, `phr`, `tr`.
     pub fn empty_table(&self, ti: &[f64], phr: &[f64], tr: &[f64]) -> BrdfTable {
-        let pick = |a: &[f64], idx: &[usize]| idx.iter().map(|&i| a[i]).collect::<Vec<f64>>();
-        BrdfTable::zeros(pick(ti, &self.ti), pick(phr, &self.phr), pick(tr, &self.tr))
+        let (ti, phr, tr) = self.axes(ti, phr, tr);
+        BrdfTable::zeros(ti, phr, tr)
     }
 }
 
@@ -527,7 +536,7 @@ pub fn complete_subset(
         ti.iter().map(|&v| grazing_t(v)).collect(),
         tr.iter().map(|&v| grazing_t(v)).collect(),
     );
-    let lobe_reach = lobe.as_ref().map_or(0.0, |l| l.reach(1e-9));
+    let lobe_reach = lobe.as_ref().map_or(0.0, |l| l.reach(LOBE_CUT));
     let cos_reach = lobe_reach.to_radians().cos();
     // The table is written over the output rows of `ext` (the first n_out·nj values), one θi
     // block at a time through a copy: no second table-sized buffer to allocate and fault in.
@@ -575,8 +584,8 @@ pub fn complete_subset(
                 }
             }
         });
-    let pick = |a: &[f64], idx: &[usize]| idx.iter().map(|&i| a[i]).collect::<Vec<f64>>();
-    BrdfTable::from_vec(pick(&ti, t_out), pick(&phr, j_out), pick(&tr, k_out), ext)
+    let (ti_out, phr_out, tr_out) = out.axes(&ti, &phr, &tr);
+    BrdfTable::from_vec(ti_out, phr_out, tr_out, ext)
 }
 
 /// How one output θi is obtained from the covering slices.

@@ -188,6 +188,14 @@ impl Cells {
         &self.idx[self.start[c]..self.start[c + 1]]
     }
 
+    /// The node exactly at (`px`, `py`), if any: found among the few nodes of its cell.
+    fn node_at(&self, x: &[f64], y: &[f64], px: f64, py: f64) -> Option<usize> {
+        self.nodes(self.cx(px), self.cy(py))
+            .iter()
+            .copied()
+            .find(|&k| x[k] == px && y[k] == py)
+    }
+
     /// Whether node `k`'s weight disk may reach a point, `reaches(r)` telling whether some
     /// point lies closer than `r`; cheaper than the neighbour search that gives the radius.
     /// The radius is at most √1.1 times the distance to the LMAX-th neighbour (see `select`),
@@ -587,14 +595,11 @@ impl CubicShepard {
             Some(points) => {
                 // A point that is a node is answered with the node's value before any weight
                 // is computed (`eval_with`): no fit is needed for it.
-                let is_node = |&&(px, py): &&(f64, f64)| {
-                    cells
-                        .nodes(cells.cx(px), cells.cy(py))
-                        .iter()
-                        .any(|&k| x[k] == px && y[k] == py)
-                };
-                let points: Vec<(f64, f64)> =
-                    points.iter().filter(|p| !is_node(p)).copied().collect();
+                let points: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|&&(px, py)| cells.node_at(x, y, px, py).is_none())
+                    .copied()
+                    .collect();
                 let buckets = PointBuckets::new(&cells, &points);
                 // Pass 1 only, for the weight radii — and not even that for a node provably
                 // too far from every point for its disk to reach one.
@@ -698,15 +703,12 @@ impl CubicShepard {
     }
 
     fn eval_with(&self, px: f64, py: f64, bounded: bool) -> Option<f64> {
-        let (ci, cj) = (self.cells.cx(px), self.cells.cy(py));
         // A grid point that is a node (most of the paper's measured grid) is answered from the
         // few nodes of its own cell, before any weight is computed.
-        for &k in self.cells.nodes(ci, cj) {
-            if self.x[k] == px && self.y[k] == py {
-                return Some(self.f[k]);
-            }
+        if let Some(k) = self.cells.node_at(&self.x, &self.y, px, py) {
+            return Some(self.f[k]);
         }
-        let c = cj * self.cells.nx + ci;
+        let c = self.cells.cy(py) * self.cells.nx + self.cells.cx(px);
         let (mut sw, mut swc) = (0.0, 0.0);
         for &k in &self.cover[self.cover_start[c]..self.cover_start[c + 1]] {
             let k = k as usize;

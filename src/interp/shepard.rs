@@ -147,8 +147,8 @@ impl Cells {
             dy: size(h, ny),
             nx,
             ny,
-            start: vec![0; nx * ny + 1],
-            idx: vec![0; n],
+            start: Vec::new(),
+            idx: Vec::new(),
             spiral: Vec::new(),
         };
         let (dxc, dyc) = (c.dx, c.dy);
@@ -160,19 +160,31 @@ impl Cells {
             }
         }
         c.spiral.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let cell: Vec<usize> = (0..n).map(|i| c.cy(y[i]) * nx + c.cx(x[i])).collect();
-        for &ci in &cell {
-            c.start[ci + 1] += 1;
-        }
-        for i in 0..nx * ny {
-            c.start[i + 1] += c.start[i];
-        }
-        let mut fill = c.start.clone();
-        for (i, &ci) in cell.iter().enumerate() {
-            c.idx[fill[ci]] = i;
-            fill[ci] += 1;
-        }
+        (c.start, c.idx) = c.bucket(x.iter().zip(y).map(|(&px, &py)| (px, py)));
         c
+    }
+
+    /// CSR lists of the points by cell: the points of cell `c` are
+    /// `idx[start[c]..start[c + 1]]` (indices into the points, in their order).
+    fn bucket(&self, points: impl Iterator<Item = (f64, f64)>) -> (Vec<usize>, Vec<usize>) {
+        let ncell = self.nx * self.ny;
+        let cell: Vec<usize> = points
+            .map(|(px, py)| self.cy(py) * self.nx + self.cx(px))
+            .collect();
+        let mut start = vec![0usize; ncell + 1];
+        for &c in &cell {
+            start[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut idx = vec![0usize; cell.len()];
+        for (i, &c) in cell.iter().enumerate() {
+            idx[fill[c]] = i;
+            fill[c] += 1;
+        }
+        (start, idx)
     }
 
     fn cx(&self, v: f64) -> usize {
@@ -398,24 +410,7 @@ struct PointBuckets {
 
 impl PointBuckets {
     fn new(cells: &Cells, points: &[(f64, f64)]) -> PointBuckets {
-        let ncell = cells.nx * cells.ny;
-        let cell: Vec<usize> = points
-            .iter()
-            .map(|&(px, py)| cells.cy(py) * cells.nx + cells.cx(px))
-            .collect();
-        let mut start = vec![0usize; ncell + 1];
-        for &c in &cell {
-            start[c + 1] += 1;
-        }
-        for c in 0..ncell {
-            start[c + 1] += start[c];
-        }
-        let mut fill = start.clone();
-        let mut idx = vec![0usize; points.len()];
-        for (i, &c) in cell.iter().enumerate() {
-            idx[fill[c]] = i;
-            fill[c] += 1;
-        }
+        let (start, idx) = cells.bucket(points.iter().copied());
         PointBuckets { start, idx }
     }
 

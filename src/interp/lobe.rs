@@ -170,8 +170,6 @@ struct Ring {
     rows: Vec<([f64; 3], f64, f64, f64)>,
     m: [[f64; 3]; 3],
     py: Vec<f64>,
-    /// The rows' background columns, one array each.
-    c: [Vec<f64>; 3],
 }
 
 /// The ring of a slice, if its data surround the retro direction.
@@ -229,8 +227,7 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
         .zip(&q)
         .map(|((x, sw, _, _), qi)| qi * sw - (0..3).map(|i| x[i] * beta[i]).sum::<f64>())
         .collect();
-    let c = [0, 1, 2].map(|i| rows.iter().map(|r| r.0[i]).collect());
-    Some(Ring { rows, m, py, c })
+    Some(Ring { rows, m, py })
 }
 
 /// Fits the lobe to tabulated slices `(θi, nodes)`; `None` when the data show none.
@@ -299,7 +296,8 @@ impl Rows {
         let (mut x, mut sw, mut growth) = (Vec::new(), Vec::new(), Vec::new());
         for r in rings {
             for (i, row) in r.rows.iter().enumerate() {
-                x.push([r.py[i], r.c[0][i], r.c[1][i], r.c[2][i]]);
+                let [c0, c1, c2] = row.0;
+                x.push([r.py[i], c0, c1, c2]);
                 sw.push(row.1);
                 let mut e = [0.0; LANES];
                 for (e, b) in e.iter_mut().zip(slopes) {

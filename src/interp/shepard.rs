@@ -503,25 +503,15 @@ impl CubicShepard {
         Self::build(x, y, f, p, None, false)
     }
 
-    /// Like [`with_params`](Self::with_params), but a node whose cubic cannot be fitted
-    /// (collinear neighbours even at the neighbour limit) gets a constant nodal function
-    /// instead of failing the whole build: each node's treatment then depends on its own
-    /// neighbourhood only, which [`for_points`](Self::for_points) needs to give the same values.
-    pub fn with_params_tolerant(
-        x: &[f64],
-        y: &[f64],
-        f: &[f64],
-        p: Params,
-    ) -> Result<Self, ShepardError> {
-        Self::build(x, y, f, p, None, true)
-    }
-
     /// Builds the interpolant for evaluation at `points` only: the weight radius of every node
     /// that could reach a point is found (it depends on neighbour distances alone), and a
     /// nodal cubic is fitted only when one of `points` lies inside its weight disk — exactly
     /// the nodes an evaluation there uses, so values at `points` are bit-identical to
-    /// [`with_params_tolerant`](Self::with_params_tolerant)'s. Elsewhere evaluation returns
-    /// NaN or garbage.
+    /// [`with_params`](Self::with_params)'s. One difference: a node whose cubic cannot be
+    /// fitted (collinear neighbours even at the neighbour limit) gets a constant nodal
+    /// function instead of failing the whole build, so that each node's treatment depends on
+    /// its own neighbourhood only, whichever points are asked for. Elsewhere evaluation
+    /// returns NaN or garbage.
     pub fn for_points(
         x: &[f64],
         y: &[f64],

@@ -151,15 +151,32 @@ impl Cells {
             idx: Vec::new(),
             spiral: Vec::new(),
         };
+        // One quadrant of offsets sorted, each then followed by its mirror images: a quarter of
+        // the sorting (the visit order among cells at equal bound does not change what a
+        // search finds, only which of them it scans first).
         let (dxc, dyc) = (c.dx, c.dy);
-        for dj in -(ny as i32 - 1)..=(ny as i32 - 1) {
-            for di in -(nx as i32 - 1)..=(nx as i32 - 1) {
-                let gx = (di.abs() - 1).max(0) as f64 * dxc;
-                let gy = (dj.abs() - 1).max(0) as f64 * dyc;
-                c.spiral.push((gx * gx + gy * gy, di, dj));
+        let mut quadrant = Vec::with_capacity(nx * ny);
+        for dj in 0..ny as i32 {
+            for di in 0..nx as i32 {
+                let gx = (di - 1).max(0) as f64 * dxc;
+                let gy = (dj - 1).max(0) as f64 * dyc;
+                quadrant.push((gx * gx + gy * gy, di, dj));
             }
         }
-        c.spiral.sort_by(|a, b| a.0.total_cmp(&b.0));
+        quadrant.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        c.spiral.reserve((2 * nx - 1) * (2 * ny - 1));
+        for (g, di, dj) in quadrant {
+            c.spiral.push((g, di, dj));
+            if di > 0 {
+                c.spiral.push((g, -di, dj));
+            }
+            if dj > 0 {
+                c.spiral.push((g, di, -dj));
+                if di > 0 {
+                    c.spiral.push((g, -di, -dj));
+                }
+            }
+        }
         (c.start, c.idx) = c.bucket(x.iter().zip(y).map(|(&px, &py)| (px, py)));
         c
     }
@@ -187,12 +204,14 @@ impl Cells {
         (start, idx)
     }
 
+    // Truncation after clamping at 0 is the floor (and NaN goes to cell 0 as before); written
+    // so because `f64::floor` is a libm call on the baseline x86-64 target.
     fn cx(&self, v: f64) -> usize {
-        (((v - self.x0) / self.dx).floor().max(0.0) as usize).min(self.nx - 1)
+        (((v - self.x0) / self.dx).max(0.0) as usize).min(self.nx - 1)
     }
 
     fn cy(&self, v: f64) -> usize {
-        (((v - self.y0) / self.dy).floor().max(0.0) as usize).min(self.ny - 1)
+        (((v - self.y0) / self.dy).max(0.0) as usize).min(self.ny - 1)
     }
 
     fn nodes(&self, i: usize, j: usize) -> &[usize] {
@@ -208,22 +227,22 @@ impl Cells {
             .find(|&k| x[k] == px && y[k] == py)
     }
 
-    /// Whether node `k`'s weight disk may reach a point, `reaches(r)` telling whether some
-    /// point lies closer than `r`; cheaper than the neighbour search that gives the radius.
-    /// The radius is at most √1.1 times the distance to the LMAX-th neighbour (see `select`),
-    /// and that is at most the LMAX-th smallest distance to the nodes of any block of cells
-    /// around k (the smallest block holding LMAX other nodes). Two bounds in turn: the block's
-    /// farthest corner (from cell counts only), then that LMAX-th distance itself (found by
-    /// selection rather than a sorted search); a margin covers the f32 ranking of neighbours
-    /// in `nearest`.
+    /// Whether node `k`'s weight disk may reach a point, `closest(r)` giving the squared
+    /// distance from k to the closest point strictly within `r` (∞ if none); cheaper than the
+    /// neighbour search that gives the radius. The radius is at most √1.1 times the distance
+    /// to the LMAX-th neighbour (see `select`), and that is at most the LMAX-th smallest
+    /// distance to the nodes of any block of cells around k (the smallest block holding LMAX
+    /// other nodes). Two bounds in turn: the block's farthest corner (from cell counts only),
+    /// then whether LMAX of the block's nodes lie close enough to k to keep its disk short of
+    /// the closest point (a count, not a selection); a margin covers the f32 ranking of
+    /// neighbours in `nearest` and the rounding of these bounds.
     fn may_reach(
         &self,
         x: &[f64],
         y: &[f64],
         k: usize,
         lmax: usize,
-        d2: &mut Vec<f64>,
-        reaches: impl Fn(f64) -> bool,
+        closest: impl Fn(f64) -> f64,
     ) -> bool {
         let (px, py) = (x[k], y[k]);
         let (ci, cj) = (self.cx(px), self.cy(py));
@@ -247,24 +266,26 @@ impl Cells {
                 let far_x = (px - xlo).abs().max((xhi - px).abs());
                 let far_y = (py - ylo).abs().max((yhi - py).abs());
                 let corner = (1.1 * (far_x * far_x + far_y * far_y)).sqrt() * (1.0 + 1e-6);
-                if !reaches(corner) {
+                let d2_point = closest(corner);
+                if d2_point == f64::INFINITY {
                     return false;
                 }
-                d2.clear();
+                // The disk stops short of the point when LMAX other nodes lie within
+                // √(d2_point / 1.1), with the same margin as the corner.
+                let short = d2_point / (1.1 * (1.0 + 1e-6) * (1.0 + 1e-6)) * (1.0 - 1e-12);
+                let mut close = 0usize;
                 for j in j0..=j1 {
                     let row =
                         &self.idx[self.start[j * self.nx + i0]..self.start[j * self.nx + i1 + 1]];
-                    d2.extend(
-                        row.iter()
-                            .filter(|&&p| p != k)
-                            .map(|&p| (x[p] - px).powi(2) + (y[p] - py).powi(2)),
-                    );
+                    close += row
+                        .iter()
+                        .filter(|&&p| p != k && (x[p] - px).powi(2) + (y[p] - py).powi(2) <= short)
+                        .count();
                 }
-                let (_, nth, _) = d2.select_nth_unstable_by(lmax - 1, f64::total_cmp);
-                return reaches((1.1 * *nth).sqrt() * (1.0 + 1e-6));
+                return close < lmax;
             }
             if i0 == 0 && j0 == 0 && i1 == self.nx - 1 && j1 == self.ny - 1 {
-                return reaches(f64::INFINITY);
+                return closest(f64::INFINITY) < f64::INFINITY;
             }
             r += 1;
         }
@@ -414,25 +435,35 @@ impl PointBuckets {
         PointBuckets { start, idx }
     }
 
-    /// Whether some point lies strictly closer than `r` to (`qx`, `qy`). Points outside the
-    /// cells' box are in the border cells (lookups clamp), which the clamped range visits.
-    fn any_within(&self, cells: &Cells, points: &[(f64, f64)], qx: f64, qy: f64, r: f64) -> bool {
+    /// The squared distance from (`qx`, `qy`) to the closest point strictly closer than `r`,
+    /// ∞ if there is none. Points outside the cells' box are in the border cells (lookups
+    /// clamp), which the clamped range visits.
+    fn closest_within(
+        &self,
+        cells: &Cells,
+        points: &[(f64, f64)],
+        qx: f64,
+        qy: f64,
+        r: f64,
+    ) -> f64 {
+        let mut best = f64::INFINITY;
         if points.is_empty() {
-            return false;
+            return best;
         }
         let r2 = r * r;
         let (i0, i1) = (cells.cx(qx - r), cells.cx(qx + r));
         let (j0, j1) = (cells.cy(qy - r), cells.cy(qy + r));
         for j in j0..=j1 {
             let row = &self.idx[self.start[j * cells.nx + i0]..self.start[j * cells.nx + i1 + 1]];
-            if row.iter().any(|&p| {
+            for &p in row {
                 let (px, py) = points[p];
-                (px - qx).powi(2) + (py - qy).powi(2) < r2
-            }) {
-                return true;
+                let d2 = (px - qx).powi(2) + (py - qy).powi(2);
+                if d2 < r2 && d2 < best {
+                    best = d2;
+                }
             }
         }
-        false
+        best
     }
 }
 
@@ -588,10 +619,9 @@ impl CubicShepard {
                 let buckets = PointBuckets::new(&cells, &points);
                 // Pass 1 only, for the weight radii — and not even that for a node provably
                 // too far from every point for its disk to reach one.
-                let mut d2 = Vec::new();
                 for (k, rwk) in rw.iter_mut().enumerate() {
-                    let reaches = |r: f64| buckets.any_within(&cells, &points, x[k], y[k], r);
-                    if !cells.may_reach(x, y, k, lmax, &mut d2, reaches) {
+                    let closest = |r: f64| buckets.closest_within(&cells, &points, x[k], y[k], r);
+                    if !cells.may_reach(x, y, k, lmax, closest) {
                         continue;
                     }
                     cells.nearest(x, y, k, want, &mut keys, &mut order);

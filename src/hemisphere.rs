@@ -28,11 +28,14 @@ use crate::angles::retro_angle;
 use crate::complete::Axes;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::pchip;
-use crate::interp::shepard::{inverse_distance, CubicShepard, Params};
+use crate::interp::shepard::{
+    inverse_distance, CubicShepard, Params, ShepardError, ShepardGeometry,
+};
 use crate::interp::vexp;
 use crate::raw::Sample;
 use crate::table::BrdfTable;
 use crate::tabulate;
+use std::sync::Arc;
 
 /// S = q − L is kept above this fraction of q (noise at a lobe's peak must not make ln S
 /// undefined).
@@ -50,6 +53,9 @@ const MIN_SLICE_NODES: usize = 30;
 const LOBE_CUT: f64 = 1e-9;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
+
+/// A gridded slice and the warning its gridding gave, if any.
+type GriddedSlice = (SliceGrid, Option<String>);
 
 /// One θi slice of the smooth part, resampled on the output (φr, θr) grid.
 struct SliceGrid {
@@ -85,8 +91,67 @@ fn slice_reach(nodes: &[Sample], tr_top: f64) -> f64 {
     }
 }
 
-/// Grids one slice's ln S on the output columns `want_phr` × `want_tr` (indices into the
-/// full output axes `phr_out`, `tr_out`); the other entries of the slice grid stay NaN.
+/// One slice's smooth part at its nodes, in disk coordinates, and the points where the
+/// interpolant is evaluated to grid it (see [`prepare_slice`]).
+struct SliceNodes {
+    ti: f64,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    /// ln S at the nodes, and its range.
+    f: Vec<f64>,
+    lo: f64,
+    hi: f64,
+    params: Params,
+    /// The slice's largest θr; evaluation clamps to it.
+    tr_max: f64,
+    /// Where the interpolant is evaluated, in disk coordinates.
+    points: Vec<(f64, f64)>,
+    /// Evaluated on the output grid itself; otherwise on the intermediate grid `phis` ×
+    /// `thetas` (at the entries `mid_needed`), then resampled.
+    direct: bool,
+    phis: Vec<f64>,
+    thetas: Vec<f64>,
+    mid_needed: Vec<bool>,
+    /// Output columns asked for (φr), and the asked θr columns this slice covers.
+    want_phr: Vec<usize>,
+    want_tr: Vec<usize>,
+}
+
+impl SliceNodes {
+    /// Whether the interpolant of `other` has this one's geometry: the same nodes (to the
+    /// bit), parameters and evaluation points. Then one [`ShepardGeometry`] serves both.
+    fn same_geometry(&self, other: &SliceNodes) -> bool {
+        let bits = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits())
+        };
+        let point_bits = |a: &[(f64, f64)], b: &[(f64, f64)]| {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .all(|(u, v)| u.0.to_bits() == v.0.to_bits() && u.1.to_bits() == v.1.to_bits())
+        };
+        self.params.nc == other.params.nc
+            && self.params.nw == other.params.nw
+            && bits(&self.x, &other.x)
+            && bits(&self.y, &other.y)
+            && point_bits(&self.points, &other.points)
+    }
+
+    /// The interpolant's node geometry, which slices of the same geometry share.
+    fn geometry(&self) -> Result<Arc<ShepardGeometry>, ShepardError> {
+        ShepardGeometry::for_points(&self.x, &self.y, self.params, &self.points)
+    }
+}
+
+/// The disk coordinates of the direction (φr, θr), θr clamped to a slice's largest `tr_max`.
+fn disk_point(phr: f64, tr: f64, tr_max: f64) -> (f64, f64) {
+    let t = tr.min(tr_max);
+    (t * phr.to_radians().cos(), t * phr.to_radians().sin())
+}
+
+/// Prepares one slice for gridding its ln S on the output columns `want_phr` × `want_tr`
+/// (indices into the full output axes `phr_out`, `tr_out`): the smooth part at the nodes and
+/// the evaluation points. [`finish_slice`] grids it.
 ///
 /// A slice answers up to the largest θr it has data for; a slice that reaches the largest θr
 /// of all the data (`tr_top`) also answers beyond it, holding its last value (no slice has
@@ -97,7 +162,7 @@ fn slice_reach(nodes: &[Sample], tr_top: f64) -> f64 {
 /// full grid would use for them (PCHIP stencils, `CubicShepard::for_points`), so a restricted
 /// grid's values are bit-identical to the full grid's.
 #[allow(clippy::too_many_arguments)]
-fn grid_slice(
+fn prepare_slice(
     ti: f64,
     nodes: &[Sample],
     lobe: Option<&RetroLobe>,
@@ -106,7 +171,7 @@ fn grid_slice(
     tr_top: f64,
     want_phr: &[usize],
     want_tr: &[usize],
-) -> (SliceGrid, Option<String>) {
+) -> SliceNodes {
     // Smooth part at the nodes; the pole merged into one node.
     let mut pole: Vec<f64> = Vec::new();
     let (mut x, mut y, mut f) = (Vec::new(), Vec::new(), Vec::new());
@@ -166,10 +231,7 @@ fn grid_slice(
     };
     let reach = slice_reach(nodes, tr_top);
     // Where the interpolant is evaluated, in disk coordinates.
-    let point = |p: f64, t: f64| {
-        let t = t.min(tr_max);
-        (t * p.to_radians().cos(), t * p.to_radians().sin())
-    };
+    let point = |p: f64, t: f64| disk_point(p, t, tr_max);
     // Intermediate grid, where the interpolant is evaluated: φr every 10° and finer near the
     // lighting plane, θr every 5°, both plus the data's own values; PCHIP resamples
     // it to the output grid (ln S is smooth: the narrow retro lobe is not in it).
@@ -228,18 +290,67 @@ fn grid_slice(
             }
         }
     }
-    let shepard = CubicShepard::for_points(&x, &y, &f, params, &points);
+    SliceNodes {
+        ti,
+        x,
+        y,
+        f,
+        lo,
+        hi,
+        params,
+        tr_max,
+        points,
+        direct,
+        phis,
+        thetas,
+        mid_needed,
+        want_phr: want_phr.to_vec(),
+        want_tr,
+    }
+}
+
+/// Grids a prepared slice on its interpolant's geometry (built by [`SliceNodes::geometry`],
+/// possibly for another slice of the same geometry); the entries of the slice grid not asked
+/// for stay NaN.
+fn finish_slice(
+    s: &SliceNodes,
+    geometry: &Result<Arc<ShepardGeometry>, ShepardError>,
+    phr_out: &[f64],
+    tr_out: &[f64],
+) -> GriddedSlice {
+    let SliceNodes {
+        ti,
+        ref x,
+        ref y,
+        ref f,
+        lo,
+        hi,
+        tr_max,
+        direct,
+        ref phis,
+        ref thetas,
+        ref mid_needed,
+        ref want_phr,
+        ref want_tr,
+        ..
+    } = *s;
+    let shepard = match geometry {
+        Ok(g) => CubicShepard::from_geometry(g, f),
+        Err(e) => Err(*e),
+    };
     let warning = shepard.as_ref().err().map(|e| {
         format!(
             "θi = {ti}: cubic Shepard impossible ({e}); slice filled by inverse-distance weighting"
         )
     });
+    let point = |p: f64, t: f64| disk_point(p, t, tr_max);
+    let (na, nb) = (phis.len(), thetas.len());
     let value = |(px, py): (f64, f64)| {
         let v = match &shepard {
             Ok(s) => s
                 .eval_bounded(px, py)
-                .unwrap_or_else(|| inverse_distance(&x, &y, &f, px, py)),
-            Err(_) => inverse_distance(&x, &y, &f, px, py),
+                .unwrap_or_else(|| inverse_distance(x, y, f, px, py)),
+            Err(_) => inverse_distance(x, y, f, px, py),
         };
         v.clamp(lo, hi)
     };
@@ -248,7 +359,7 @@ fn grid_slice(
     if direct {
         // A coarse output grid (the paper's): evaluate on it directly, no resampling.
         for &j in want_phr {
-            for &k in &want_tr {
+            for &k in want_tr {
                 ln_s[k * np + j] = value(point(phr_out[j], tr_out[k]));
             }
         }
@@ -266,7 +377,7 @@ fn grid_slice(
         let mut along_tr = vec![0.0; na * nc];
         for a in 0..na {
             pchip::eval_many(
-                &thetas,
+                thetas,
                 &mid[a * nb..(a + 1) * nb],
                 &covered,
                 &mut along_tr[a * nc..(a + 1) * nc],
@@ -279,7 +390,7 @@ fn grid_slice(
             for a in 0..na {
                 column[a] = along_tr[a * nc + b];
             }
-            pchip::eval_many(&phis, &column, &phr_want, &mut out);
+            pchip::eval_many(phis, &column, &phr_want, &mut out);
             for (&j, v) in want_phr.iter().zip(&out) {
                 ln_s[k * np + j] = *v;
             }
@@ -442,7 +553,7 @@ pub fn complete_subset(
         }
         combos[k] = Some((cover, per_ti));
     }
-    let grids: Vec<Option<(SliceGrid, Option<String>)>> = slices
+    let prepared: Vec<Option<SliceNodes>> = slices
         .par_iter()
         .zip(&wanted)
         .map(|((t, nodes), want_tr)| {
@@ -457,7 +568,7 @@ pub fn complete_subset(
             } else {
                 j_out
             };
-            Some(grid_slice(
+            Some(prepare_slice(
                 *t,
                 nodes,
                 lobe.as_ref(),
@@ -469,6 +580,35 @@ pub fn complete_subset(
             ))
         })
         .collect();
+    // Slices of one geometry (the reciprocal slices of a grid plan hold their nodes at the
+    // same angles) share its neighbour searches and factorisations: the slices are grouped
+    // with the first slice like them, and each group builds its geometry once.
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for (i, p) in prepared.iter().enumerate() {
+        let Some(p) = p else { continue };
+        match groups
+            .iter_mut()
+            .find(|g| prepared[g[0]].as_ref().is_some_and(|q| q.same_geometry(p)))
+        {
+            Some(g) => g.push(i),
+            None => groups.push(vec![i]),
+        }
+    }
+    let slice = |i: usize| prepared[i].as_ref().expect("grouped slices are prepared");
+    let done: Vec<Vec<(usize, GriddedSlice)>> = groups
+        .par_iter()
+        .map(|members| {
+            let geometry = slice(members[0]).geometry();
+            members
+                .par_iter()
+                .map(|&i| (i, finish_slice(slice(i), &geometry, &phr, &tr)))
+                .collect()
+        })
+        .collect();
+    let mut grids: Vec<Option<GriddedSlice>> = (0..prepared.len()).map(|_| None).collect();
+    for (i, grid) in done.into_iter().flatten() {
+        grids[i] = Some(grid);
+    }
     let mut g: Vec<Option<SliceGrid>> = Vec::with_capacity(grids.len());
     for e in grids {
         match e {

@@ -71,6 +71,8 @@ pub enum ShepardError {
     Collinear,
 }
 
+use std::sync::Arc;
+
 /// Largest neighbour list (Renka's LMX).
 const MAX_NEIGHBOURS: usize = 40;
 /// Relative change of squared distance below which two neighbours count as equidistant.
@@ -78,24 +80,91 @@ const TIE_TOLERANCE: f64 = 1e-5;
 /// Conditioning threshold on min |diag(R)| · Rc.
 const CONDITION_TOLERANCE: f64 = 0.01;
 
-/// A built interpolant.
+/// A built interpolant: a node geometry and the nodal cubics fitted to one set of values.
 #[derive(Debug, Clone)]
 pub struct CubicShepard {
-    x: Vec<f64>,
-    y: Vec<f64>,
+    geometry: Arc<ShepardGeometry>,
     f: Vec<f64>,
-    /// Weight radius of each node.
-    rw: Vec<f64>,
     /// Nodal cubic coefficients, Renka's order: x³, x²y, xy², y³, x², xy, y², x, y.
     a: Vec<[f64; 9]>,
     /// Per node, the smallest and largest data value among the neighbours of its fit.
     local: Vec<(f64, f64)>,
+}
+
+/// Everything of a cubic Shepard interpolant that depends on the node positions alone (and on
+/// the points it is built for): cells, weight radii, each nodal fit's neighbours and the
+/// Cholesky factor of its normal matrix. The values enter only in
+/// [`CubicShepard::from_geometry`], one triangular solve per node, so node sets at the same
+/// positions (the reciprocal slices of a grid plan) pay for the neighbour searches and
+/// factorisations once.
+#[derive(Debug, Clone)]
+pub struct ShepardGeometry {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    p: Params,
+    /// Weight radius of each node.
+    rw: Vec<f64>,
+    /// How each node's nodal function is fitted.
+    fits: Fits,
+    /// Whether a node whose cubic cannot be fitted gets a constant nodal function (see
+    /// [`CubicShepard::for_points`]) instead of failing the build.
+    tolerant: bool,
     rmax: f64,
     cells: Cells,
     /// Per cell, the nodes whose weight disk meets it (see [`Cells::cover`]).
     cover_start: Vec<usize>,
     cover: Vec<u32>,
 }
+
+/// The nodal fits of a geometry, their lists concatenated.
+#[derive(Debug, Clone, Default)]
+struct Fits {
+    /// Per node; `None` for the nodes a lazy build skips.
+    node: Vec<Option<NodeFit>>,
+    /// The fits' neighbour lists.
+    near: Vec<u32>,
+    regressions: Vec<Regression>,
+    /// The regressions' row weights.
+    weights: Vec<f64>,
+    /// The regressions' Cholesky factors: upper R of the 9×9 normal matrix (damped where
+    /// CSHEP2 damps), `FACTOR` entries each, row-major.
+    factors: Vec<f64>,
+}
+
+impl Fits {
+    /// Appends the first `m` neighbours of `order` to the lists; their range there.
+    fn push_near(&mut self, order: &[(f64, usize)], m: usize) -> std::ops::Range<usize> {
+        let start = self.near.len();
+        self.near.extend(order[..m].iter().map(|&(_, i)| i as u32));
+        start..self.near.len()
+    }
+}
+
+/// A nodal fit from positions alone: ranges into its geometry's flat lists.
+#[derive(Debug, Clone)]
+struct NodeFit {
+    /// The fit's neighbours, nearest first, in `Fits::near` (at least NC: the first
+    /// NC give the local data range of [`CubicShepard::eval_bounded`]).
+    near: std::ops::Range<usize>,
+    /// The weighted regression (in `Fits::regressions`), or `None` for a constant
+    /// nodal function.
+    cubic: Option<usize>,
+}
+
+/// The normal equations of one nodal fit, factored: the right-hand side is all that a node's
+/// values change.
+#[derive(Debug, Clone)]
+struct Regression {
+    /// The row weights, one per neighbour from the first, in `Fits::weights`: rows
+    /// added after an ill-conditioned first try keep the weights of their own radius, as in
+    /// CSHEP2.
+    weights: std::ops::Range<usize>,
+    /// Column scales of the linear, quadratic and cubic terms.
+    scale: (f64, f64, f64),
+}
+
+/// Entries of a stored Cholesky factor: R of the 9×9 normal matrix, row-major.
+const FACTOR: usize = 81;
 
 /// Uniform cell grid over the nodes' bounding box, about 3 nodes per cell as Renka's STORE2
 /// recommends, but with near-square cells (Renka uses NR × NR cells, which on the paper's
@@ -467,14 +536,22 @@ impl PointBuckets {
     }
 }
 
-/// One row of the weighted regression for node k: cubic, quadratic, linear terms scaled by
-/// s3, s2, s1, and the right-hand side. Zero weight at d = 0 or d ≥ rc.
-fn regression_row(dx: f64, dy: f64, df: f64, s: (f64, f64, f64), rc: f64) -> [f64; 10] {
+/// The weight of a neighbour at offset (dx, dy) in a nodal fit of radius `rc`:
+/// ((rc − d) / (rc d)), zero at d = 0 or d ≥ rc.
+fn row_weight(dx: f64, dy: f64, rc: f64) -> f64 {
     let d = (dx * dx + dy * dy).sqrt();
     if d <= 0.0 || d >= rc {
+        return 0.0;
+    }
+    (rc - d) / rc / d
+}
+
+/// One row of the weighted regression for node k: cubic, quadratic, linear terms scaled by
+/// s3, s2, s1, and the right-hand side, all times the weight `w` (see [`row_weight`]).
+fn regression_row(dx: f64, dy: f64, df: f64, s: (f64, f64, f64), w: f64) -> [f64; 10] {
+    if w == 0.0 {
         return [0.0; 10];
     }
-    let w = (rc - d) / rc / d;
     let (w1, w2, w3) = (s.0 * w, s.1 * w, s.2 * w);
     [
         dx * dx * dx * w3,
@@ -531,7 +608,7 @@ impl CubicShepard {
 
     /// Builds the interpolant. `x`, `y`, `f` have equal lengths.
     pub fn with_params(x: &[f64], y: &[f64], f: &[f64], p: Params) -> Result<Self, ShepardError> {
-        Self::build(x, y, f, p, None, false)
+        Self::from_geometry(&Arc::new(ShepardGeometry::build(x, y, p, None, false)?), f)
     }
 
     /// Builds the interpolant for evaluation at `points` only: the weight radius of every node
@@ -550,26 +627,126 @@ impl CubicShepard {
         p: Params,
         points: &[(f64, f64)],
     ) -> Result<Self, ShepardError> {
-        Self::build(x, y, f, p, Some(points), true)
+        Self::from_geometry(&ShepardGeometry::for_points(x, y, p, points)?, f)
+    }
+
+    /// Fits the values `f` (one per node of `geometry`) on a geometry built before: the same
+    /// interpolant, to the bit, as building both at once.
+    pub fn from_geometry(geometry: &Arc<ShepardGeometry>, f: &[f64]) -> Result<Self, ShepardError> {
+        let g = geometry;
+        let n = g.x.len();
+        assert!(f.len() == n, "one value per node");
+        let mut a = vec![[f64::NAN; 9]; n];
+        let mut local = vec![(f64::NAN, f64::NAN); n];
+        for (k, fit) in g.fits.node.iter().enumerate() {
+            let Some(fit) = fit else { continue };
+            let near = &g.fits.near[fit.near.clone()];
+            a[k] = match fit.cubic {
+                Some(i) => match solve(k, &g.x, &g.y, f, near, &g.fits, i) {
+                    Some(c) => c,
+                    None if g.tolerant => [0.0; 9],
+                    None => return Err(ShepardError::Collinear),
+                },
+                None => [0.0; 9],
+            };
+            local[k] = near[..g.p.nc].iter().fold((f[k], f[k]), |(lo, hi), &i| {
+                (lo.min(f[i as usize]), hi.max(f[i as usize]))
+            });
+        }
+        Ok(CubicShepard {
+            geometry: Arc::clone(geometry),
+            f: f.to_vec(),
+            a,
+            local,
+        })
+    }
+
+    /// Largest weight radius.
+    pub fn rmax(&self) -> f64 {
+        self.geometry.rmax
+    }
+
+    /// Value at `(px, py)`; `None` where the point lies outside every weight radius (where
+    /// Renka's CS2VAL and Scilab's `eval_cshep2d` silently return 0).
+    pub fn eval(&self, px: f64, py: f64) -> Option<f64> {
+        self.eval_with(px, py, false)
+    }
+
+    /// Like [`eval`](Self::eval), but each nodal cubic is clamped to the range of the data it
+    /// was fitted to. Still exact at the nodes and continuous, no longer C²; it cannot
+    /// overshoot the local data. Renka's nodal cubics, fitted to noisy values on nodes that
+    /// are locally nearly collinear (two arcs of a polar grid), can take huge values a few
+    /// degrees away — harmless in his tests, a factor of e^40 once the values are logarithms.
+    pub fn eval_bounded(&self, px: f64, py: f64) -> Option<f64> {
+        self.eval_with(px, py, true)
+    }
+
+    fn eval_with(&self, px: f64, py: f64, bounded: bool) -> Option<f64> {
+        // A grid point that is a node (most of the paper's measured grid) is answered from the
+        // few nodes of its own cell, before any weight is computed.
+        let g = &*self.geometry;
+        if let Some(k) = g.cells.node_at(&g.x, &g.y, px, py) {
+            return Some(self.f[k]);
+        }
+        let c = g.cells.cy(py) * g.cells.nx + g.cells.cx(px);
+        let (mut sw, mut swc) = (0.0, 0.0);
+        for &k in &g.cover[g.cover_start[c]..g.cover_start[c + 1]] {
+            let k = k as usize;
+            let (dx, dy) = (px - g.x[k], py - g.y[k]);
+            let d = (dx * dx + dy * dy).sqrt();
+            let r = g.rw[k];
+            if d >= r {
+                continue;
+            }
+            if d == 0.0 {
+                return Some(self.f[k]);
+            }
+            let w = (1.0 / d - 1.0 / r).powi(3);
+            let a = &self.a[k];
+            let mut value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7])
+                * dx
+                + ((a[3] * dy + a[6]) * dy + a[8]) * dy
+                + self.f[k];
+            if bounded {
+                value = value.clamp(self.local[k].0, self.local[k].1);
+            }
+            sw += w;
+            swc += w * value;
+        }
+        (sw > 0.0).then(|| swc / sw)
+    }
+}
+
+impl ShepardGeometry {
+    /// The geometry of [`CubicShepard::for_points`]: built for evaluation at `points` only,
+    /// a node whose cubic cannot be fitted getting a constant nodal function.
+    pub fn for_points(
+        x: &[f64],
+        y: &[f64],
+        p: Params,
+        points: &[(f64, f64)],
+    ) -> Result<Arc<Self>, ShepardError> {
+        Ok(Arc::new(Self::build(x, y, p, Some(points), true)?))
     }
 
     fn build(
         x: &[f64],
         y: &[f64],
-        f: &[f64],
         p: Params,
         points: Option<&[(f64, f64)]>,
         tolerant: bool,
     ) -> Result<Self, ShepardError> {
         let n = x.len();
-        assert!(y.len() == n && f.len() == n, "x, y, f lengths differ");
+        assert!(y.len() == n, "x, y lengths differ");
         let lmax = MAX_NEIGHBOURS.min(n.saturating_sub(1));
         if n < 10 || p.nc < 9 || p.nw < 1 || p.nc.max(p.nw) > lmax {
             return Err(ShepardError::TooFewNodes { n });
         }
         let mut rw = vec![0.0; n];
-        let mut a = vec![[f64::NAN; 9]; n];
-        let mut local = vec![(f64::NAN, f64::NAN); n];
+        let mut fits = Fits {
+            node: vec![None; n],
+            ..Fits::default()
+        };
         let cells = Cells::new(x, y);
         let mut order: Vec<(f64, usize)> = Vec::with_capacity(lmax);
         let mut keys: Vec<u64> = Vec::with_capacity(8 * lmax);
@@ -579,29 +756,23 @@ impl CubicShepard {
         // `order` may already hold k's nearest `want` (or LMAX) neighbours from pass 1: they
         // are a prefix of any longer list (neighbours rank on unique keys), so the fit is the
         // same as with a fresh search.
-        let fit = |k: usize,
-                   order: &mut Vec<(f64, usize)>,
-                   keys: &mut Vec<u64>,
-                   searched: bool|
-         -> Result<(f64, [f64; 9]), ShepardError> {
+        // A planned node's regression is the last of `fits.regressions`.
+        let plan = |k: usize,
+                    order: &mut Vec<(f64, usize)>,
+                    keys: &mut Vec<u64>,
+                    fits: &mut Fits,
+                    searched: bool|
+         -> Result<f64, ShepardError> {
             if !searched {
                 cells.nearest(x, y, k, want, keys, order);
             }
-            Ok(match fit_node(k, x, y, f, order, p, lmax)? {
-                Some(fit) => fit,
+            Ok(match plan_node(k, x, y, order, p, lmax, fits)? {
+                Some(rw) => rw,
                 None => {
                     cells.nearest(x, y, k, lmax, keys, order);
-                    fit_node(k, x, y, f, order, p, lmax)?.expect("all LMAX neighbours given")
+                    plan_node(k, x, y, order, p, lmax, fits)?.expect("all LMAX neighbours given")
                 }
             })
-        };
-        let bounds = |order: &[(f64, usize)], k: usize| {
-            order
-                .iter()
-                .take(p.nc)
-                .fold((f[k], f[k]), |(lo, hi), &(_, i)| {
-                    (lo.min(f[i]), hi.max(f[i]))
-                })
         };
         let mut pre_cover = None;
         // Pass 1's neighbour lists, kept for the fits of the nodes the points need.
@@ -664,91 +835,48 @@ impl CubicShepard {
                 }
                 None => false,
             };
-            let (rwk, coeffs) = match fit(k, &mut order, &mut keys, have) {
-                Ok(v) => v,
+            let (rwk, fit) = match plan(k, &mut order, &mut keys, &mut fits, have) {
+                Ok(rwk) => {
+                    let i = fits.regressions.len() - 1;
+                    let rows = fits.regressions[i].weights.len();
+                    let near = fits.push_near(&order, rows.max(p.nc));
+                    (
+                        rwk,
+                        NodeFit {
+                            near,
+                            cubic: Some(i),
+                        },
+                    )
+                }
                 Err(ShepardError::Collinear) if tolerant => {
                     // A constant nodal function; the radius from pass 1 on the full list.
                     cells.nearest(x, y, k, lmax, &mut keys, &mut order);
                     let sel = select(&order, p, lmax)?.expect("all LMAX neighbours given");
-                    (sel.rws.sqrt(), [0.0; 9])
+                    let near = fits.push_near(&order, p.nc);
+                    (sel.rws.sqrt(), NodeFit { near, cubic: None })
                 }
                 Err(e) => return Err(e),
             };
             rw[k] = rwk;
-            a[k] = coeffs;
-            local[k] = bounds(&order, k);
+            fits.node[k] = Some(fit);
         }
         let rmax = rw.iter().copied().fold(0.0, f64::max);
         let (cover_start, cover) = match pre_cover {
             Some(c) => c,
             None => cells.cover(x, y, &rw),
         };
-        Ok(CubicShepard {
+        Ok(ShepardGeometry {
             x: x.to_vec(),
             y: y.to_vec(),
-            f: f.to_vec(),
+            p,
             rw,
-            a,
-            local,
+            fits,
+            tolerant,
             rmax,
             cells,
             cover_start,
             cover,
         })
-    }
-
-    /// Largest weight radius.
-    pub fn rmax(&self) -> f64 {
-        self.rmax
-    }
-
-    /// Value at `(px, py)`; `None` where the point lies outside every weight radius (where
-    /// Renka's CS2VAL and Scilab's `eval_cshep2d` silently return 0).
-    pub fn eval(&self, px: f64, py: f64) -> Option<f64> {
-        self.eval_with(px, py, false)
-    }
-
-    /// Like [`eval`](Self::eval), but each nodal cubic is clamped to the range of the data it
-    /// was fitted to. Still exact at the nodes and continuous, no longer C²; it cannot
-    /// overshoot the local data. Renka's nodal cubics, fitted to noisy values on nodes that
-    /// are locally nearly collinear (two arcs of a polar grid), can take huge values a few
-    /// degrees away — harmless in his tests, a factor of e^40 once the values are logarithms.
-    pub fn eval_bounded(&self, px: f64, py: f64) -> Option<f64> {
-        self.eval_with(px, py, true)
-    }
-
-    fn eval_with(&self, px: f64, py: f64, bounded: bool) -> Option<f64> {
-        // A grid point that is a node (most of the paper's measured grid) is answered from the
-        // few nodes of its own cell, before any weight is computed.
-        if let Some(k) = self.cells.node_at(&self.x, &self.y, px, py) {
-            return Some(self.f[k]);
-        }
-        let c = self.cells.cy(py) * self.cells.nx + self.cells.cx(px);
-        let (mut sw, mut swc) = (0.0, 0.0);
-        for &k in &self.cover[self.cover_start[c]..self.cover_start[c + 1]] {
-            let k = k as usize;
-            let (dx, dy) = (px - self.x[k], py - self.y[k]);
-            let d = (dx * dx + dy * dy).sqrt();
-            let r = self.rw[k];
-            if d >= r {
-                continue;
-            }
-            if d == 0.0 {
-                return Some(self.f[k]);
-            }
-            let w = (1.0 / d - 1.0 / r).powi(3);
-            let a = &self.a[k];
-            let mut value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7])
-                * dx
-                + ((a[3] * dy + a[6]) * dy + a[8]) * dy
-                + self.f[k];
-            if bounded {
-                value = value.clamp(self.local[k].0, self.local[k].1);
-            }
-            sw += w;
-            swc += w * value;
-        }
-        (sw > 0.0).then(|| swc / sw)
     }
 }
 
@@ -820,22 +948,23 @@ fn select(
     }))
 }
 
-/// Fits the nodal cubic of node `k` from its neighbours `near` (sorted by distance, at most
-/// `lmax` long) and returns its weight radius and coefficients, or `None` if `near` is shorter
-/// than `lmax` and the selection needed more of them. Follows CSHEP2's selection:
+/// Plans the nodal cubic of node `k` from its neighbours `near` (sorted by distance, at most
+/// `lmax` long): returns its weight radius and its factored regression, or `None` if `near` is
+/// shorter than `lmax` and the selection needed more of them. Follows CSHEP2's selection:
 /// the fit takes every node strictly inside Rc, the distance of the first neighbour beyond the
 /// NC-th that is not tied with its predecessor; when the fit is ill-conditioned, equations are
 /// added one distance-group at a time (earlier rows keep their weights, as in CSHEP2), and at
-/// the neighbour limit the cubic terms are damped toward a quadratic.
-fn fit_node(
+/// the neighbour limit the cubic terms are damped toward a quadratic. All of this depends on
+/// positions only; [`solve`] brings in the values.
+fn plan_node(
     k: usize,
     x: &[f64],
     y: &[f64],
-    f: &[f64],
     near: &[(f64, usize)],
     p: Params,
     lmax: usize,
-) -> Result<Option<(f64, [f64; 9])>, ShepardError> {
+    fits: &mut Fits,
+) -> Result<Option<f64>, ShepardError> {
     let tied = |rs: f64, rsold: f64| (rs - rsold) / rs < TIE_TOLERANCE;
     let Some(Selection {
         rws,
@@ -851,21 +980,26 @@ fn fit_node(
     let sf = sfs.sqrt();
     let scale = (sf, sfs, sf * sfs);
 
-    // Pass 2: the weighted regression, accumulated as normal equations G = [A b]ᵀ[A b].
-    // Its Cholesky factor is CSHEP2's Givens R up to row signs, so the conditioning test on
-    // |diag R| and the incremental row additions keep their meaning; accumulating is several
-    // times faster than rotating each row in, and after Renka's column scaling the system is
-    // well enough conditioned that squaring it costs ~1e-12 relative (checked against Scilab).
-    let (xk, yk, fk) = (x[k], y[k], f[k]);
+    // Pass 2: the weighted regression, accumulated as normal equations G = AᵀA (the
+    // right-hand side is left to `solve`). Its Cholesky factor is CSHEP2's Givens R up to row
+    // signs, so the conditioning test on |diag R| and the incremental row additions keep their
+    // meaning; accumulating is several times faster than rotating each row in, and after
+    // Renka's column scaling the system is well enough conditioned that squaring it costs
+    // ~1e-12 relative (checked against Scilab).
+    let (xk, yk) = (x[k], y[k]);
     let mut g = [[0.0f64; 10]; 10];
-    let mut i = 0usize;
+    // This node's row weights go after the earlier nodes'; dropped again if it fails.
+    let weights = &mut fits.weights;
+    let start = weights.len();
+    let rows = |weights: &Vec<f64>| weights.len() - start;
     let mut chol;
     loop {
-        while i < neq {
-            let np = near[i].1;
-            let row = regression_row(x[np] - xk, y[np] - yk, f[np] - fk, scale, rc);
-            accumulate(&mut g, &row);
-            i += 1;
+        while rows(weights) < neq {
+            let np = near[rows(weights)].1;
+            let (dx, dy) = (x[np] - xk, y[np] - yk);
+            let w = row_weight(dx, dy, rc);
+            accumulate(&mut g, &regression_row(dx, dy, 0.0, scale, w));
+            weights.push(w);
         }
         chol = cholesky(&g);
         if min_abs_diag(&chol, 0..9) * rc >= CONDITION_TOLERANCE {
@@ -879,6 +1013,7 @@ fn fit_node(
             }
             chol = cholesky(&g);
             if min_abs_diag(&chol, 4..9) * rc < CONDITION_TOLERANCE {
+                weights.truncate(start);
                 return Err(ShepardError::Collinear);
             }
             break;
@@ -892,6 +1027,7 @@ fn fit_node(
                 break;
             }
             if neq >= near.len() {
+                weights.truncate(start);
                 return Ok(None);
             }
             rs = near[neq].0;
@@ -901,26 +1037,61 @@ fn fit_node(
             }
         }
     }
-    // R a = Rᵀ⁻¹ Aᵀb (column 9 of the factor), then undo the column scaling.
-    let r = chol;
+    fits.regressions.push(Regression {
+        weights: start..weights.len(),
+        scale,
+    });
+    for row in &chol[..9] {
+        fits.factors.extend_from_slice(&row[..9]);
+    }
+    Ok(Some(rw))
+}
+
+/// The coefficients of node `k`'s cubic for the values `f`, from its planned regression:
+/// the right-hand side Aᵀb accumulated row by row, Rᵀ⁻¹(Aᵀb) and R a = that, then the column
+/// scaling undone; `None` when they are not finite. The operations and their order are those
+/// of one Cholesky factorisation of the augmented [A b]ᵀ[A b] (its last column), so the result
+/// does not depend on whether the factor was computed with these values or shared.
+fn solve(
+    k: usize,
+    x: &[f64],
+    y: &[f64],
+    f: &[f64],
+    near: &[u32],
+    fits: &Fits,
+    regression: usize,
+) -> Option<[f64; 9]> {
+    let reg = &fits.regressions[regression];
+    let factor = &fits.factors[regression * FACTOR..(regression + 1) * FACTOR];
+    let (xk, yk, fk) = (x[k], y[k], f[k]);
+    let mut atb = [0.0f64; 9];
+    for (&np, &w) in near.iter().zip(&fits.weights[reg.weights.clone()]) {
+        let np = np as usize;
+        let row = regression_row(x[np] - xk, y[np] - yk, f[np] - fk, reg.scale, w);
+        for (s, &v) in atb.iter_mut().zip(&row[..9]) {
+            *s += v * row[9];
+        }
+    }
+    let r = |i: usize, j: usize| factor[i * 9 + j];
+    let mut z = [0.0f64; 9];
+    for i in 0..9 {
+        z[i] = (atb[i] - (0..i).map(|m| r(m, i) * z[m]).sum::<f64>()) / r(i, i);
+    }
     let mut c = [0.0; 9];
     for row in (0..9).rev() {
-        let t: f64 = (row + 1..9).map(|j| r[row][j] * c[j]).sum();
-        c[row] = (r[row][9] - t) / r[row][row];
+        let t: f64 = (row + 1..9).map(|j| r(row, j) * c[j]).sum();
+        c[row] = (z[row] - t) / r(row, row);
     }
     for v in &mut c[0..4] {
-        *v *= scale.2;
+        *v *= reg.scale.2;
     }
     for v in &mut c[4..7] {
-        *v *= scale.1;
+        *v *= reg.scale.1;
     }
     for v in &mut c[7..9] {
-        *v *= scale.0;
+        *v *= reg.scale.0;
     }
-    if c.iter().any(|v| !v.is_finite()) {
-        return Err(ShepardError::Collinear);
-    }
-    Ok(Some((rw, c)))
+    c.iter().all(|v| v.is_finite()).then_some(c)
 }
 
 #[cfg(test)]
@@ -1043,10 +1214,56 @@ mod tests {
         let fitted = lazy.a.iter().filter(|c| c[0].is_finite()).count();
         assert!(fitted < 100, "{fitted} of 300 fitted");
         // Weight radii are exact where computed (zero where provably out of reach).
-        let computed = lazy.rw.iter().filter(|&&r| r > 0.0).count();
+        let computed = lazy.geometry.rw.iter().filter(|&&r| r > 0.0).count();
         assert!(computed < 300, "{computed}");
-        for (a, b) in lazy.rw.iter().zip(&full.rw) {
+        for (a, b) in lazy.geometry.rw.iter().zip(&full.geometry.rw) {
             assert!(*a == 0.0 || a == b);
+        }
+    }
+
+    #[test]
+    fn a_shared_geometry_fits_any_values_as_a_fresh_build_does() {
+        // One geometry, on a polar grid like a reciprocal slice's (collinear rings, so that
+        // some fits need extra rows or damping), fitted to two unrelated value sets.
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for r in [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 85.0] {
+            for i in 0..19 {
+                let t = (10.0 * i as f64).to_radians();
+                x.push(r * t.cos());
+                y.push(r * t.sin());
+            }
+        }
+        x.push(0.0);
+        y.push(0.0);
+        let p = Params { nc: 13, nw: 20 };
+        let pts: Vec<(f64, f64)> = (0..40)
+            .map(|i| (-70.0 + 3.5 * i as f64, 5.0 + 2.0 * (i % 9) as f64))
+            .collect();
+        let geometry = ShepardGeometry::for_points(&x, &y, p, &pts).unwrap();
+        let values = [
+            x.iter()
+                .zip(&y)
+                .map(|(&a, &b)| franke(a / 90.0 + 0.5, b / 90.0))
+                .collect::<Vec<_>>(),
+            x.iter()
+                .zip(&y)
+                .map(|(&a, &b)| (0.03 * a).sin() * b.abs().ln_1p())
+                .collect(),
+        ];
+        for f in &values {
+            let shared = CubicShepard::from_geometry(&geometry, f).unwrap();
+            let fresh = CubicShepard::for_points(&x, &y, f, p, &pts).unwrap();
+            let full = CubicShepard::with_params(&x, &y, f, p).unwrap();
+            for &(a, b) in &pts {
+                let v = shared.eval_bounded(a, b).map(f64::to_bits);
+                assert!(v.is_some(), "({a}, {b}) out of reach");
+                assert_eq!(v, fresh.eval_bounded(a, b).map(f64::to_bits));
+                assert_eq!(v, full.eval_bounded(a, b).map(f64::to_bits));
+                assert_eq!(
+                    shared.eval(a, b).map(f64::to_bits),
+                    full.eval(a, b).map(f64::to_bits)
+                );
+            }
         }
     }
 
@@ -1066,7 +1283,9 @@ mod tests {
         let lazy = CubicShepard::for_points(&x, &y, &f, p, &[(0.51, 0.49)]).unwrap();
         let fitted = lazy.a.iter().filter(|c| c[0].is_finite()).count();
         let reach = (0..200)
-            .filter(|&k| ((0.51 - x[k]).powi(2) + (0.49 - y[k]).powi(2)).sqrt() < full.rw[k])
+            .filter(|&k| {
+                ((0.51 - x[k]).powi(2) + (0.49 - y[k]).powi(2)).sqrt() < full.geometry.rw[k]
+            })
             .count();
         assert_eq!(fitted, reach);
         assert_eq!(
@@ -1126,8 +1345,8 @@ mod tests {
             for k in 0..x.len() {
                 let (dx, dy) = (px - x[k], py - y[k]);
                 let d = (dx * dx + dy * dy).sqrt();
-                if d < s.rw[k] && d > 0.0 {
-                    let w = (1.0 / d - 1.0 / s.rw[k]).powi(3);
+                if d < s.geometry.rw[k] && d > 0.0 {
+                    let w = (1.0 / d - 1.0 / s.geometry.rw[k]).powi(3);
                     let a = &s.a[k];
                     let v = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7])
                         * dx

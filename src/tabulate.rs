@@ -8,8 +8,6 @@
 //! In the paper's (φr, θr) plane the θr = 0 row holds one node per φr, as Scilab treats them;
 //! methods working on the hemisphere merge them (see `complete`).
 
-use std::collections::BTreeMap;
-
 use crate::raw::Sample;
 
 /// Angles rounded to this many steps per degree form a node's identity.
@@ -20,8 +18,28 @@ pub type Key = (i64, i64, i64);
 
 /// The identity of `(ti, phr, tr)` after rounding.
 pub fn key(ti: f64, phr: f64, tr: f64) -> Key {
-    let k = |v: f64| (v * KEY_STEPS_PER_DEGREE).round() as i64;
-    (k(ti), k(phr), k(tr))
+    (steps(ti), steps(phr), steps(tr))
+}
+
+/// `(v · KEY_STEPS_PER_DEGREE).round() as i64`, to the bit, without the libm call that
+/// `f64::round` is on the baseline x86-64 target (three per node key, thousands of keys per
+/// completion). Below 2⁵² the fraction v − trunc(v) is exact (Sterbenz), so comparing it with
+/// ±0.5 rounds half away from zero as `round` does; above, every f64 is an integer already,
+/// and NaN goes to 0 either way.
+fn steps(v: f64) -> i64 {
+    let v = v * KEY_STEPS_PER_DEGREE;
+    if !(v.abs() < 4_503_599_627_370_496.0) {
+        return v as i64;
+    }
+    let t = v as i64;
+    let frac = v - t as f64;
+    if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    }
 }
 
 /// The largest disagreement between a measured point and its measured reciprocal partner.
@@ -51,32 +69,54 @@ pub struct Tabulated {
 }
 
 /// Averages points with identical angles. Returns the merged nodes (sorted) and how many
-/// points were folded into another.
+/// points were folded into another; values of one node are summed in input order.
 pub fn average_duplicates(points: impl IntoIterator<Item = Sample>) -> (Vec<Sample>, usize) {
     // Sort by key, then average runs: several times faster than a map for thousands of points.
-    let mut keyed: Vec<(Key, Sample)> = points
-        .into_iter()
-        .map(|s| (key(s.ti, s.phr, s.tr), s))
-        .collect();
-    keyed.sort_unstable_by_key(|(k, _)| *k);
-    let total = keyed.len();
+    let points: Vec<Sample> = points.into_iter().collect();
+    let keys: Vec<Key> = points.iter().map(|s| key(s.ti, s.phr, s.tr)).collect();
+    let order = key_order(&keys);
+    let total = points.len();
     let mut samples: Vec<Sample> = Vec::with_capacity(total);
     let mut i = 0;
     while i < total {
+        let first = order[i];
         let mut j = i + 1;
-        let mut sum = keyed[i].1.q;
-        while j < total && keyed[j].0 == keyed[i].0 {
-            sum += keyed[j].1.q;
+        let mut sum = points[first].q;
+        while j < total && keys[order[j]] == keys[first] {
+            sum += points[order[j]].q;
             j += 1;
         }
         samples.push(Sample {
             q: sum / (j - i) as f64,
-            ..keyed[i].1
+            ..points[first]
         });
         i = j;
     }
     let merged = total - samples.len();
     (samples, merged)
+}
+
+/// The indices of `keys` sorted by key, equal keys in index order. Each key and its index
+/// are packed into one u128 (components offset into 32 bits each), so the sort compares
+/// integers and moves 16 bytes; keys beyond ±2³¹ steps (±2147°, no real angle) take a stable
+/// sort of the tuples instead, with the same order.
+fn key_order(keys: &[Key]) -> Vec<usize> {
+    let small = |v: i64| i32::try_from(v).is_ok();
+    if keys.len() > u32::MAX as usize
+        || !keys.iter().all(|k| small(k.0) && small(k.1) && small(k.2))
+    {
+        let mut idx: Vec<usize> = (0..keys.len()).collect();
+        idx.sort_by_key(|&i| keys[i]);
+        return idx;
+    }
+    let offset = |v: i64| (v - i64::from(i32::MIN)) as u128;
+    let mut packed: Vec<u128> = keys
+        .iter()
+        .enumerate()
+        .map(|(i, k)| (offset(k.0) << 96) | (offset(k.1) << 64) | (offset(k.2) << 32) | i as u128)
+        .collect();
+    packed.sort_unstable();
+    packed.into_iter().map(|p| (p as u32) as usize).collect()
 }
 
 /// The paper's tabulation: reciprocity, then duplicate averaging, then sorting.
@@ -146,13 +186,13 @@ pub fn slices(samples: &[Sample]) -> Vec<(f64, &[Sample])> {
 }
 
 /// Sorted distinct values of one coordinate (rounded like node keys).
+/// The first value given of each key is kept.
 pub fn axis(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
-    let mut m: BTreeMap<i64, f64> = BTreeMap::new();
-    for v in values {
-        m.entry((v * KEY_STEPS_PER_DEGREE).round() as i64)
-            .or_insert(v);
-    }
-    m.into_values().collect()
+    let mut keyed: Vec<(i64, f64)> = values.into_iter().map(|v| (steps(v), v)).collect();
+    // Stable: equal keys keep their order, and the dedup keeps the first.
+    keyed.sort_by_key(|&(k, _)| k);
+    keyed.dedup_by_key(|&mut (k, _)| k);
+    keyed.into_iter().map(|(_, v)| v).collect()
 }
 
 #[cfg(test)]
@@ -180,6 +220,58 @@ mod tests {
         assert_eq!(t.samples[2], s(30.0, 0.0, 10.0, 2.0));
         let w = t.worst_reciprocity.unwrap();
         assert!((w.relative - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn key_steps_round_as_f64_round_does() {
+        let mut values = vec![
+            0.0,
+            -0.0,
+            2.5e-7,
+            -2.5e-7,
+            0.49999999999999994e-6,
+            1.5e-6,
+            -1.5e-6,
+            89.9999995,
+            -179.0000005,
+            1e300,
+            -1e300,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            4_503_599_627.370_496,
+        ];
+        // Scattered decimal angles and their neighbours one ulp away.
+        for i in 0..20_000 {
+            let v = (i as f64 * 0.618_033_988_749_895).fract() * 360.0 - 90.0;
+            values.extend([
+                v,
+                f64::from_bits(v.to_bits() + 1),
+                f64::from_bits(v.to_bits() - 1),
+            ]);
+            let half = (i as f64 + 0.5) / KEY_STEPS_PER_DEGREE;
+            values.extend([half, -half]);
+        }
+        for v in values {
+            assert_eq!(steps(v), (v * KEY_STEPS_PER_DEGREE).round() as i64, "{v:e}");
+        }
+    }
+
+    #[test]
+    fn key_order_is_the_stable_order_of_the_keys() {
+        let keys: Vec<Key> = (0..500i64)
+            .map(|i| ((i * 7919) % 13 - 6, (i * 104_729) % 5, -(i % 3) * 1_000_000))
+            .collect();
+        let mut stable: Vec<usize> = (0..keys.len()).collect();
+        stable.sort_by_key(|&i| keys[i]);
+        assert_eq!(key_order(&keys), stable);
+        // Out of the packed range: the tuple sort, same order.
+        let mut wide = keys.clone();
+        wide.push((i64::from(i32::MAX) + 1, 0, 0));
+        wide.push((i64::MIN, 3, 0));
+        let mut stable: Vec<usize> = (0..wide.len()).collect();
+        stable.sort_by_key(|&i| wide[i]);
+        assert_eq!(key_order(&wide), stable);
     }
 
     #[test]

@@ -28,7 +28,7 @@ pub fn key(ti: f64, phr: f64, tr: f64) -> Key {
 /// and NaN goes to 0 either way.
 fn steps(v: f64) -> i64 {
     let v = v * KEY_STEPS_PER_DEGREE;
-    if !(v.abs() < 4_503_599_627_370_496.0) {
+    if v.is_nan() || v.abs() >= 4_503_599_627_370_496.0 {
         return v as i64;
     }
     let t = v as i64;

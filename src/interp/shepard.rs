@@ -314,7 +314,44 @@ impl Cells {
         closest: impl Fn(f64) -> f64,
     ) -> bool {
         let (px, py) = (x[k], y[k]);
-        let (ci, cj) = (self.cx(px), self.cy(py));
+        let Some(block) = self.block(self.cx(px), self.cy(py), lmax) else {
+            return closest(f64::INFINITY) < f64::INFINITY;
+        };
+        let [i0, i1, j0, j1] = block;
+        // Nodes in border cells may lie outside the cells' box only by rounding.
+        let (xlo, xhi) = (
+            self.x0 + i0 as f64 * self.dx,
+            self.x0 + (i1 + 1) as f64 * self.dx,
+        );
+        let (ylo, yhi) = (
+            self.y0 + j0 as f64 * self.dy,
+            self.y0 + (j1 + 1) as f64 * self.dy,
+        );
+        let far_x = (px - xlo).abs().max((xhi - px).abs());
+        let far_y = (py - ylo).abs().max((yhi - py).abs());
+        let corner = (1.1 * (far_x * far_x + far_y * far_y)).sqrt() * (1.0 + 1e-6);
+        let d2_point = closest(corner);
+        if d2_point == f64::INFINITY {
+            return false;
+        }
+        // The disk stops short of the point when LMAX other nodes lie within
+        // √(d2_point / 1.1), with the same margin as the corner.
+        let short = d2_point / (1.1 * (1.0 + 1e-6) * (1.0 + 1e-6)) * (1.0 - 1e-12);
+        let mut close = 0usize;
+        for j in j0..=j1 {
+            let row = &self.idx[self.start[j * self.nx + i0]..self.start[j * self.nx + i1 + 1]];
+            close += row
+                .iter()
+                .filter(|&&p| p != k && (x[p] - px).powi(2) + (y[p] - py).powi(2) <= short)
+                .count();
+        }
+        close < lmax
+    }
+
+    /// The smallest square block of cells around cell (`ci`, `cj`) (clamped to the grid)
+    /// holding more than `lmax` nodes, as [i0, i1, j0, j1]; `None` if the whole grid holds no
+    /// more.
+    fn block(&self, ci: usize, cj: usize, lmax: usize) -> Option<[usize; 4]> {
         let mut r = 0usize;
         loop {
             let (i0, i1) = (ci.saturating_sub(r), (ci + r).min(self.nx - 1));
@@ -323,41 +360,47 @@ impl Cells {
                 .map(|j| self.start[j * self.nx + i1 + 1] - self.start[j * self.nx + i0])
                 .sum();
             if count > lmax {
-                // Nodes in border cells may lie outside the cells' box only by rounding.
-                let (xlo, xhi) = (
-                    self.x0 + i0 as f64 * self.dx,
-                    self.x0 + (i1 + 1) as f64 * self.dx,
-                );
-                let (ylo, yhi) = (
-                    self.y0 + j0 as f64 * self.dy,
-                    self.y0 + (j1 + 1) as f64 * self.dy,
-                );
-                let far_x = (px - xlo).abs().max((xhi - px).abs());
-                let far_y = (py - ylo).abs().max((yhi - py).abs());
-                let corner = (1.1 * (far_x * far_x + far_y * far_y)).sqrt() * (1.0 + 1e-6);
-                let d2_point = closest(corner);
-                if d2_point == f64::INFINITY {
-                    return false;
-                }
-                // The disk stops short of the point when LMAX other nodes lie within
-                // √(d2_point / 1.1), with the same margin as the corner.
-                let short = d2_point / (1.1 * (1.0 + 1e-6) * (1.0 + 1e-6)) * (1.0 - 1e-12);
-                let mut close = 0usize;
-                for j in j0..=j1 {
-                    let row =
-                        &self.idx[self.start[j * self.nx + i0]..self.start[j * self.nx + i1 + 1]];
-                    close += row
-                        .iter()
-                        .filter(|&&p| p != k && (x[p] - px).powi(2) + (y[p] - py).powi(2) <= short)
-                        .count();
-                }
-                return close < lmax;
+                return Some([i0, i1, j0, j1]);
             }
             if i0 == 0 && j0 == 0 && i1 == self.nx - 1 && j1 == self.ny - 1 {
-                return closest(f64::INFINITY) < f64::INFINITY;
+                return None;
             }
             r += 1;
         }
+    }
+
+    /// Per cell, whether a node in it may pass [`may_reach`](Self::may_reach)'s first
+    /// bound: whether some point lies within the largest corner distance of any place in the
+    /// cell (a margin over the per-node bound covers rounding). One test per cell instead of
+    /// one per node, where points are few and most cells far from them.
+    fn live_cells(&self, lmax: usize, buckets: &PointBuckets, points: &[(f64, f64)]) -> Vec<bool> {
+        let mut live = vec![false; self.nx * self.ny];
+        for cj in 0..self.ny {
+            for ci in 0..self.nx {
+                let c = cj * self.nx + ci;
+                if self.start[c] == self.start[c + 1] {
+                    continue;
+                }
+                let rect = [
+                    self.x0 + ci as f64 * self.dx,
+                    self.x0 + (ci + 1) as f64 * self.dx,
+                    self.y0 + cj as f64 * self.dy,
+                    self.y0 + (cj + 1) as f64 * self.dy,
+                ];
+                live[c] = match self.block(ci, cj, lmax) {
+                    None => !points.is_empty(),
+                    Some([i0, i1, j0, j1]) => {
+                        let far_x = (ci + 1 - i0).max(i1 + 1 - ci) as f64 * self.dx;
+                        let far_y = (cj + 1 - j0).max(j1 + 1 - cj) as f64 * self.dy;
+                        let bound = (1.1 * (far_x * far_x + far_y * far_y)).sqrt()
+                            * (1.0 + 1e-6)
+                            * (1.0 + 1e-9);
+                        buckets.any_near(self, points, rect, bound)
+                    }
+                };
+            }
+        }
+        live
     }
 
     /// The `m` nearest nodes to node `k` (excluding it), sorted by distance, ties by index.
@@ -502,6 +545,23 @@ impl PointBuckets {
     fn new(cells: &Cells, points: &[(f64, f64)]) -> PointBuckets {
         let (start, idx) = cells.bucket(points.iter().copied());
         PointBuckets { start, idx }
+    }
+
+    /// Whether some point lies closer than `r` to the rectangle `[xlo, xhi, ylo, yhi]`.
+    fn any_near(&self, cells: &Cells, points: &[(f64, f64)], rect: [f64; 4], r: f64) -> bool {
+        let [xlo, xhi, ylo, yhi] = rect;
+        let (i0, i1) = (cells.cx(xlo - r), cells.cx(xhi + r));
+        let (j0, j1) = (cells.cy(ylo - r), cells.cy(yhi + r));
+        (j0..=j1).any(|j| {
+            self.idx[self.start[j * cells.nx + i0]..self.start[j * cells.nx + i1 + 1]]
+                .iter()
+                .any(|&p| {
+                    let (px, py) = points[p];
+                    let gx = (xlo - px).max(0.0).max(px - xhi);
+                    let gy = (ylo - py).max(0.0).max(py - yhi);
+                    gx * gx + gy * gy < r * r
+                })
+        })
     }
 
     /// The squared distance from (`qx`, `qy`) to the closest point strictly closer than `r`,
@@ -790,7 +850,11 @@ impl ShepardGeometry {
                 let buckets = PointBuckets::new(&cells, &points);
                 // Pass 1 only, for the weight radii — and not even that for a node provably
                 // too far from every point for its disk to reach one.
+                let live = cells.live_cells(lmax, &buckets, &points);
                 for (k, rwk) in rw.iter_mut().enumerate() {
+                    if !live[cells.cy(y[k]) * cells.nx + cells.cx(x[k])] {
+                        continue;
+                    }
                     let closest = |r: f64| buckets.closest_within(&cells, &points, x[k], y[k], r);
                     if !cells.may_reach(x, y, k, lmax, closest) {
                         continue;
@@ -1199,6 +1263,8 @@ mod tests {
             .map(|i| (0.8 + 0.004 * i as f64, 0.1 + 0.003 * (i % 7) as f64))
             .collect();
         pts.push((x[3], y[3]));
+        // And a few on and beyond the nodes' box, where the border cells answer.
+        pts.extend([(1.02, 0.5), (-0.01, -0.02), (0.3, 1.0), (0.0, 0.7)]);
         let lazy = CubicShepard::for_points(&x, &y, &f, p, &pts).unwrap();
         for &(a, b) in &pts {
             assert_eq!(

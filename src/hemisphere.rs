@@ -102,9 +102,8 @@ struct SliceNodes {
     lo: f64,
     hi: f64,
     params: Params,
-    /// The slice's largest θr; evaluation clamps to it.
-    tr_max: f64,
-    /// Where the interpolant is evaluated, in disk coordinates.
+    /// Where the interpolant is evaluated, in disk coordinates (θr clamped to the slice's
+    /// largest), in the order `finish_slice` evaluates them.
     points: Vec<(f64, f64)>,
     /// Evaluated on the output grid itself; otherwise on the intermediate grid `phis` ×
     /// `thetas` (at the entries `mid_needed`), then resampled.
@@ -143,10 +142,24 @@ impl SliceNodes {
     }
 }
 
-/// The disk coordinates of the direction (φr, θr), θr clamped to a slice's largest `tr_max`.
-fn disk_point(phr: f64, tr: f64, tr_max: f64) -> (f64, f64) {
-    let t = tr.min(tr_max);
-    (t * phr.to_radians().cos(), t * phr.to_radians().sin())
+/// The cosine and sine of the last azimuth asked for, kept for the next ask: loops over
+/// directions sorted by φr pay for one pair per azimuth (the same values as computing each).
+#[derive(Default)]
+struct AzimuthTrig {
+    last: Option<(f64, (f64, f64))>,
+}
+
+impl AzimuthTrig {
+    fn of(&mut self, phr: f64) -> (f64, f64) {
+        match self.last {
+            Some((p, cs)) if p.to_bits() == phr.to_bits() => cs,
+            _ => {
+                let cs = (phr.to_radians().cos(), phr.to_radians().sin());
+                self.last = Some((phr, cs));
+                cs
+            }
+        }
+    }
 }
 
 /// Prepares one slice for gridding its ln S on the output columns `want_phr` × `want_tr`
@@ -189,6 +202,8 @@ fn prepare_slice(
     // The lobe is left out beyond its reach (`LOBE_CUT`), as in the table fill; the retro
     // angle is at least |θr − θi|, so most nodes need no trigonometry.
     let lobe_reach = lobe.map_or(0.0, |l| l.reach(LOBE_CUT));
+    // Nodes come sorted by φr: its cosine and sine are computed once per azimuth.
+    let mut trig = AzimuthTrig::default();
     for s in nodes {
         let l = match lobe {
             Some(l) if (s.tr - ti).abs() <= lobe_reach => l.value(ti, s.phr, s.tr),
@@ -201,7 +216,7 @@ fn prepare_slice(
             pole.push(v);
             continue;
         }
-        let (c, sn) = (s.phr.to_radians().cos(), s.phr.to_radians().sin());
+        let (c, sn) = trig.of(s.phr);
         x.push(s.tr * c);
         y.push(s.tr * sn);
         f.push(v);
@@ -231,7 +246,12 @@ fn prepare_slice(
     };
     let reach = slice_reach(nodes, tr_top);
     // Where the interpolant is evaluated, in disk coordinates.
-    let point = |p: f64, t: f64| disk_point(p, t, tr_max);
+    // The disk coordinates of the direction (φr, θr), θr clamped to the slice's largest.
+    let mut point = |p: f64, t: f64| {
+        let t = t.min(tr_max);
+        let (c, sn) = trig.of(p);
+        (t * c, t * sn)
+    };
     // Intermediate grid, where the interpolant is evaluated: φr every 10° and finer near the
     // lighting plane, θr every 5°, both plus the data's own values; PCHIP resamples
     // it to the output grid (ln S is smooth: the narrow retro lobe is not in it).
@@ -298,7 +318,6 @@ fn prepare_slice(
         lo,
         hi,
         params,
-        tr_max,
         points,
         direct,
         phis,
@@ -325,7 +344,6 @@ fn finish_slice(
         ref f,
         lo,
         hi,
-        tr_max,
         direct,
         ref phis,
         ref thetas,
@@ -343,7 +361,9 @@ fn finish_slice(
             "θi = {ti}: cubic Shepard impossible ({e}); slice filled by inverse-distance weighting"
         )
     });
-    let point = |p: f64, t: f64| disk_point(p, t, tr_max);
+    // The evaluation points, in the order `prepare_slice` listed them.
+    let mut points = s.points.iter().copied();
+    let mut next_point = || points.next().expect("one point per evaluation");
     let (na, nb) = (phis.len(), thetas.len());
     let value = |(px, py): (f64, f64)| {
         let v = match &shepard {
@@ -360,14 +380,14 @@ fn finish_slice(
         // A coarse output grid (the paper's): evaluate on it directly, no resampling.
         for &j in want_phr {
             for &k in want_tr {
-                ln_s[k * np + j] = value(point(phr_out[j], tr_out[k]));
+                ln_s[k * np + j] = value(next_point());
             }
         }
     } else {
         let mut mid = vec![0.0; na * nb];
         for (i, m) in mid.iter_mut().enumerate() {
             if mid_needed[i] {
-                *m = value(point(phis[i / nb], thetas[i % nb]));
+                *m = value(next_point());
             }
         }
         // Along θr to the covered output θr asked for, then along φr to the output φr (entries

@@ -232,7 +232,10 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
 
 /// Fits the lobe to tabulated slices `(θi, nodes)`; `None` when the data show none.
 pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
-    let rings: Vec<Ring> = slices.iter().filter_map(|(ti, n)| ring(*ti, n)).collect();
+    let rings: Vec<Ring> = slices
+        .par_iter()
+        .filter_map(|(ti, n)| ring(*ti, n))
+        .collect();
     if rings.is_empty() {
         return None;
     }
@@ -292,30 +295,43 @@ struct Rows {
 
 impl Rows {
     fn new(rings: &[Ring], slopes: &[f64]) -> Rows {
+        // The exponentials (a dozen per row) ring by ring in parallel, then concatenated.
+        let per_ring: Vec<(Vec<[f64; LANES]>, Vec<Vec<f64>>)> = rings
+            .par_iter()
+            .map(|r| {
+                let growth = r
+                    .rows
+                    .iter()
+                    .map(|row| {
+                        let mut e = [0.0; LANES];
+                        for (e, b) in e.iter_mut().zip(slopes) {
+                            *e = (b * row.3).exp();
+                        }
+                        e
+                    })
+                    .collect();
+                let powed = SHAPES
+                    .iter()
+                    .map(|&shape| r.rows.iter().map(|row| (shape * row.2).exp()).collect())
+                    .collect();
+                (growth, powed)
+            })
+            .collect();
         let mut start = vec![0];
         let (mut x, mut sw, mut growth) = (Vec::new(), Vec::new(), Vec::new());
-        for r in rings {
+        let mut powed: Vec<Vec<f64>> = vec![Vec::new(); SHAPES.len()];
+        for (r, (g, p)) in rings.iter().zip(per_ring) {
             for (i, row) in r.rows.iter().enumerate() {
                 let [c0, c1, c2] = row.0;
                 x.push([r.py[i], c0, c1, c2]);
                 sw.push(row.1);
-                let mut e = [0.0; LANES];
-                for (e, b) in e.iter_mut().zip(slopes) {
-                    *e = (b * row.3).exp();
-                }
-                growth.push(e);
+            }
+            growth.extend(g);
+            for (all, ring) in powed.iter_mut().zip(p) {
+                all.extend(ring);
             }
             start.push(x.len());
         }
-        let powed = SHAPES
-            .iter()
-            .map(|&shape| {
-                rings
-                    .iter()
-                    .flat_map(|r| r.rows.iter().map(move |row| (shape * row.2).exp()))
-                    .collect()
-            })
-            .collect();
         Rows {
             start,
             x,
@@ -326,23 +342,36 @@ impl Rows {
     }
 }
 
+/// Slopes per pass over the rows in [`slope_sums_generic`].
+const CHUNK: usize = 8;
+const _: () = assert!(LANES % CHUNK == 0);
+
 /// Per slope b, over rows with v = g·e_b: Σ v·py, Σ v², Σ c₀v, Σ c₁v, Σ c₂v. The slopes are
-/// the inner loop, a fixed-length array the compiler keeps in SIMD registers; each sum runs
-/// over the rows in order, so the result is the same on every run and machine.
+/// the inner loop, fixed-length arrays the compiler keeps in SIMD registers; CHUNK slopes per
+/// pass over the rows, because all LANES at once need 5 × 4 accumulators of four lanes, more
+/// than the 16 AVX2 registers, and spill to memory on every row. Each sum runs over the rows
+/// in order, so the result is the same on every run and machine, whatever the chunking.
 #[inline(always)]
 fn slope_sums_generic(g: &[f64], x: &[[f64; 4]], growth: &[[f64; LANES]]) -> [[f64; LANES]; 5] {
-    let mut acc = [[0.0f64; LANES]; 5];
-    for ((&gi, xi), e) in g.iter().zip(x).zip(growth) {
-        for b in 0..LANES {
-            let v = gi * e[b];
-            acc[0][b] += v * xi[0];
-            acc[1][b] += v * v;
-            acc[2][b] += v * xi[1];
-            acc[3][b] += v * xi[2];
-            acc[4][b] += v * xi[3];
+    let mut out = [[0.0f64; LANES]; 5];
+    for first in (0..LANES).step_by(CHUNK) {
+        let mut acc = [[0.0f64; CHUNK]; 5];
+        for ((&gi, xi), e) in g.iter().zip(x).zip(growth) {
+            let e = &e[first..first + CHUNK];
+            for b in 0..CHUNK {
+                let v = gi * e[b];
+                acc[0][b] += v * xi[0];
+                acc[1][b] += v * v;
+                acc[2][b] += v * xi[1];
+                acc[3][b] += v * xi[2];
+                acc[4][b] += v * xi[3];
+            }
+        }
+        for (o, a) in out.iter_mut().zip(&acc) {
+            o[first..first + CHUNK].copy_from_slice(a);
         }
     }
-    acc
+    out
 }
 
 /// [`slope_sums_generic`] compiled for AVX2: twice the lanes per instruction, the same

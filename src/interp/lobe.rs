@@ -296,7 +296,8 @@ struct Rows {
 impl Rows {
     fn new(rings: &[Ring], slopes: &[f64]) -> Rows {
         // The exponentials (a dozen per row) ring by ring in parallel, then concatenated.
-        let per_ring: Vec<(Vec<[f64; LANES]>, Vec<Vec<f64>>)> = rings
+        type Exps = (Vec<[f64; LANES]>, Vec<Vec<f64>>);
+        let per_ring: Vec<Exps> = rings
             .par_iter()
             .map(|r| {
                 let growth = r

@@ -345,7 +345,7 @@ impl Rows {
 
 /// Slopes per pass over the rows in [`slope_sums_generic`].
 const CHUNK: usize = 8;
-const _: () = assert!(LANES % CHUNK == 0);
+const _: () = assert!(LANES.is_multiple_of(CHUNK));
 
 /// Per slope b, over rows with v = g·e_b: Σ v·py, Σ v², Σ c₀v, Σ c₁v, Σ c₂v. The slopes are
 /// the inner loop, fixed-length arrays the compiler keeps in SIMD registers; CHUNK slopes per

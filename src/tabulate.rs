@@ -188,11 +188,19 @@ pub fn slices(samples: &[Sample]) -> Vec<(f64, &[Sample])> {
 /// Sorted distinct values of one coordinate (rounded like node keys).
 /// The first value given of each key is kept.
 pub fn axis(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
-    let mut keyed: Vec<(i64, f64)> = values.into_iter().map(|v| (steps(v), v)).collect();
-    // Stable: equal keys keep their order, and the dedup keeps the first.
-    keyed.sort_by_key(|&(k, _)| k);
-    keyed.dedup_by_key(|&mut (k, _)| k);
-    keyed.into_iter().map(|(_, v)| v).collect()
+    let mut values: Vec<f64> = values.into_iter().collect();
+    // Runs of one value (the φr of sorted nodes) need one entry: the first stays.
+    values.dedup_by(|a, b| a.to_bits() == b.to_bits());
+    // Key and index packed into one integer (the key offset to unsigned): sorted, equal keys
+    // are in input order, and the dedup keeps the first.
+    let mut packed: Vec<u128> = values
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| ((steps(v) as u64 ^ (1 << 63)) as u128) << 64 | i as u128)
+        .collect();
+    packed.sort_unstable();
+    packed.dedup_by_key(|p| *p >> 64);
+    packed.into_iter().map(|p| values[p as u64 as usize]).collect()
 }
 
 #[cfg(test)]
@@ -277,5 +285,7 @@ mod tests {
     #[test]
     fn axis_is_sorted_unique() {
         assert_eq!(axis([5.0, 0.0, 5.0000000001, 2.0]), vec![0.0, 2.0, 5.0]);
+        // Of values with one key the first given stays, not the smallest.
+        assert_eq!(axis([5.0000000001, 5.0, 5.0, -1.0]), vec![-1.0, 5.0000000001]);
     }
 }

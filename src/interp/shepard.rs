@@ -511,6 +511,10 @@ impl Cells {
             let mut fill = start.clone();
             for k in 0..x.len() {
                 let r = rw[k];
+                // A disk of no radius (a node a lazy build skipped) meets no cell.
+                if r <= 0.0 {
+                    continue;
+                }
                 for j in self.cy(y[k] - r)..=self.cy(y[k] + r) {
                     let (ylo, yhi) = edge(j, self.ny, self.y0, self.dy);
                     let ddy = (ylo - y[k]).max(0.0).max(y[k] - yhi);
@@ -1126,7 +1130,9 @@ fn solve(
     regression: usize,
 ) -> Option<[f64; 9]> {
     let reg = &fits.regressions[regression];
-    let factor = &fits.factors[regression * FACTOR..(regression + 1) * FACTOR];
+    let factor: &[f64; FACTOR] = fits.factors[regression * FACTOR..(regression + 1) * FACTOR]
+        .try_into()
+        .expect("FACTOR entries per regression");
     let (xk, yk, fk) = (x[k], y[k], f[k]);
     let mut atb = [0.0f64; 9];
     for (&np, &w) in near.iter().zip(&fits.weights[reg.weights.clone()]) {

@@ -68,34 +68,6 @@ pub struct Tabulated {
     pub worst_reciprocity: Option<ReciprocityMismatch>,
 }
 
-/// Averages points with identical angles. Returns the merged nodes (sorted) and how many
-/// points were folded into another; values of one node are summed in input order.
-pub fn average_duplicates(points: impl IntoIterator<Item = Sample>) -> (Vec<Sample>, usize) {
-    // Sort by key, then average runs: several times faster than a map for thousands of points.
-    let points: Vec<Sample> = points.into_iter().collect();
-    let keys: Vec<Key> = points.iter().map(|s| key(s.ti, s.phr, s.tr)).collect();
-    let order = key_order(&keys);
-    let total = points.len();
-    let mut samples: Vec<Sample> = Vec::with_capacity(total);
-    let mut i = 0;
-    while i < total {
-        let first = order[i];
-        let mut j = i + 1;
-        let mut sum = points[first].q;
-        while j < total && keys[order[j]] == keys[first] {
-            sum += points[order[j]].q;
-            j += 1;
-        }
-        samples.push(Sample {
-            q: sum / (j - i) as f64,
-            ..points[first]
-        });
-        i = j;
-    }
-    let merged = total - samples.len();
-    (samples, merged)
-}
-
 /// The indices of `keys` sorted by key, equal keys in index order. Each key and its index
 /// are packed into one u128 (components offset into 32 bits each), so the sort compares
 /// integers and moves 16 bytes; keys beyond ±2³¹ steps (±2147°, no real angle) take a stable
@@ -120,11 +92,14 @@ fn key_order(keys: &[Key]) -> Vec<usize> {
 }
 
 /// The paper's tabulation: reciprocity, then duplicate averaging, then sorting.
+///
+/// One sort serves both the averaging and the reciprocity check: each node's run holds the
+/// points measured there (in input order) and then the reciprocal images of the points
+/// measured at its partner (in their input order), so the means of the two groups are what
+/// averaging either set of measurements alone would give.
 pub fn tabulate(input: &[Sample]) -> Tabulated {
-    let (measured, _) = average_duplicates(input.iter().copied());
-    let worst_reciprocity = worst_reciprocity(&measured);
+    let n_input = input.len();
     let mut all = input.to_vec();
-    let mut n_reciprocal = 0;
     for s in input {
         if key(s.ti, 0.0, 0.0) != key(s.tr, 0.0, 0.0) {
             all.push(Sample {
@@ -132,44 +107,72 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
                 tr: s.ti,
                 ..*s
             });
-            n_reciprocal += 1;
         }
     }
-    let (samples, n_merged) = average_duplicates(all);
-    Tabulated {
-        samples,
-        n_input: input.len(),
-        n_reciprocal,
-        n_merged,
-        worst_reciprocity,
-    }
-}
-
-/// `measured` is sorted by key with unique keys (as `average_duplicates` returns it), so a
-/// partner is found by binary search.
-fn worst_reciprocity(measured: &[Sample]) -> Option<ReciprocityMismatch> {
-    let keys: Vec<Key> = measured.iter().map(|s| key(s.ti, s.phr, s.tr)).collect();
-    debug_assert!(keys.windows(2).all(|w| w[0] < w[1]), "sorted unique keys");
+    let n_reciprocal = all.len() - n_input;
+    let keys: Vec<Key> = all.iter().map(|s| key(s.ti, s.phr, s.tr)).collect();
+    let order = key_order(&keys);
+    let total = all.len();
+    let mut samples: Vec<Sample> = Vec::with_capacity(total);
     let mut worst: Option<ReciprocityMismatch> = None;
-    for a in measured.iter().filter(|s| s.ti < s.tr) {
-        if let Ok(at) = keys.binary_search(&key(a.tr, a.phr, a.ti)) {
-            let b = &measured[at];
-            let mean = 0.5 * (a.q + b.q);
-            let relative = if mean > 0.0 {
-                (a.q - b.q).abs() / mean
-            } else {
-                0.0
+    let mut i = 0;
+    while i < total {
+        let first = order[i];
+        let mut j = i + 1;
+        while j < total && keys[order[j]] == keys[first] {
+            j += 1;
+        }
+        let run = &order[i..j];
+        // Summed from the first value on, as a running sum in order.
+        let mean = |g: &[usize]| {
+            g[1..].iter().fold(all[g[0]].q, |acc, &m| acc + all[m].q) / g.len() as f64
+        };
+        samples.push(Sample {
+            q: mean(run),
+            ..all[first]
+        });
+        // Measured here and measured at the partner: their means, compared once per pair,
+        // from the side with θi < θr.
+        let (direct, images) = run.split_at(run.partition_point(|&m| m < n_input));
+        if let Some(&a0) = direct.first() {
+            let a = Sample {
+                q: mean(direct),
+                ..all[a0]
             };
-            if worst.is_none_or(|w| relative > w.relative) {
-                worst = Some(ReciprocityMismatch {
-                    relative,
-                    a: *a,
-                    b: *b,
-                });
+            let b = match images.first() {
+                // The partner as measured: the image's angles swapped back.
+                Some(&b0) => Some(Sample {
+                    ti: all[b0].tr,
+                    tr: all[b0].ti,
+                    q: mean(images),
+                    ..all[b0]
+                }),
+                // θi and θr one node apart by less than the key's rounding: the point is its
+                // own partner.
+                None if keys[a0] == (keys[a0].2, keys[a0].1, keys[a0].0) => Some(a),
+                None => None,
+            };
+            if let Some(b) = b.filter(|_| a.ti < a.tr) {
+                let mean = 0.5 * (a.q + b.q);
+                let relative = if mean > 0.0 {
+                    (a.q - b.q).abs() / mean
+                } else {
+                    0.0
+                };
+                if worst.is_none_or(|w| relative > w.relative) {
+                    worst = Some(ReciprocityMismatch { relative, a, b });
+                }
             }
         }
+        i = j;
     }
-    worst
+    Tabulated {
+        n_merged: total - samples.len(),
+        samples,
+        n_input,
+        n_reciprocal,
+        worst_reciprocity: worst,
+    }
 }
 
 /// The θi slices of sorted samples: `(θi, its samples)` in increasing θi.
@@ -200,7 +203,10 @@ pub fn axis(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
         .collect();
     packed.sort_unstable();
     packed.dedup_by_key(|p| *p >> 64);
-    packed.into_iter().map(|p| values[p as u64 as usize]).collect()
+    packed
+        .into_iter()
+        .map(|p| values[p as u64 as usize])
+        .collect()
 }
 
 #[cfg(test)]
@@ -265,6 +271,74 @@ mod tests {
         }
     }
 
+    /// The reciprocity check by its definition: measured points averaged per node (values
+    /// summed in input order), then each node with θi < θr against its partner's node.
+    fn worst_by_definition(input: &[Sample]) -> Option<(u64, Sample, Sample)> {
+        let mut nodes: std::collections::BTreeMap<Key, (Sample, f64, usize)> = Default::default();
+        for p in input {
+            let e = nodes.entry(key(p.ti, p.phr, p.tr)).or_insert((*p, 0.0, 0));
+            e.1 = if e.2 == 0 { p.q } else { e.1 + p.q };
+            e.2 += 1;
+        }
+        let averaged = |(s, sum, n): &(Sample, f64, usize)| Sample {
+            q: sum / *n as f64,
+            ..*s
+        };
+        let mut worst: Option<(u64, Sample, Sample)> = None;
+        for (k, e) in &nodes {
+            let a = averaged(e);
+            let Some(f) = nodes.get(&(k.2, k.1, k.0)).filter(|_| a.ti < a.tr) else {
+                continue;
+            };
+            let b = averaged(f);
+            let mean = 0.5 * (a.q + b.q);
+            let rel = if mean > 0.0 {
+                (a.q - b.q).abs() / mean
+            } else {
+                0.0
+            };
+            if worst.is_none_or(|w| rel > f64::from_bits(w.0)) {
+                worst = Some((rel.to_bits(), a, b));
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn reciprocity_check_equals_its_definition() {
+        // Pairs measured both ways with noise, some several times, some one way only, some
+        // on the diagonal, one a hair off it (its own partner after rounding).
+        let mut input = Vec::new();
+        for i in 0..400u64 {
+            let h = |m: u64| ((i * m + 7) % 1009) as f64 / 1009.0;
+            let (ti, tr, phr) = (
+                5.0 * (i % 7) as f64,
+                5.0 * (i % 11) as f64,
+                10.0 * (i % 5) as f64,
+            );
+            input.push(s(ti, phr, tr, 1.0 + h(31)));
+            if i % 3 != 0 {
+                input.push(s(tr, phr, ti, 1.0 + h(57)));
+            }
+        }
+        input.push(s(20.0, 0.0, 20.0 + 2e-7, 2.0));
+        let t = tabulate(&input);
+        let w = t.worst_reciprocity.expect("pairs measured both ways");
+        let (rel, a, b) = worst_by_definition(&input).unwrap();
+        assert_eq!((w.relative.to_bits(), w.a, w.b), (rel, a, b));
+        assert!(w.relative > 0.1, "noise shows: {}", w.relative);
+        // The hair-off-diagonal point alone: compared with itself.
+        let own = tabulate(&[s(20.0, 0.0, 20.0 + 2e-7, 2.0), s(10.0, 0.0, 30.0, 1.0)]);
+        let w = own.worst_reciprocity.unwrap();
+        assert_eq!((w.relative, w.a, w.b), (0.0, w.a, w.a));
+        assert_eq!(
+            worst_by_definition(&[s(20.0, 0.0, 20.0 + 2e-7, 2.0)])
+                .unwrap()
+                .1,
+            w.a
+        );
+    }
+
     #[test]
     fn key_order_is_the_stable_order_of_the_keys() {
         let keys: Vec<Key> = (0..500i64)
@@ -286,6 +360,9 @@ mod tests {
     fn axis_is_sorted_unique() {
         assert_eq!(axis([5.0, 0.0, 5.0000000001, 2.0]), vec![0.0, 2.0, 5.0]);
         // Of values with one key the first given stays, not the smallest.
-        assert_eq!(axis([5.0000000001, 5.0, 5.0, -1.0]), vec![-1.0, 5.0000000001]);
+        assert_eq!(
+            axis([5.0000000001, 5.0, 5.0, -1.0]),
+            vec![-1.0, 5.0000000001]
+        );
     }
 }

@@ -816,3 +816,60 @@ fn symmetrize(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A reciprocal-like slice of a grid plan: nodes on rings θr = 0, 10 … 80 at φr every
+    /// 10°, values from `q`.
+    fn grid_slice_nodes(ti: f64, q: impl Fn(f64, f64) -> f64) -> Vec<Sample> {
+        let mut nodes = Vec::new();
+        for i in 0..=18 {
+            let phr = 10.0 * i as f64;
+            for j in 0..=8 {
+                let tr = 10.0 * j as f64;
+                nodes.push(Sample {
+                    ti,
+                    phr,
+                    tr,
+                    q: q(phr, tr),
+                });
+            }
+        }
+        nodes
+    }
+
+    #[test]
+    fn slices_of_one_geometry_grid_the_same_shared_or_not() {
+        let phr_out: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
+        let tr_out: Vec<f64> = (0..=89).map(f64::from).collect();
+        let (all_phr, all_tr): (Vec<usize>, Vec<usize>) =
+            ((0..phr_out.len()).collect(), (0..tr_out.len()).collect());
+        let prepare = |ti: f64, nodes: &[Sample]| {
+            prepare_slice(ti, nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr)
+        };
+        let a = prepare(
+            15.0,
+            &grid_slice_nodes(15.0, |p, t| 0.1 + 0.02 * (p / 40.0).cos() + t / 900.0),
+        );
+        let b = prepare(
+            25.0,
+            &grid_slice_nodes(25.0, |p, t| 0.3 * (-t / 50.0).exp() + p / 2000.0),
+        );
+        assert!(a.same_geometry(&b));
+        let shared = a.geometry();
+        let own = b.geometry();
+        let (via_a, _) = finish_slice(&b, &shared, &phr_out, &tr_out);
+        let (via_b, _) = finish_slice(&b, &own, &phr_out, &tr_out);
+        let bits = |g: &SliceGrid| g.ln_s.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&via_a), bits(&via_b));
+        // And the values are b's, not a's.
+        let (of_a, _) = finish_slice(&a, &shared, &phr_out, &tr_out);
+        assert_ne!(bits(&of_a), bits(&via_b));
+        // One node fewer (a failed point) is another geometry.
+        let mut failed = grid_slice_nodes(25.0, |_, _| 0.2);
+        failed.remove(40);
+        assert!(!a.same_geometry(&prepare(25.0, &failed)));
+    }
+}

@@ -18,6 +18,8 @@
 //! of Renka's cell search order (a cell grid still bounds the search); the selected sets are
 //! the same because both rules include every node tied at the cut-off distance.
 
+use std::sync::Arc;
+
 /// Shepard's original method, inverse-distance weighting with power 2 over all nodes: exact at
 /// the nodes, bounded by their smallest and largest values, defined for any node set. The
 /// completions' fallback where the cubic method cannot be built or does not reach.
@@ -70,8 +72,6 @@ pub enum ShepardError {
     #[error("all nodes are (nearly) collinear")]
     Collinear,
 }
-
-use std::sync::Arc;
 
 /// Largest neighbour list (Renka's LMX).
 const MAX_NEIGHBOURS: usize = 40;

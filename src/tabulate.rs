@@ -147,7 +147,7 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
                     q: mean(images),
                     ..all[b0]
                 }),
-                // θi and θr one node apart by less than the key's rounding: the point is its
+                // θi and θr closer than the key's rounding: the point is its
                 // own partner.
                 None if keys[a0] == (keys[a0].2, keys[a0].1, keys[a0].0) => Some(a),
                 None => None,

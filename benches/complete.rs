@@ -35,6 +35,21 @@ fn bench(c: &mut Criterion) {
             b.iter(|| complete(&tabulate(&samples), &opts).unwrap())
         });
     }
+    // The same grid with ten points failed (every 374th): the reciprocal slices then differ
+    // by a node or two and no longer share one geometry (docs/method.md).
+    let failed: Vec<_> = samples
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % 374 != 187)
+        .map(|(_, s)| *s)
+        .collect();
+    let opts = Options {
+        method: Method::Hemisphere,
+        grid: GridSpec::Measured,
+    };
+    c.bench_function("hemisphere, measured grid, 10 points failed", |b| {
+        b.iter(|| complete(&tabulate(&failed), &opts).unwrap())
+    });
     // Scenes: only the cells their lookups read (the default method and grid).
     let opts = Options::default();
     let tab = tabulate(&samples);

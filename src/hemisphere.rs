@@ -24,7 +24,7 @@
 
 use rayon::prelude::*;
 
-use crate::angles::retro_angle;
+use crate::angles::{angle_between, light_dir, retro_angle};
 use crate::complete::Axes;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::pchip;
@@ -162,6 +162,38 @@ impl AzimuthTrig {
     }
 }
 
+/// sin θr, cos θr and the grazing variable t(θr) of each distinct θr of a slice's nodes,
+/// computed once each (the values `angles::view_dir` and `lobe::grazing_t` compute).
+struct PolarTrig {
+    tr: Vec<f64>,
+    values: Vec<(f64, f64, f64)>,
+}
+
+impl PolarTrig {
+    fn new(nodes: &[Sample]) -> PolarTrig {
+        let mut tr: Vec<f64> = nodes.iter().map(|s| s.tr).collect();
+        tr.sort_by(f64::total_cmp);
+        tr.dedup_by(|a, b| a.to_bits() == b.to_bits());
+        let values = tr
+            .iter()
+            .map(|&t| {
+                let r = t.to_radians();
+                (r.sin(), r.cos(), grazing_t(t))
+            })
+            .collect();
+        PolarTrig { tr, values }
+    }
+
+    /// The values for `tr`, one of the nodes' θr.
+    fn of(&self, tr: f64) -> (f64, f64, f64) {
+        let i = self
+            .tr
+            .binary_search_by(|v| v.total_cmp(&tr))
+            .expect("a θr of the slice's nodes");
+        self.values[i]
+    }
+}
+
 /// Prepares one slice for gridding its ln S on the output columns `want_phr` × `want_tr`
 /// (indices into the full output axes `phr_out`, `tr_out`): the smooth part at the nodes and
 /// the evaluation points. [`finish_slice`] grids it.
@@ -202,11 +234,18 @@ fn prepare_slice(
     // The lobe is left out beyond its reach (`LOBE_CUT`), as in the table fill; the retro
     // angle is at least |θr − θi|, so most nodes need no trigonometry.
     let lobe_reach = lobe.map_or(0.0, |l| l.reach(LOBE_CUT));
-    // Nodes come sorted by φr: its cosine and sine are computed once per azimuth.
+    // Nodes come sorted by φr: its cosine and sine are computed once per azimuth, those of
+    // θr (with the grazing variable) once per distinct θr.
     let mut trig = AzimuthTrig::default();
+    let polar = PolarTrig::new(nodes);
+    let (light, t_i) = (light_dir(ti), grazing_t(ti));
     for s in nodes {
         let l = match lobe {
-            Some(l) if (s.tr - ti).abs() <= lobe_reach => l.value(ti, s.phr, s.tr),
+            Some(l) if (s.tr - ti).abs() <= lobe_reach => {
+                // `RetroLobe::value(ti, φr, θr)`, its trigonometry from the caches.
+                let ((cp, sp), (st, ct, t_r)) = (trig.of(s.phr), polar.of(s.tr));
+                l.value_at(t_i, t_r, angle_between(light, [st * cp, st * sp, ct]))
+            }
             _ => 0.0,
         };
         let smooth = (s.q - l).max(SMOOTH_FLOOR * s.q).max(floor);
@@ -273,7 +312,14 @@ fn prepare_slice(
         .map(|i| 5.0 * i as f64)
         .filter(|&t| t <= top)
         .collect();
-    thetas.extend(nodes.iter().map(|s| s.tr));
+    // The nodes' own θr: their distinct values are enough, unless two of them round to one
+    // key (then the axis keeps whichever the nodes give first).
+    let key = |t: f64| tabulate::key(t, 0.0, 0.0).0;
+    if polar.tr.windows(2).all(|w| key(w[0]) != key(w[1])) {
+        thetas.extend(&polar.tr);
+    } else {
+        thetas.extend(nodes.iter().map(|s| s.tr));
+    }
     thetas.push(top);
     let thetas = tabulate::axis(thetas);
     let n_covered = tr_out.iter().filter(|&&t| t <= reach + 1e-9).count();

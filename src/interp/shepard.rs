@@ -329,7 +329,7 @@ impl Cells {
         );
         let far_x = (px - xlo).abs().max((xhi - px).abs());
         let far_y = (py - ylo).abs().max((yhi - py).abs());
-        let corner = (1.1 * (far_x * far_x + far_y * far_y)).sqrt() * (1.0 + 1e-6);
+        let corner = radius_bound(far_x, far_y);
         let d2_point = closest(corner);
         if d2_point == f64::INFINITY {
             return false;
@@ -392,9 +392,7 @@ impl Cells {
                     Some([i0, i1, j0, j1]) => {
                         let far_x = (ci + 1 - i0).max(i1 + 1 - ci) as f64 * self.dx;
                         let far_y = (cj + 1 - j0).max(j1 + 1 - cj) as f64 * self.dy;
-                        let bound = (1.1 * (far_x * far_x + far_y * far_y)).sqrt()
-                            * (1.0 + 1e-6)
-                            * (1.0 + 1e-9);
+                        let bound = radius_bound(far_x, far_y) * (1.0 + 1e-9);
                         buckets.any_near(self, points, rect, bound)
                     }
                 };
@@ -536,6 +534,13 @@ impl Cells {
         }
         (start, flat)
     }
+}
+
+/// The bound of `Cells::may_reach` on a weight radius, from the offsets to the farthest
+/// corner of a block of cells holding LMAX other nodes: √1.1 times that distance (see
+/// `select`), with a margin for the f32 ranking of neighbours in `nearest`.
+fn radius_bound(far_x: f64, far_y: f64) -> f64 {
+    (1.1 * (far_x * far_x + far_y * far_y)).sqrt() * (1.0 + 1e-6)
 }
 
 /// Evaluation points bucketed in the node cells (CSR lists), to ask which points lie near a

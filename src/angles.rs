@@ -18,7 +18,12 @@ pub fn light_dir(ti: f64) -> Vec3 {
 /// viewer in the lighting half-plane (same side as the light).
 pub fn view_dir(phr: f64, tr: f64) -> Vec3 {
     let (t, p) = (tr.to_radians(), phr.to_radians());
-    [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()]
+    view_dir_trig((t.sin(), t.cos()), (p.cos(), p.sin()))
+}
+
+/// [`view_dir`] from (sin θr, cos θr) and (cos φr, sin φr), for callers that reuse them.
+pub fn view_dir_trig((sin_tr, cos_tr): (f64, f64), (cos_phr, sin_phr): (f64, f64)) -> Vec3 {
+    [sin_tr * cos_phr, sin_tr * sin_phr, cos_tr]
 }
 
 /// Dot product.

@@ -24,7 +24,7 @@
 
 use rayon::prelude::*;
 
-use crate::angles::{angle_between, light_dir, retro_angle};
+use crate::angles::{angle_between, light_dir, retro_angle, view_dir_trig};
 use crate::complete::Axes;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::pchip;
@@ -244,7 +244,8 @@ fn prepare_slice(
             Some(l) if (s.tr - ti).abs() <= lobe_reach => {
                 // `RetroLobe::value(ti, φr, θr)`, its trigonometry from the caches.
                 let ((cp, sp), (st, ct, t_r)) = (trig.of(s.phr), polar.of(s.tr));
-                l.value_at(t_i, t_r, angle_between(light, [st * cp, st * sp, ct]))
+                let view = view_dir_trig((st, ct), (cp, sp));
+                l.value_at(t_i, t_r, angle_between(light, view))
             }
             _ => 0.0,
         };
@@ -671,20 +672,14 @@ pub fn complete_subset(
                 .collect()
         })
         .collect();
-    let mut grids: Vec<Option<GriddedSlice>> = (0..prepared.len()).map(|_| None).collect();
-    for (i, grid) in done.into_iter().flatten() {
-        grids[i] = Some(grid);
+    // The slice grids by slice, their warnings in slice order.
+    let mut g: Vec<Option<SliceGrid>> = (0..prepared.len()).map(|_| None).collect();
+    let mut slice_warnings: Vec<Option<String>> = vec![None; prepared.len()];
+    for (i, (grid, warning)) in done.into_iter().flatten() {
+        g[i] = Some(grid);
+        slice_warnings[i] = warning;
     }
-    let mut g: Vec<Option<SliceGrid>> = Vec::with_capacity(grids.len());
-    for e in grids {
-        match e {
-            Some((s, w)) => {
-                warnings.extend(w);
-                g.push(Some(s));
-            }
-            None => g.push(None),
-        }
-    }
+    warnings.extend(slice_warnings.into_iter().flatten());
     let nj = j_out.len();
     let grid = |s: usize| {
         g[s].as_ref()

@@ -73,7 +73,7 @@ fn main() {
             GridSpec::Uniform(1.0),
         ),
     ];
-    let heads = common::heads(&regions);
+    let heads = common::heads(&regions, 1);
     println!(
         "| material | method | grid | cells | time (ms) | {} |",
         heads.join(" | ")
@@ -101,7 +101,7 @@ fn main() {
                 table = Some(c.table);
             }
             let table = table.unwrap();
-            let cells = common::score(&table, &model, &regions);
+            let cells = common::score(std::slice::from_ref(&table), &model, &regions);
             println!(
                 "| {material} | {mname} | {gname} | {} | {:.1} | {} |",
                 table.len(),

@@ -2,6 +2,11 @@
 //! plan against adaptive plans of 25, 40, 60 and 100 % of its point count, each "measured" with
 //! the simulator's model and noise (2 %, seeded), completed with the default method and grid,
 //! scored on the held-out regions of the accuracy harness. `cargo bench --bench planner`.
+//!
+//! Every plan is measured with `NOISE_DRAWS` independent noise draws and the errors pooled: a
+//! single draw moves the retro-hole and RL 30 m errors of the markings by several times (the
+//! paper plan's RL 30 m on the marking read 38 % to 395 % over five draws), which would decide
+//! a comparison by luck.
 
 #[path = "common/mod.rs"]
 mod common;
@@ -16,6 +21,9 @@ use gonio_sim::motion::MotorModel;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+
+/// Independent noise draws per plan (seeds 1 …).
+const NOISE_DRAWS: u64 = 5;
 
 fn measure(points: &[PlanPoint], m: &Model, seed: u64) -> Vec<Sample> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -80,7 +88,7 @@ fn main() {
     let paper = plan::paper_grid(&Limits::LAB);
     println!(
         "| material | plan | points | instrument time (h) | {} |",
-        common::heads(&regions).join(" | ")
+        common::heads(&regions, NOISE_DRAWS as usize).join(" | ")
     );
     println!("|---|---|---|---|{}", "---|".repeat(regions.len()));
     for material in ["asphalt", "marking", "marking-cusp"] {
@@ -95,16 +103,20 @@ fn main() {
         for (name, points) in plans {
             let ordered = plan::order(&points, &motors, 1.0);
             let hours = plan::instrument_time(&ordered, &motors, 1.0) / 3600.0;
-            let table = complete(
-                &tabulate(&measure(&ordered, &model, 1)),
-                &Options::default(),
-            )
-            .unwrap()
-            .table;
+            let tables: Vec<_> = (1..=NOISE_DRAWS)
+                .map(|seed| {
+                    complete(
+                        &tabulate(&measure(&ordered, &model, seed)),
+                        &Options::default(),
+                    )
+                    .unwrap()
+                    .table
+                })
+                .collect();
             println!(
                 "| {material} | {name} | {} | {hours:.2} | {} |",
                 points.len(),
-                common::score(&table, &model, &regions).join(" | ")
+                common::score(&tables, &model, &regions).join(" | ")
             );
         }
     }

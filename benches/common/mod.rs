@@ -70,39 +70,42 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Median and 95th percentile (or the one error) of each region, as table cells.
-pub fn score(table: &BrdfTable, model: &Model, regions: &[Region]) -> Vec<String> {
+/// Median and 95th percentile of each region's errors, as table cells, pooled over `tables`
+/// (completions of the same material from independent noise draws). A region of one point
+/// gives its error, or with several tables the median and the worst of them.
+pub fn score(tables: &[BrdfTable], model: &Model, regions: &[Region]) -> Vec<String> {
     regions
         .iter()
         .map(|r| {
-            let mut e: Vec<f64> = r
-                .points
+            let mut e: Vec<f64> = tables
                 .iter()
-                .map(|&(a, b, c)| {
-                    let truth = model.q(a, b, c);
-                    (table.lookup(a, b, c) - truth).abs() / truth
+                .flat_map(|table| {
+                    r.points.iter().map(|&(a, b, c)| {
+                        let truth = model.q(a, b, c);
+                        (table.lookup(a, b, c) - truth).abs() / truth
+                    })
                 })
                 .collect();
             if e.len() == 1 {
                 format!("{:.1} %", 100.0 * e[0])
             } else {
-                let (m, p) = (quantile(&mut e, 0.5), quantile(&mut e, 0.95));
+                let single = r.points.len() == 1;
+                let top = if single { 1.0 } else { 0.95 };
+                let (m, p) = (quantile(&mut e, 0.5), quantile(&mut e, top));
                 format!("{:.1} / {:.1} %", 100.0 * m, 100.0 * p)
             }
         })
         .collect()
 }
 
-/// The table header cells of the regions.
-pub fn heads(regions: &[Region]) -> Vec<String> {
+/// The table header cells of the regions, for `tables` completions per row.
+pub fn heads(regions: &[Region], tables: usize) -> Vec<String> {
     regions
         .iter()
-        .map(|r| {
-            if r.points.len() == 1 {
-                r.name.to_string()
-            } else {
-                format!("{} median / p95", r.name)
-            }
+        .map(|r| match (r.points.len(), tables) {
+            (1, 1) => r.name.to_string(),
+            (1, _) => format!("{} median / worst", r.name),
+            _ => format!("{} median / p95", r.name),
         })
         .collect()
 }

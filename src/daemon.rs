@@ -688,6 +688,20 @@ pub async fn serve(config_path: &Path) -> Result<(), ConfigError> {
         path: cfg.source.clone(),
         message,
     })?;
+    // The handlers are in place before the daemon says it started: a signal sent on that line
+    // must not find the default action (death without a word, SIGHUP included).
+    use tokio::signal::unix::{signal, SignalKind};
+    let handler = |kind: SignalKind| {
+        signal(kind).map_err(|e| ConfigError {
+            path: cfg.source.clone(),
+            message: format!("cannot catch signals: {e}"),
+        })
+    };
+    let (mut term, mut int, mut hup) = (
+        handler(SignalKind::terminate())?,
+        handler(SignalKind::interrupt())?,
+        handler(SignalKind::hangup())?,
+    );
     tracing::info!(
         "daemon started (pid {}) on {}: {} campaign(s), time zone {}",
         std::process::id(),
@@ -698,10 +712,6 @@ pub async fn serve(config_path: &Path) -> Result<(), ConfigError> {
     let (tx, rx) = mpsc::channel(8);
     let path = config_path.to_path_buf();
     let signals = tokio::spawn(async move {
-        use tokio::signal::unix::{signal, SignalKind};
-        let mut term = signal(SignalKind::terminate()).expect("SIGTERM handler");
-        let mut int = signal(SignalKind::interrupt()).expect("SIGINT handler");
-        let mut hup = signal(SignalKind::hangup()).expect("SIGHUP handler");
         loop {
             tokio::select! {
                 _ = term.recv() => break,

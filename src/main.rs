@@ -155,14 +155,19 @@ fn init_logging(format: LogFormat) {
     }
 }
 
-/// Resolves on SIGINT or SIGTERM.
-async fn shutdown_signal() {
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .expect("install SIGTERM handler");
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        _ = term.recv() => {}
-    }
+/// Catches SIGINT and SIGTERM from now on; the future resolves on the first of them.
+fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let (mut term, mut int) = (
+        signal(SignalKind::terminate())?,
+        signal(SignalKind::interrupt())?,
+    );
+    Ok(async move {
+        tokio::select! {
+            _ = int.recv() => {}
+            _ = term.recv() => {}
+        }
+    })
 }
 
 fn fail(e: &dyn std::fmt::Display, input: bool) -> ExitCode {
@@ -314,8 +319,13 @@ fn main() -> ExitCode {
             rt.block_on(async {
                 let cancel = CancellationToken::new();
                 let on_signal = cancel.clone();
+                // Caught from before the run starts, not from whenever the task first runs.
+                let stop = match shutdown_signal() {
+                    Ok(s) => s,
+                    Err(e) => return fail(&format!("cannot catch signals: {e}"), false),
+                };
                 tokio::spawn(async move {
-                    shutdown_signal().await;
+                    stop.await;
                     tracing::warn!("signal received: finishing the current point, then stopping");
                     on_signal.cancel();
                 });

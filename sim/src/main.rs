@@ -61,6 +61,11 @@ async fn main() -> anyhow::Result<()> {
     cfg.seed = args.seed;
     cfg.noise = args.noise;
     cfg.faults = FaultSpec::parse(&args.faults)?;
+    // The stop signals are caught from before the device path is printed: whoever reads the
+    // path may send SIGTERM at once, which must not find the default action (death, link left).
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate())?;
+    let mut interrupt = signal(SignalKind::interrupt())?;
     let sim = PtySim::start(Device::new(cfg), args.speed, args.link.clone())
         .await
         .context("cannot open a pseudo-terminal")?;
@@ -73,10 +78,9 @@ async fn main() -> anyhow::Result<()> {
         }
     };
     print(&paths.borrow_and_update());
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
     loop {
         tokio::select! {
-            _ = tokio::signal::ctrl_c() => break,
+            _ = interrupt.recv() => break,
             _ = term.recv() => break,
             changed = paths.changed() => {
                 if changed.is_err() {

@@ -72,6 +72,8 @@ fn main() {
             "1°",
             GridSpec::Uniform(1.0),
         ),
+        ("smoothed", Method::Smoothed, "measured", GridSpec::Measured),
+        ("smoothed", Method::Smoothed, "adaptive", GridSpec::Adaptive),
     ];
     let heads = common::heads(&regions, 1);
     println!(

@@ -11,7 +11,7 @@
 #[path = "common/mod.rs"]
 mod common;
 
-use gonio::complete::{complete, Options};
+use gonio::complete::{complete, Method, Options};
 use gonio::instrument::protocol::Limits;
 use gonio::plan;
 use gonio::raw::{PlanPoint, Sample};
@@ -20,23 +20,20 @@ use gonio_sim::models::Model;
 use gonio_sim::motion::MotorModel;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 /// Independent noise draws per plan (seeds 1 …).
 const NOISE_DRAWS: u64 = 5;
 
 fn measure(points: &[PlanPoint], m: &Model, seed: u64) -> Vec<Sample> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let at: Vec<(f64, f64, f64)> = points.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
     points
         .iter()
-        .map(|p| {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            Sample {
-                ti: p.ti,
-                phr: p.phr,
-                tr: p.tr,
-                q: m.q(p.ti, p.phr, p.tr) * (1.0 + 0.02 * z).max(0.0),
-            }
+        .zip(m.measure(&at, 0.02, seed))
+        .map(|(p, q)| Sample {
+            ti: p.ti,
+            phr: p.phr,
+            tr: p.tr,
+            q,
         })
         .collect()
 }
@@ -86,38 +83,48 @@ fn main() {
     let regions = common::regions(2);
     let motors = MotorModel::default();
     let paper = plan::paper_grid(&Limits::LAB);
-    println!(
-        "| material | plan | points | instrument time (h) | {} |",
-        common::heads(&regions, NOISE_DRAWS as usize).join(" | ")
-    );
-    println!("|---|---|---|---|{}", "---|".repeat(regions.len()));
-    for material in ["asphalt", "marking", "marking-cusp"] {
-        let model = Model::preset(material).unwrap();
-        let mut plans: Vec<(String, Vec<PlanPoint>)> = vec![("paper".into(), paper.clone())];
-        for pct in [25, 40, 60, 100] {
-            plans.push((
-                format!("adaptive {pct} %"),
-                plan::adaptive(&Limits::LAB, paper.len() * pct / 100),
-            ));
-        }
-        for (name, points) in plans {
-            let ordered = plan::order(&points, &motors, 1.0);
-            let hours = plan::instrument_time(&ordered, &motors, 1.0) / 3600.0;
-            let tables: Vec<_> = (1..=NOISE_DRAWS)
-                .map(|seed| {
-                    complete(
-                        &tabulate(&measure(&ordered, &model, seed)),
-                        &Options::default(),
-                    )
-                    .unwrap()
-                    .table
-                })
-                .collect();
-            println!(
-                "| {material} | {name} | {} | {hours:.2} | {} |",
-                points.len(),
-                common::score(&tables, &model, &regions).join(" | ")
-            );
+    // The default method on every budget; then `--method smoothed` (noise averaged, the table
+    // no longer through the measurements) on the budgets the target compares.
+    let runs: [(&str, Method, &[usize]); 2] = [
+        ("hemisphere", Method::Hemisphere, &[25, 40, 60, 100]),
+        ("smoothed", Method::Smoothed, &[40, 60]),
+    ];
+    for (label, method, budgets) in runs {
+        println!("\n`--method {label}`:\n");
+        println!(
+            "| material | plan | points | instrument time (h) | {} |",
+            common::heads(&regions, NOISE_DRAWS as usize).join(" | ")
+        );
+        println!("|---|---|---|---|{}", "---|".repeat(regions.len()));
+        for material in ["asphalt", "marking", "marking-cusp"] {
+            let model = Model::preset(material).unwrap();
+            let mut plans: Vec<(String, Vec<PlanPoint>)> = vec![("paper".into(), paper.clone())];
+            for pct in budgets {
+                plans.push((
+                    format!("adaptive {pct} %"),
+                    plan::adaptive(&Limits::LAB, paper.len() * pct / 100),
+                ));
+            }
+            for (name, points) in plans {
+                let ordered = plan::order(&points, &motors, 1.0);
+                let hours = plan::instrument_time(&ordered, &motors, 1.0) / 3600.0;
+                let opts = Options {
+                    method,
+                    ..Options::default()
+                };
+                let tables: Vec<_> = (1..=NOISE_DRAWS)
+                    .map(|seed| {
+                        complete(&tabulate(&measure(&ordered, &model, seed)), &opts)
+                            .unwrap()
+                            .table
+                    })
+                    .collect();
+                println!(
+                    "| {material} | {name} | {} | {hours:.2} | {} |",
+                    points.len(),
+                    common::score(&tables, &model, &regions).join(" | ")
+                );
+            }
         }
     }
     ordering_table(&motors);

@@ -13,8 +13,9 @@ pub fn parse_method(name: &str) -> Result<complete::Method, String> {
     match name {
         "paper" => Ok(complete::Method::Paper),
         "hemisphere" => Ok(complete::Method::Hemisphere),
+        "smoothed" => Ok(complete::Method::Smoothed),
         other => Err(format!(
-            "unknown completion method '{other}' (one of: hemisphere, paper)"
+            "unknown completion method '{other}' (one of: hemisphere, smoothed, paper)"
         )),
     }
 }

@@ -34,6 +34,10 @@ pub enum Method {
     /// constrained extension to grazing, reciprocity enforced (see `hemisphere`).
     #[default]
     Hemisphere,
+    /// The hemisphere method with each slice's node values first smoothed by local quadratic
+    /// regression (`interp::smooth`): measurement noise is averaged, so the table no longer
+    /// passes through the measured values.
+    Smoothed,
 }
 
 /// Which grid the completed table is written on.
@@ -145,9 +149,13 @@ pub fn complete_for(
                 None => full,
             }
         }
-        Method::Hemisphere => {
-            crate::hemisphere::complete_subset(&tab.samples, axes, subset.as_ref(), &mut warnings)
-        }
+        Method::Hemisphere | Method::Smoothed => crate::hemisphere::complete_subset(
+            &tab.samples,
+            axes,
+            subset.as_ref(),
+            opts.method == Method::Smoothed,
+            &mut warnings,
+        ),
     };
     let negative = table.count_negative();
     if negative > 0 {
@@ -184,7 +192,7 @@ fn grid_axes(tab: &Tabulated, g: &GridSpec, method: Method) -> Result<Axes, Comp
     match g {
         GridSpec::Default => match method {
             Method::Paper => grid_axes(tab, &GridSpec::Measured, method),
-            Method::Hemisphere => grid_axes(tab, &GridSpec::Adaptive, method),
+            Method::Hemisphere | Method::Smoothed => grid_axes(tab, &GridSpec::Adaptive, method),
         },
         GridSpec::Uniform(step) => {
             if !(step.is_finite() && *step >= 0.05 && *step <= 45.0) {

@@ -24,7 +24,7 @@
 //! catch_up = false                # run once on start if a time was missed while down
 //! output = "/srv/tables"          # optional: this campaign's runs go here instead
 //! [campaign.completion]           # optional
-//! method = "hemisphere"           # or "paper"
+//! method = "hemisphere"           # or "smoothed", "paper"
 //! grid = "default"                # "measured", "adaptive", or a step in degrees
 //! ```
 //!

@@ -21,6 +21,10 @@
 //!    a bounded slope — the grazing corner and θi = 90 never swing like a free spline.
 //! 5. ln S is averaged with its reciprocal partner wherever both cells are on the grid, then
 //!    q = S + L. ρ(θi) > 1 is reported.
+//!
+//! `--method smoothed` is the same with one step added between 2 and 3: per slice, ln S at each
+//! node is replaced by a local quadratic regression over its neighbours
+//! ([`crate::interp::smooth`]), which averages measurement noise instead of reproducing it.
 
 use rayon::prelude::*;
 
@@ -31,6 +35,7 @@ use crate::interp::pchip;
 use crate::interp::shepard::{
     inverse_distance, CubicShepard, Params, ShepardError, ShepardGeometry,
 };
+use crate::interp::smooth;
 use crate::interp::vexp;
 use crate::raw::Sample;
 use crate::table::BrdfTable;
@@ -216,10 +221,13 @@ fn prepare_slice(
     tr_top: f64,
     want_phr: &[usize],
     want_tr: &[usize],
+    smooth: bool,
 ) -> SliceNodes {
     // Smooth part at the nodes; the pole merged into one node.
     let mut pole: Vec<f64> = Vec::new();
     let (mut x, mut y, mut f) = (Vec::new(), Vec::new(), Vec::new());
+    // Indices of the mirrored twins in x, y, f.
+    let mut twins: Vec<usize> = Vec::new();
     let floor = nodes
         .iter()
         .map(|s| s.q)
@@ -264,6 +272,7 @@ fn prepare_slice(
         // the retro point and the specular side; far from the plane they never reach a
         // neighbourhood that matters, and would only cost fitting time.
         if s.phr > 0.0 && s.phr < 180.0 && !(MIRROR_BAND..=180.0 - MIRROR_BAND).contains(&s.phr) {
+            twins.push(x.len());
             x.push(s.tr * c);
             y.push(-s.tr * sn);
             f.push(v);
@@ -273,6 +282,22 @@ fn prepare_slice(
         x.push(0.0);
         y.push(0.0);
         f.push(pole.iter().sum::<f64>() / pole.len() as f64);
+    }
+    if smooth {
+        // Each node (not the mirrored twins) smoothed over its neighbours, twins included;
+        // a twin, pushed right after its original, then takes the original's value.
+        let mut is_twin = vec![false; x.len()];
+        for &t in &twins {
+            is_twin[t] = true;
+        }
+        let at: Vec<usize> = (0..x.len()).filter(|&i| !is_twin[i]).collect();
+        let smoothed = smooth::smoothed_at(&x, &y, &f, &at);
+        for (&i, v) in at.iter().zip(smoothed) {
+            f[i] = v;
+        }
+        for &t in &twins {
+            f[t] = f[t - 1];
+        }
     }
     let (lo, hi) = f
         .iter()
@@ -494,7 +519,7 @@ impl Subset {
 
 /// Completes tabulated samples on `axes` with the hemisphere method.
 pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTable {
-    complete_subset(samples, axes, None, warnings)
+    complete_subset(samples, axes, None, false, warnings)
 }
 
 /// Completes only the cells `only` of the grid `axes` (all of them with `None`): the table
@@ -504,10 +529,15 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
 /// the asked cells combine along θi, and in each only the columns asked for (plus the cells'
 /// reciprocal partners, which the averaging of step 5 reads), with nodal fits only where those
 /// columns are evaluated. The cost grows with the cells asked for, plus the lobe fit.
+///
+/// With `smooth`, each gridded slice's ln S at the nodes is first smoothed by local quadratic
+/// regression ([`crate::interp::smooth`]; `--method smoothed`): every node of every slice the
+/// cells need, so that a subset still equals the full completion.
 pub fn complete_subset(
     samples: &[Sample],
     axes: Axes,
     only: Option<&Subset>,
+    smooth: bool,
     warnings: &mut Vec<String>,
 ) -> BrdfTable {
     let Axes { ti, phr, tr } = axes;
@@ -644,6 +674,7 @@ pub fn complete_subset(
                 tr_top,
                 want_phr,
                 want_tr,
+                smooth,
             ))
         })
         .collect();
@@ -888,7 +919,9 @@ mod tests {
         let (all_phr, all_tr): (Vec<usize>, Vec<usize>) =
             ((0..phr_out.len()).collect(), (0..tr_out.len()).collect());
         let prepare = |ti: f64, nodes: &[Sample]| {
-            prepare_slice(ti, nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr)
+            prepare_slice(
+                ti, nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr, false,
+            )
         };
         let a = prepare(
             15.0,

@@ -49,8 +49,9 @@ enum Command {
         /// Column layout of the raw file.
         #[arg(long, value_enum, default_value = "paper")]
         layout: LayoutArg,
-        /// Completion method: `hemisphere` (gonio's default) or `paper` (the founding paper's
-        /// Scilab method, reproduced).
+        /// Completion method: `hemisphere` (gonio's default), `smoothed` (hemisphere with the
+        /// measurement noise averaged: the table no longer passes through the measured values)
+        /// or `paper` (the founding paper's Scilab method, reproduced).
         #[arg(long, default_value = "hemisphere")]
         method: String,
         /// Output grid: `measured` (every angle present after reciprocity, plus θi = 90),

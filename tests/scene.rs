@@ -101,6 +101,24 @@ fn scene_cells_equal_the_full_table() {
 }
 
 #[test]
+fn smoothed_scene_cells_equal_the_full_smoothed_table() {
+    // The smoothing reads every node of a slice: a scene must smooth the slices it grids
+    // exactly as the full completion does.
+    let tab = tabulate(&fixture());
+    let opts = Options {
+        method: gonio::complete::Method::Smoothed,
+        ..Options::default()
+    };
+    let full = complete(&tab, &opts).unwrap().table;
+    let plain = complete(&tab, &Options::default()).unwrap().table;
+    assert_ne!(full.q, plain.q, "the smoothing changed nothing");
+    for scene in [Scene::preset("rtable").unwrap(), road()] {
+        let part = complete_for(&tab, &opts, Some(&scene)).unwrap().table;
+        assert_same_cells(&full, &part);
+    }
+}
+
+#[test]
 fn complete_with_a_scene_as_a_process() {
     let d = tempfile::tempdir().unwrap();
     let raw = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/paper/raw.txt");

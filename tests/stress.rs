@@ -1,5 +1,5 @@
 //! Numerical stress: awkward inputs must give finite tables, positive ones for the default
-//! method, the data back at the data, and never a panic.
+//! method (and its smoothed variant), the data back at the data, and never a panic.
 
 use gonio::complete::{complete, GridSpec, Method, Options};
 use gonio::raw::Sample;
@@ -83,10 +83,10 @@ proptest! {
     #[test]
     fn tables_are_finite_and_the_default_is_positive(c in case()) {
         let tab = tabulate(&c.samples);
-        for method in [Method::Hemisphere, Method::Paper] {
+        for method in [Method::Hemisphere, Method::Smoothed, Method::Paper] {
             let t = complete(&tab, &measured(method)).unwrap().table;
             prop_assert_eq!(t.count_non_finite(), 0, "{:?}", method);
-            if method == Method::Hemisphere {
+            if method != Method::Paper {
                 prop_assert_eq!(t.count_negative(), 0);
                 prop_assert!(t.q.iter().all(|&v| v > 0.0));
             }

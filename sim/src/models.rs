@@ -175,6 +175,23 @@ impl Model {
         d * f * g1_over_cos(ci) * g1_over_cos(cr) / 4.0
     }
 
+    /// q "measured" at each (θi, φr, θr) of `points` with multiplicative Gaussian noise of
+    /// relative standard deviation `noise`: q·max(0, 1 + noise·z), one standard normal z per
+    /// point in order from a ChaCha8 generator seeded with `seed` — the synthetic measurements of
+    /// the tests and harnesses, without the instrument's protocol and timing.
+    pub fn measure(&self, points: &[(f64, f64, f64)], noise: f64, seed: u64) -> Vec<f64> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        points
+            .iter()
+            .map(|&(ti, phr, tr)| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                self.q(ti, phr, tr) * (1.0 + noise * z).max(0.0)
+            })
+            .collect()
+    }
+
     /// Hemispherical reflectance ρ(θi) = ∫ q cos θr dω, by the midpoint rule on a fine
     /// (θr, φr) grid (0.25° × 1°), refined near the retro direction where the lobe is narrow.
     pub fn rho(&self, ti: f64) -> f64 {

@@ -3,5 +3,6 @@
 pub mod lobe;
 pub mod pchip;
 pub mod shepard;
+pub mod smooth;
 pub mod spline;
 pub mod vexp;

@@ -170,7 +170,7 @@ const FACTOR: usize = 81;
 /// recommends, but with near-square cells (Renka uses NR × NR cells, which on the paper's
 /// 180° × 90° slices are twice as wide as high and make square searches scan twice the nodes).
 #[derive(Debug, Clone)]
-struct Cells {
+pub(crate) struct Cells {
     x0: f64,
     y0: f64,
     dx: f64,
@@ -186,7 +186,7 @@ struct Cells {
 }
 
 impl Cells {
-    fn new(x: &[f64], y: &[f64]) -> Cells {
+    pub(crate) fn new(x: &[f64], y: &[f64]) -> Cells {
         let n = x.len();
         let range = |v: &[f64]| {
             v.iter()
@@ -410,7 +410,7 @@ impl Cells {
     /// insertion. Candidates are ranked on integer keys (distance² rounded to f32, then index):
     /// distances closer than f32's 1e-7 are ties for CSHEP2 anyway (its tie tolerance is 1e-5),
     /// and u64 comparisons keep this inner loop cheap.
-    fn nearest(
+    pub(crate) fn nearest(
         &self,
         x: &[f64],
         y: &[f64],

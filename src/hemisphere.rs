@@ -35,7 +35,7 @@ use crate::interp::pchip;
 use crate::interp::shepard::{
     inverse_distance, CubicShepard, Params, ShepardError, ShepardGeometry,
 };
-use crate::interp::smooth;
+use crate::interp::smooth::Smoother;
 use crate::interp::vexp;
 use crate::raw::Sample;
 use crate::table::BrdfTable;
@@ -68,6 +68,14 @@ struct SliceGrid {
     /// ln S on the output grid, θr-major (index k·nφ + j: a θr row is contiguous in φr, as
     /// the combination along θi reads it); NaN where θr > tr_max.
     ln_s: Vec<f64>,
+}
+
+/// The smallest and largest of `f`.
+fn value_range(f: &[f64]) -> (f64, f64) {
+    f.iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        })
 }
 
 /// At θi = 0 the light is along the normal and the azimuth means nothing: every φr is the same
@@ -106,6 +114,8 @@ struct SliceNodes {
     f: Vec<f64>,
     lo: f64,
     hi: f64,
+    /// Indices of the mirrored twins in x, y, f; each comes right after its original.
+    twins: Vec<usize>,
     params: Params,
     /// Where the interpolant is evaluated, in disk coordinates (θr clamped to the slice's
     /// largest), in the order `finish_slice` evaluates them.
@@ -138,7 +148,37 @@ impl SliceNodes {
             && self.params.nw == other.params.nw
             && bits(&self.x, &other.x)
             && bits(&self.y, &other.y)
+            && self.twins == other.twins
             && point_bits(&self.points, &other.points)
+    }
+
+    /// The nodes that are not mirrored twins, which the smoothing fits.
+    fn originals(&self) -> Vec<usize> {
+        let mut is_twin = vec![false; self.x.len()];
+        for &t in &self.twins {
+            is_twin[t] = true;
+        }
+        (0..self.x.len()).filter(|&i| !is_twin[i]).collect()
+    }
+
+    /// The smoother of this slice's nodes (`--method smoothed`), which slices of the same
+    /// geometry share.
+    fn smoother(&self) -> Smoother {
+        Smoother::new(&self.x, &self.y, &self.originals())
+    }
+
+    /// ln S at the nodes smoothed by `smoother` (this slice's, or one of the same geometry):
+    /// each original node over its neighbours, twins included; each twin then takes its
+    /// original's value. The range is that of the smoothed values.
+    fn smooth_with(&mut self, smoother: &Smoother) {
+        let smoothed = smoother.apply(&self.f);
+        for (i, v) in self.originals().into_iter().zip(smoothed) {
+            self.f[i] = v;
+        }
+        for &t in &self.twins {
+            self.f[t] = self.f[t - 1];
+        }
+        (self.lo, self.hi) = value_range(&self.f);
     }
 
     /// The interpolant's node geometry, which slices of the same geometry share.
@@ -221,7 +261,6 @@ fn prepare_slice(
     tr_top: f64,
     want_phr: &[usize],
     want_tr: &[usize],
-    smooth: bool,
 ) -> SliceNodes {
     // Smooth part at the nodes; the pole merged into one node.
     let mut pole: Vec<f64> = Vec::new();
@@ -283,27 +322,7 @@ fn prepare_slice(
         y.push(0.0);
         f.push(pole.iter().sum::<f64>() / pole.len() as f64);
     }
-    if smooth {
-        // Each node (not the mirrored twins) smoothed over its neighbours, twins included;
-        // a twin, pushed right after its original, then takes the original's value.
-        let mut is_twin = vec![false; x.len()];
-        for &t in &twins {
-            is_twin[t] = true;
-        }
-        let at: Vec<usize> = (0..x.len()).filter(|&i| !is_twin[i]).collect();
-        let smoothed = smooth::smoothed_at(&x, &y, &f, &at);
-        for (&i, v) in at.iter().zip(smoothed) {
-            f[i] = v;
-        }
-        for &t in &twins {
-            f[t] = f[t - 1];
-        }
-    }
-    let (lo, hi) = f
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-            (a.min(v), b.max(v))
-        });
+    let (lo, hi) = value_range(&f);
     let n1 = x.len().saturating_sub(1);
     let params = Params {
         nc: FIT_NODES.min(n1),
@@ -389,6 +408,7 @@ fn prepare_slice(
         f,
         lo,
         hi,
+        twins,
         params,
         points,
         direct,
@@ -650,7 +670,7 @@ pub fn complete_subset(
         }
         combos[k] = Some((cover, per_ti));
     }
-    let prepared: Vec<Option<SliceNodes>> = slices
+    let mut prepared: Vec<Option<SliceNodes>> = slices
         .par_iter()
         .zip(&wanted)
         .map(|((t, nodes), want_tr)| {
@@ -674,7 +694,6 @@ pub fn complete_subset(
                 tr_top,
                 want_phr,
                 want_tr,
-                smooth,
             ))
         })
         .collect();
@@ -691,6 +710,24 @@ pub fn complete_subset(
             Some(g) => g.push(i),
             None => groups.push(vec![i]),
         }
+    }
+    if smooth {
+        // One smoother per geometry, applied to each slice of the group.
+        let smoothers: Vec<Smoother> = groups
+            .par_iter()
+            .map(|g| prepared[g[0]].as_ref().expect("grouped").smoother())
+            .collect();
+        let mut group_of = vec![None; prepared.len()];
+        for (k, g) in groups.iter().enumerate() {
+            for &i in g {
+                group_of[i] = Some(k);
+            }
+        }
+        prepared.par_iter_mut().zip(&group_of).for_each(|(p, g)| {
+            if let (Some(p), Some(g)) = (p, g) {
+                p.smooth_with(&smoothers[*g]);
+            }
+        });
     }
     let slice = |i: usize| prepared[i].as_ref().expect("grouped slices are prepared");
     let done: Vec<Vec<(usize, GriddedSlice)>> = groups
@@ -919,9 +956,7 @@ mod tests {
         let (all_phr, all_tr): (Vec<usize>, Vec<usize>) =
             ((0..phr_out.len()).collect(), (0..tr_out.len()).collect());
         let prepare = |ti: f64, nodes: &[Sample]| {
-            prepare_slice(
-                ti, nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr, false,
-            )
+            prepare_slice(ti, nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr)
         };
         let a = prepare(
             15.0,

@@ -5,7 +5,8 @@
 //! c₀ + c₁u + c₂v + c₃u² + c₄uv + c₅v² fitted by weighted least squares to node i and its
 //! `NEIGHBOURS` nearest nodes, in coordinates (u, v) = (x − xᵢ, y − yᵢ) / R scaled by R, 1.05 ×
 //! the distance to the farthest of them, with weights (1 − d/R)² (node i itself weight 1). The
-//! new value is c₀. It is linear in the values, and exact for any quadratic: the smoothing
+//! new value is c₀, which is linear in the values: [`Smoother`] holds its weights, built from
+//! the positions once and applied to any values. It is exact for any quadratic: the smoothing
 //! adds no error where the surface is locally quadratic, and averages independent noise of
 //! standard deviation σ down to about σ·√(leverage): 0.59σ on scattered nodes (`tests`).
 //!
@@ -30,61 +31,111 @@ pub const NEIGHBOURS: usize = 20;
 /// zero: the fit is then not determined by its nodes.
 const PIVOT_TOLERANCE: f64 = 1e-10;
 
-/// The smoothed values of the nodes `at` (indices into `x`, `y`, `f`), one per entry, each
-/// fitted over the nearest of all the nodes. Slices with too few nodes for a quadratic keep
-/// their values.
-pub fn smoothed_at(x: &[f64], y: &[f64], f: &[f64], at: &[usize]) -> Vec<f64> {
-    let n = x.len();
-    if n < 7 {
-        return at.iter().map(|&i| f[i]).collect();
-    }
-    let m = NEIGHBOURS.min(n - 1);
-    let cells = Cells::new(x, y);
-    let (mut keys, mut near) = (Vec::new(), Vec::new());
-    at.iter()
-        .map(|&i| {
-            cells.nearest(x, y, i, m, &mut keys, &mut near);
-            let r = 1.05 * near.last().map_or(0.0, |&(d2, _)| d2.sqrt());
-            if r <= 0.0 {
-                return f[i];
-            }
-            local_fit(x, y, f, i, &near, r).unwrap_or(f[i])
-        })
-        .collect()
+/// The smoothing as a linear operator: row r gives the smoothed value of node `at[r]` as
+/// Σ weight·f over its neighbourhood. It depends on the node positions only, so slices whose
+/// nodes coincide share one (built once, applied to each slice's values).
+#[derive(Debug, Clone)]
+pub struct Smoother {
+    /// Row r is `idx[start[r]..start[r + 1]]` with `weight[…]`.
+    start: Vec<usize>,
+    idx: Vec<usize>,
+    weight: Vec<f64>,
 }
 
-/// c₀ of the weighted quadratic (else linear) fit around node `i` over itself and `near`
-/// ((distance², index) pairs), or `None` when neither is determined.
-fn local_fit(
+impl Smoother {
+    /// The smoother of the nodes `at` (indices into `x`, `y`), each fitted over the nearest of
+    /// all the nodes. With too few nodes for a quadratic, every row keeps its node's value.
+    pub fn new(x: &[f64], y: &[f64], at: &[usize]) -> Smoother {
+        let mut s = Smoother {
+            start: vec![0],
+            idx: Vec::new(),
+            weight: Vec::new(),
+        };
+        let n = x.len();
+        let m = NEIGHBOURS.min(n.saturating_sub(1));
+        let cells = (n >= 7).then(|| Cells::new(x, y));
+        let (mut keys, mut near) = (Vec::new(), Vec::new());
+        for &i in at {
+            let fitted = cells.as_ref().and_then(|c| {
+                c.nearest(x, y, i, m, &mut keys, &mut near);
+                local_weights(x, y, i, &near)
+            });
+            match fitted {
+                Some(row) => {
+                    for (j, w) in row {
+                        s.idx.push(j);
+                        s.weight.push(w);
+                    }
+                }
+                None => {
+                    s.idx.push(i);
+                    s.weight.push(1.0);
+                }
+            }
+            s.start.push(s.idx.len());
+        }
+        s
+    }
+
+    /// The smoothed values, one per node the smoother was built for.
+    pub fn apply(&self, f: &[f64]) -> Vec<f64> {
+        self.start
+            .windows(2)
+            .map(|r| {
+                let (idx, w) = (&self.idx[r[0]..r[1]], &self.weight[r[0]..r[1]]);
+                idx.iter().zip(w).map(|(&j, &w)| w * f[j]).sum()
+            })
+            .collect()
+    }
+}
+
+/// The weights c with c₀ = Σ c_j f_j of the weighted quadratic (else linear) fit around node
+/// `i` over itself and `near` ((distance², index) pairs, nearest first), or `None` when neither
+/// is determined. With G = Σ w_j a_j a_jᵀ (a_j the monomials at node j) and G z = e₀,
+/// c_j = w_j a_j·z: the constant term of the least-squares fit, for any values.
+fn local_weights(
     x: &[f64],
     y: &[f64],
-    f: &[f64],
     i: usize,
     near: &[(f64, usize)],
-    r: f64,
-) -> Option<f64> {
+) -> Option<Vec<(usize, f64)>> {
+    let r = 1.05 * near.last()?.0.sqrt();
+    if r <= 0.0 {
+        return None;
+    }
+    let rows: Vec<(usize, f64, [f64; 6])> =
+        std::iter::once((i, 1.0, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            .chain(near.iter().map(|&(d2, j)| {
+                let (u, v) = ((x[j] - x[i]) / r, (y[j] - y[i]) / r);
+                (
+                    j,
+                    (1.0 - d2.sqrt() / r).powi(2),
+                    [1.0, u, v, u * u, u * v, v * v],
+                )
+            }))
+            .collect();
     let mut g = [[0.0; 6]; 6];
-    let mut b = [0.0; 6];
-    let mut add = |row: [f64; 6], w: f64, v: f64| {
+    for (_, w, a) in &rows {
         for p in 0..6 {
-            b[p] += w * row[p] * v;
             for q in 0..=p {
-                g[p][q] += w * row[p] * row[q];
+                g[p][q] += w * a[p] * a[q];
             }
         }
-    };
-    add([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0, f[i]);
-    for &(d2, j) in near {
-        let (u, v) = ((x[j] - x[i]) / r, (y[j] - y[i]) / r);
-        let w = (1.0 - d2.sqrt() / r).powi(2);
-        add([1.0, u, v, u * u, u * v, v * v], w, f[j]);
     }
-    solve_c0(&g, &b, 6).or_else(|| solve_c0(&g, &b, 3))
+    let (z, dim) = match first_column_of_inverse(&g, 6) {
+        Some(z) => (z, 6),
+        None => (first_column_of_inverse(&g, 3)?, 3),
+    };
+    Some(
+        rows.iter()
+            .map(|&(j, w, a)| (j, w * (0..dim).map(|p| a[p] * z[p]).sum::<f64>()))
+            .collect(),
+    )
 }
 
-/// The first unknown of the `dim` × `dim` leading block of the symmetric system `g c = b`
-/// (lower triangle given), by Cholesky; `None` if a pivot is negligible.
-fn solve_c0(g: &[[f64; 6]; 6], b: &[f64; 6], dim: usize) -> Option<f64> {
+/// z with G z = e₀ for the `dim` × `dim` leading block of the symmetric `g` (lower triangle
+/// given), by Cholesky; `None` if a pivot is negligible or z is not finite.
+fn first_column_of_inverse(g: &[[f64; 6]; 6], dim: usize) -> Option<[f64; 6]> {
     let scale = (0..dim).map(|p| g[p][p]).fold(0.0, f64::max);
     let mut l = [[0.0; 6]; 6];
     for p in 0..dim {
@@ -100,16 +151,17 @@ fn solve_c0(g: &[[f64; 6]; 6], b: &[f64; 6], dim: usize) -> Option<f64> {
             }
         }
     }
-    // L z = b, then Lᵀ c = z; only c₀ is wanted but it comes last in the back substitution.
-    let mut z = [0.0; 6];
+    // L y = e₀, then Lᵀ z = y.
+    let mut yv = [0.0; 6];
     for p in 0..dim {
-        z[p] = (b[p] - (0..p).map(|k| l[p][k] * z[k]).sum::<f64>()) / l[p][p];
+        let rhs = if p == 0 { 1.0 } else { 0.0 };
+        yv[p] = (rhs - (0..p).map(|k| l[p][k] * yv[k]).sum::<f64>()) / l[p][p];
     }
-    let mut c = [0.0; 6];
+    let mut z = [0.0; 6];
     for p in (0..dim).rev() {
-        c[p] = (z[p] - (p + 1..dim).map(|k| l[k][p] * c[k]).sum::<f64>()) / l[p][p];
+        z[p] = (yv[p] - (p + 1..dim).map(|k| l[k][p] * z[k]).sum::<f64>()) / l[p][p];
     }
-    c[0].is_finite().then_some(c[0])
+    z.iter().all(|v| v.is_finite()).then_some(z)
 }
 
 #[cfg(test)]
@@ -132,7 +184,7 @@ mod tests {
         let q = |x: f64, y: f64| 0.3 - 1.2 * x + 0.7 * y + 2.0 * x * x - 1.5 * x * y + 0.4 * y * y;
         let f: Vec<f64> = x.iter().zip(&y).map(|(&a, &b)| q(a, b)).collect();
         let all: Vec<usize> = (0..x.len()).collect();
-        let s = smoothed_at(&x, &y, &f, &all);
+        let s = Smoother::new(&x, &y, &all).apply(&f);
         for (i, v) in s.iter().enumerate() {
             assert!((v - f[i]).abs() < 1e-11, "node {i}: {v} against {}", f[i]);
         }
@@ -157,7 +209,7 @@ mod tests {
             })
             .collect();
         let all: Vec<usize> = (0..x.len()).collect();
-        let s = smoothed_at(&x, &y, &noisy, &all);
+        let s = Smoother::new(&x, &y, &all).apply(&noisy);
         let rms = |v: &[f64]| {
             (v.iter()
                 .zip(&truth)
@@ -186,14 +238,14 @@ mod tests {
         let y = vec![0.5; 40];
         let f: Vec<f64> = x.iter().map(|v| 1.0 + 2.0 * v).collect();
         let all: Vec<usize> = (0..40).collect();
-        let s = smoothed_at(&x, &y, &f, &all);
+        let s = Smoother::new(&x, &y, &all).apply(&f);
         assert_eq!(s, f);
         // Fewer nodes than a quadratic needs: unchanged.
-        let s = smoothed_at(&x[..5], &y[..5], &f[..5], &[0, 4]);
+        let s = Smoother::new(&x[..5], &y[..5], &[0, 4]).apply(&f[..5]);
         assert_eq!(s, vec![f[0], f[4]]);
         // Nodes at one position: no radius, unchanged.
         let same = vec![0.3; 10];
         let fv: Vec<f64> = (0..10).map(f64::from).collect();
-        assert_eq!(smoothed_at(&same, &same, &fv, &[2]), vec![2.0]);
+        assert_eq!(Smoother::new(&same, &same, &[2]).apply(&fv), vec![2.0]);
     }
 }

@@ -1,7 +1,8 @@
 //! Error versus instrument time of measurement plans: for each simulator material, the paper's
 //! plan against adaptive plans of 25, 40, 60 and 100 % of its point count, each "measured" with
-//! the simulator's model and noise (2 %, seeded), completed with the default method and grid,
-//! scored on the held-out regions of the accuracy harness. `cargo bench --bench planner`.
+//! the simulator's model and noise (2 %, seeded; `GONIO_NOISE=0.005` for another level),
+//! completed with the default method and grid, scored on the held-out regions of the accuracy
+//! harness. `cargo bench --bench planner`.
 //!
 //! Every plan is measured with `NOISE_DRAWS` independent noise draws and the errors pooled: a
 //! single draw moves the retro-hole and RL 30 m errors of the markings by several times (the
@@ -24,11 +25,11 @@ use rand_chacha::ChaCha8Rng;
 /// Independent noise draws per plan (seeds 1 …).
 const NOISE_DRAWS: u64 = 5;
 
-fn measure(points: &[PlanPoint], m: &Model, seed: u64) -> Vec<Sample> {
+fn measure(points: &[PlanPoint], m: &Model, noise: f64, seed: u64) -> Vec<Sample> {
     let at: Vec<(f64, f64, f64)> = points.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
     points
         .iter()
-        .zip(m.measure(&at, 0.02, seed))
+        .zip(m.measure(&at, noise, seed))
         .map(|(p, q)| Sample {
             ti: p.ti,
             phr: p.phr,
@@ -83,6 +84,18 @@ fn main() {
     let regions = common::regions(2);
     let motors = MotorModel::default();
     let paper = plan::paper_grid(&Limits::LAB);
+    // Relative noise of the synthetic measurements: GONIO_NOISE (default 0.02, the simulator's).
+    let noise: f64 = match std::env::var("GONIO_NOISE") {
+        Ok(v) => match v.parse::<f64>() {
+            Ok(n) if n.is_finite() && n >= 0.0 => n,
+            _ => {
+                eprintln!("GONIO_NOISE={v}: not a non-negative number");
+                std::process::exit(2);
+            }
+        },
+        Err(_) => 0.02,
+    };
+    println!("noise {:.1} %, {NOISE_DRAWS} draws per plan", 100.0 * noise);
     // The default method on every budget; then `--method smoothed` (noise averaged, the table
     // no longer through the measurements) on the budgets the target compares.
     let runs: [(&str, Method, &[usize]); 2] = [
@@ -114,7 +127,7 @@ fn main() {
                 };
                 let tables: Vec<_> = (1..=NOISE_DRAWS)
                     .map(|seed| {
-                        complete(&tabulate(&measure(&ordered, &model, seed)), &opts)
+                        complete(&tabulate(&measure(&ordered, &model, noise, seed)), &opts)
                             .unwrap()
                             .table
                     })

@@ -454,8 +454,9 @@ fn complete_run(
         grid: commands::parse_grid(&campaign.completion.grid).map_err(RunError::Completion)?,
     };
     let started = Instant::now();
-    let done = complete::complete(&tabulate::tabulate(&samples), &options)
-        .map_err(|e| RunError::Completion(e.to_string()))?;
+    let tab = tabulate::tabulate(&samples);
+    let done =
+        complete::complete(&tab, &options).map_err(|e| RunError::Completion(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
     for w in &done.warnings {
         tracing::warn!("completion: {w}");
@@ -467,6 +468,7 @@ fn complete_run(
         cells: done.table.len(),
         warnings: done.warnings,
         seconds,
+        noise: tab.noise,
     });
     Ok((done.table, samples))
 }
@@ -506,6 +508,14 @@ fn write_report(dir: &Path, s: &RunState, table: &BrdfTable) -> Result<(), RunEr
             table.tr.len(),
             c.seconds * 1e3
         ));
+        if let Some(n) = c.noise {
+            r.push_str(&format!(
+                "measurement noise ≈ {:.2} % (robust spread of the {} reciprocal pairs measured \
+                 both ways)\n\n",
+                100.0 * n.sigma,
+                n.pairs
+            ));
+        }
         r.push_str("| θi | ρ(θi) |\n|---|---|\n");
         for (ti, rho) in table.ti.iter().zip(table.rho_all()) {
             r.push_str(&format!("| {ti} | {rho:.4} |\n"));

@@ -45,6 +45,10 @@ pub struct CompletionSummary {
     pub warnings: Vec<String>,
     /// Compute time (s).
     pub seconds: f64,
+    /// The measurement noise read from the reciprocal pairs (absent in runs completed before
+    /// it was recorded, and when too few pairs were measured both ways).
+    #[serde(default)]
+    pub noise: Option<crate::tabulate::NoiseEstimate>,
 }
 
 /// `state.json`.

@@ -66,7 +66,29 @@ pub struct Tabulated {
     pub n_merged: usize,
     /// The worst reciprocity disagreement among points measured both ways, if any.
     pub worst_reciprocity: Option<ReciprocityMismatch>,
+    /// The measurement noise read from the points measured both ways, if there are enough.
+    pub noise: Option<NoiseEstimate>,
 }
+
+/// The relative noise of single measurements, estimated from the reciprocal pairs.
+///
+/// Method: a point and its partner measure the same q (Helmholtz reciprocity), so the log ratio
+/// of their means, divided by √(1/na + 1/nb) for na and nb readings, is the noise alone: a
+/// sample of N(0, σ²) for multiplicative noise q·(1 + σz), σ small. σ is 1.4826 × the median of
+/// its absolute values (the normal distribution's MAD scale), which a few pairs spoiled by a
+/// real anisotropy or a bad reading cannot move much. Limits: it reads the noise where pairs
+/// were measured (for the paper's plan, θi and θr both on its θi levels), and a sample that is
+/// not reciprocal reads as noisier than it is.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NoiseEstimate {
+    /// σ, relative (0.02 for 2 %).
+    pub sigma: f64,
+    /// Pairs it was read from.
+    pub pairs: usize,
+}
+
+/// Fewer pairs than this give no estimate.
+const MIN_NOISE_PAIRS: usize = 10;
 
 /// The indices of `keys` sorted by key, equal keys in index order. Each key and its index
 /// are packed into one u128 (components offset into 32 bits each), so the sort compares
@@ -115,6 +137,8 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
     let total = all.len();
     let mut samples: Vec<Sample> = Vec::with_capacity(total);
     let mut worst: Option<ReciprocityMismatch> = None;
+    // Per pair measured both ways: ln(qa / qb) / √(1/na + 1/nb).
+    let mut pair_noise: Vec<f64> = Vec::new();
     let mut i = 0;
     while i < total {
         let first = order[i];
@@ -153,6 +177,10 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
                 None => None,
             };
             if let Some(b) = b.filter(|_| a.ti < a.tr) {
+                if a.q > 0.0 && b.q > 0.0 && !images.is_empty() {
+                    let spread = (1.0 / direct.len() as f64 + 1.0 / images.len() as f64).sqrt();
+                    pair_noise.push((a.q / b.q).ln().abs() / spread);
+                }
                 let mean = 0.5 * (a.q + b.q);
                 let relative = if mean > 0.0 {
                     (a.q - b.q).abs() / mean
@@ -166,12 +194,21 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
         }
         i = j;
     }
+    let noise = (pair_noise.len() >= MIN_NOISE_PAIRS).then(|| {
+        let mid = pair_noise.len() / 2;
+        let (_, median, _) = pair_noise.select_nth_unstable_by(mid, f64::total_cmp);
+        NoiseEstimate {
+            sigma: 1.4826 * *median,
+            pairs: pair_noise.len(),
+        }
+    });
     Tabulated {
         n_merged: total - samples.len(),
         samples,
         n_input,
         n_reciprocal,
         worst_reciprocity: worst,
+        noise,
     }
 }
 
@@ -336,6 +373,41 @@ mod tests {
                 .unwrap()
                 .1,
             w.a
+        );
+    }
+
+    #[test]
+    fn noise_is_read_from_the_reciprocal_pairs() {
+        // The paper's grid on the simulated asphalt, 2 % multiplicative noise: 756 pairs, so
+        // the estimate's standard error is ~6 %; it must land within 15 % (here 2.19 %, and
+        // 1.99 % measured twice over, the duplicates averaged first).
+        let m = gonio_sim::models::Model::preset("asphalt").unwrap();
+        let plan = crate::plan::paper_grid(&crate::instrument::protocol::Limits::LAB);
+        let at: Vec<(f64, f64, f64)> = plan.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
+        let measured = |noise: f64, seed: u64| -> Vec<Sample> {
+            at.iter()
+                .zip(m.measure(&at, noise, seed))
+                .map(|(&(ti, phr, tr), q)| s(ti, phr, tr, q))
+                .collect()
+        };
+        let once = tabulate(&measured(0.02, 1)).noise.unwrap();
+        assert!((0.017..0.023).contains(&once.sigma), "{once:?}");
+        assert!(once.pairs > 500, "{once:?}");
+        let mut twice = measured(0.02, 2);
+        twice.extend(measured(0.02, 3));
+        let twice = tabulate(&twice).noise.unwrap();
+        assert!((0.017..0.023).contains(&twice.sigma), "{twice:?}");
+        // Noise-free: the pairs agree (the model is reciprocal).
+        assert!(tabulate(&measured(0.0, 1)).noise.unwrap().sigma < 1e-9);
+        // Without pairs measured both ways, or too few, no estimate.
+        let one_way: Vec<Sample> = measured(0.02, 1)
+            .into_iter()
+            .filter(|p| p.ti >= p.tr)
+            .collect();
+        assert_eq!(tabulate(&one_way).noise, None);
+        assert_eq!(
+            tabulate(&[s(10.0, 0.0, 30.0, 1.0), s(30.0, 0.0, 10.0, 1.1)]).noise,
+            None
         );
     }
 

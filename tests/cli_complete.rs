@@ -27,7 +27,11 @@ fn completes_the_fixture_into_bsdf_and_tsv() {
         .arg(&tsv)
         .assert()
         .success()
-        .stdout(predicate::str::contains("21×21×20 = 8820 cells"));
+        .stdout(predicate::str::contains("21×21×20 = 8820 cells"))
+        // The paper's file holds reciprocity-averaged values: no noise can be read from it.
+        .stdout(predicate::str::contains(
+            "the 756 reciprocal pairs measured both ways agree to 0.01 %",
+        ));
     let table = gonio::formats::tsv::read(&tsv).unwrap();
     assert_eq!(table.len(), 8820);
     let file = gonio::formats::bsdf::read(&bsdf).unwrap();

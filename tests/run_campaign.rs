@@ -296,13 +296,29 @@ fn dropped_garbled_and_reset_faults_leave_values_exact() {
 #[test]
 fn noisy_values_are_within_the_noise() {
     let d = tempfile::tempdir().unwrap();
+    // θr on the θi levels too: 12 reciprocal pairs measured both ways.
+    let pairs_plan = plan(
+        &[0.0, 30.0, 60.0],
+        &[0.0, 10.0, 90.0, 180.0],
+        &[0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 89.0],
+    );
     let cfg = config(
         d.path(),
-        &small_plan(),
+        &pairs_plan,
         "noise = 0.02\nsample = \"marking\"",
         FAST_DRIVER,
     );
     run_ok(&cfg, &[]);
+    // The report reads the noise from the pairs (12 of them: a rough estimate).
+    let run = only_run(d.path());
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("state.json")).unwrap()).unwrap();
+    let noise = &state["completion"]["noise"];
+    assert_eq!(noise["pairs"], 12, "{state}");
+    let sigma = noise["sigma"].as_f64().unwrap();
+    assert!((0.005..0.06).contains(&sigma), "{sigma}");
+    let report = std::fs::read_to_string(run.join("report.md")).unwrap();
+    assert!(report.contains("measurement noise ≈"), "{report}");
     let model = gonio_sim::models::Model::preset("marking").unwrap();
     let raw = read_raw(&only_run(d.path()).join("raw.txt"), Layout::Paper).unwrap();
     let rel: Vec<f64> = raw

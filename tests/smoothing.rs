@@ -112,14 +112,20 @@ fn the_command_line_runs_the_smoothed_method() {
     }
     let raw = d.path().join("raw.txt");
     std::fs::write(&raw, text).unwrap();
+    // The noise read from the reciprocal pairs, and the hint where it applies.
+    let noise_line = "measurement noise ≈ 2.";
+    let hint = "--method smoothed averages it";
     let table = |method: &str| {
         let out = d.path().join(format!("{method}.tsv"));
-        Command::cargo_bin("gonio")
+        let told = Command::cargo_bin("gonio")
             .unwrap()
             .args(["complete", raw.to_str().unwrap(), "--grid", "measured"])
             .args(["--method", method, "--table", out.to_str().unwrap()])
             .assert()
-            .success();
+            .success()
+            .stdout(predicates::str::contains(noise_line));
+        let hinted = String::from_utf8_lossy(&told.get_output().stdout).contains(hint);
+        assert_eq!(hinted, method == "hemisphere", "{method}");
         std::fs::read_to_string(out).unwrap()
     };
     let (plain, smoothed) = (table("hemisphere"), table("smoothed"));

@@ -149,8 +149,8 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
     }
     if let Some(n) = tab.noise.filter(|n| n.sigma < 1e-4) {
         lines.push(format!(
-            "the {} reciprocal pairs measured both ways agree to 0.01 %: the noise cannot be \
-             read from them (already averaged over reciprocity?)",
+            "the {} reciprocal pairs measured both ways agree (robust spread below 0.01 %): the \
+             noise cannot be read from them (already averaged over reciprocity?)",
             n.pairs
         ));
     } else if let Some(n) = tab.noise {

@@ -30,7 +30,7 @@ fn completes_the_fixture_into_bsdf_and_tsv() {
         .stdout(predicate::str::contains("21×21×20 = 8820 cells"))
         // The paper's file holds reciprocity-averaged values: no noise can be read from it.
         .stdout(predicate::str::contains(
-            "the 756 reciprocal pairs measured both ways agree to 0.01 %",
+            "the 756 reciprocal pairs measured both ways agree (robust spread below 0.01 %)",
         ));
     let table = gonio::formats::tsv::read(&tsv).unwrap();
     assert_eq!(table.len(), 8820);

@@ -510,9 +510,10 @@ fn write_report(dir: &Path, s: &RunState, table: &BrdfTable) -> Result<(), RunEr
         ));
         if let Some(n) = c.noise {
             r.push_str(&format!(
-                "measurement noise ≈ {:.2} % (robust spread of the {} reciprocal pairs measured \
-                 both ways)\n\n",
+                "measurement noise ≈ {:.2} ± {:.2} % (robust spread of the {} reciprocal pairs \
+                 measured both ways)\n\n",
                 100.0 * n.sigma,
+                100.0 * n.standard_error(),
                 n.pairs
             ));
         }

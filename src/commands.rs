@@ -160,8 +160,9 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             ""
         };
         lines.push(format!(
-            "measurement noise ≈ {:.1} %, from {} reciprocal pairs measured both ways{hint}",
+            "measurement noise ≈ {:.1} ± {:.1} %, from {} reciprocal pairs measured both ways{hint}",
             100.0 * n.sigma,
+            100.0 * n.standard_error(),
             n.pairs
         ));
     }

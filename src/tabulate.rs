@@ -87,6 +87,14 @@ pub struct NoiseEstimate {
     pub pairs: usize,
 }
 
+impl NoiseEstimate {
+    /// The standard error of `sigma` for normal noise: the median absolute deviation has 37 %
+    /// of the standard deviation's efficiency, so σ̂ scatters by about 1.16 σ / √pairs.
+    pub fn standard_error(&self) -> f64 {
+        1.16 * self.sigma / (self.pairs as f64).sqrt()
+    }
+}
+
 /// Fewer pairs than this give no estimate.
 const MIN_NOISE_PAIRS: usize = 10;
 
@@ -195,10 +203,16 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
         i = j;
     }
     let noise = (pair_noise.len() >= MIN_NOISE_PAIRS).then(|| {
-        let mid = pair_noise.len() / 2;
-        let (_, median, _) = pair_noise.select_nth_unstable_by(mid, f64::total_cmp);
+        let (n, mid) = (pair_noise.len(), pair_noise.len() / 2);
+        let (below, upper, _) = pair_noise.select_nth_unstable_by(mid, f64::total_cmp);
+        // An even count: the mean of the two middle values.
+        let median = if n % 2 == 0 {
+            0.5 * (*upper + below.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+        } else {
+            *upper
+        };
         NoiseEstimate {
-            sigma: 1.4826 * *median,
+            sigma: 1.4826 * median,
             pairs: pair_noise.len(),
         }
     });
@@ -399,6 +413,30 @@ mod tests {
         assert!((0.017..0.023).contains(&twice.sigma), "{twice:?}");
         // Noise-free: the pairs agree (the model is reciprocal).
         assert!(tabulate(&measured(0.0, 1)).noise.unwrap().sigma < 1e-9);
+        // Its standard error as stated: 400 draws of 50 pairs each scatter by 1.16 σ / √50.
+        let pairs: Vec<(f64, f64, f64)> = (0..50).map(|k| (10.0, 3.6 * k as f64, 30.0)).collect();
+        let both: Vec<(f64, f64, f64)> = pairs
+            .iter()
+            .flat_map(|&(a, p, b)| [(a, p, b), (b, p, a)])
+            .collect();
+        let draws: Vec<NoiseEstimate> = (0..400)
+            .map(|seed| {
+                let v: Vec<Sample> = both
+                    .iter()
+                    .zip(m.measure(&both, 0.02, 100 + seed))
+                    .map(|(&(ti, phr, tr), q)| s(ti, phr, tr, q))
+                    .collect();
+                tabulate(&v).noise.unwrap()
+            })
+            .collect();
+        let mean = draws.iter().map(|d| d.sigma).sum::<f64>() / 400.0;
+        let sd = (draws.iter().map(|d| (d.sigma - mean).powi(2)).sum::<f64>() / 399.0).sqrt();
+        let stated = draws[0].standard_error() * 0.02 / draws[0].sigma;
+        assert!(
+            (0.8 * stated..1.25 * stated).contains(&sd),
+            "sd {sd}, stated {stated}"
+        );
+        assert!((0.019..0.021).contains(&mean), "mean {mean}");
         // Without pairs measured both ways, or too few, no estimate.
         let one_way: Vec<Sample> = measured(0.02, 1)
             .into_iter()

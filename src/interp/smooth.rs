@@ -8,7 +8,9 @@
 //! new value is c₀, which is linear in the values: [`Smoother`] holds its weights, built from
 //! the positions once and applied to any values. It is exact for any quadratic: the smoothing
 //! adds no error where the surface is locally quadratic, and averages independent noise of
-//! standard deviation σ down to about σ·√(leverage): 0.59σ on scattered nodes (`tests`).
+//! standard deviation σ down to about σ·√(leverage): 0.59σ on scattered nodes (`tests`). It
+//! never amplifies noise: c₀ = Σ cⱼfⱼ is the fit's value at node i, row i of the weighted hat
+//! matrix, for which Σ cⱼ²/wⱼ = hᵢᵢ ≤ 1; with node i's weight 1 the largest, Σ cⱼ² ≤ 1.
 //!
 //! Limits: a feature narrower than a neighbourhood (a peak seen by two or three nodes) is
 //! flattened toward the quadratic of its surroundings; a neighbourhood whose normal matrix is
@@ -228,6 +230,30 @@ mod tests {
             after > 0.2 * before,
             "smoother than a quadratic fit can be: {after}"
         );
+    }
+
+    #[test]
+    fn no_node_gets_more_noise_than_it_had() {
+        // Σ c² ≤ 1 on every row: scattered nodes, a tight cluster with far outliers, a grid.
+        let (mut x, mut y) = scattered(200, 4);
+        for k in 0..30 {
+            x.push(0.5 + 1e-3 * (k as f64).sin());
+            y.push(0.5 + 1e-3 * (k as f64).cos());
+        }
+        x.extend([5.0, -4.0, 0.5]);
+        y.extend([5.0, 0.5, -6.0]);
+        for i in 0..15 {
+            for j in 0..15 {
+                x.push(10.0 + i as f64);
+                y.push(j as f64);
+            }
+        }
+        let all: Vec<usize> = (0..x.len()).collect();
+        let s = Smoother::new(&x, &y, &all);
+        for (r, w) in s.start.windows(2).enumerate() {
+            let ss: f64 = s.weight[w[0]..w[1]].iter().map(|c| c * c).sum();
+            assert!(ss <= 1.0 + 1e-9, "row {r}: Σc² = {ss}");
+        }
     }
 
     #[test]

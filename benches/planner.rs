@@ -30,12 +30,7 @@ fn measure(points: &[PlanPoint], m: &Model, noise: f64, seed: u64) -> Vec<Sample
     points
         .iter()
         .zip(m.measure(&at, noise, seed))
-        .map(|(p, q)| Sample {
-            ti: p.ti,
-            phr: p.phr,
-            tr: p.tr,
-            q,
-        })
+        .map(|(p, q)| p.measured(q))
         .collect()
 }
 

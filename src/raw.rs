@@ -184,6 +184,18 @@ pub struct PlanPoint {
     pub tr: f64,
 }
 
+impl PlanPoint {
+    /// The sample measured here: these angles and `q`.
+    pub fn measured(self, q: f64) -> Sample {
+        Sample {
+            ti: self.ti,
+            phr: self.phr,
+            tr: self.tr,
+            q,
+        }
+    }
+}
+
 /// Parses a plan file: the raw format without the q column.
 pub fn parse_plan(text: &str, path: &Path) -> Result<Vec<PlanPoint>, ParseError> {
     parse_rows::<3>(text, path, "θi φr θr")?

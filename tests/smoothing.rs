@@ -19,12 +19,7 @@ fn measured(model: &Model, noise: f64, seed: u64) -> Vec<Sample> {
     let at: Vec<(f64, f64, f64)> = plan.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
     plan.iter()
         .zip(model.measure(&at, noise, seed))
-        .map(|(p, q)| Sample {
-            ti: p.ti,
-            phr: p.phr,
-            tr: p.tr,
-            q,
-        })
+        .map(|(p, q)| p.measured(q))
         .collect()
 }
 

@@ -152,19 +152,15 @@ impl SliceNodes {
             && point_bits(&self.points, &other.points)
     }
 
-    /// The nodes that are not mirrored twins, which the smoothing fits.
-    fn originals(&self) -> Vec<usize> {
+    /// The smoother of this slice's nodes but the mirrored twins (`--method smoothed`), which
+    /// slices of the same geometry share.
+    fn smoother(&self) -> Smoother {
         let mut is_twin = vec![false; self.x.len()];
         for &t in &self.twins {
             is_twin[t] = true;
         }
-        (0..self.x.len()).filter(|&i| !is_twin[i]).collect()
-    }
-
-    /// The smoother of this slice's nodes (`--method smoothed`), which slices of the same
-    /// geometry share.
-    fn smoother(&self) -> Smoother {
-        Smoother::new(&self.x, &self.y, &self.originals())
+        let originals: Vec<usize> = (0..self.x.len()).filter(|&i| !is_twin[i]).collect();
+        Smoother::new(&self.x, &self.y, &originals)
     }
 
     /// ln S at the nodes smoothed by `smoother` (this slice's, or one of the same geometry):
@@ -172,7 +168,7 @@ impl SliceNodes {
     /// original's value. The range is that of the smoothed values.
     fn smooth_with(&mut self, smoother: &Smoother) {
         let smoothed = smoother.apply(&self.f);
-        for (i, v) in self.originals().into_iter().zip(smoothed) {
+        for (&i, v) in smoother.nodes().iter().zip(smoothed) {
             self.f[i] = v;
         }
         for &t in &self.twins {

@@ -38,6 +38,8 @@ const PIVOT_TOLERANCE: f64 = 1e-10;
 /// nodes coincide share one (built once, applied to each slice's values).
 #[derive(Debug, Clone)]
 pub struct Smoother {
+    /// The nodes smoothed, row r giving node `at[r]`.
+    at: Vec<usize>,
     /// Row r is `idx[start[r]..start[r + 1]]` with `weight[…]`.
     start: Vec<usize>,
     idx: Vec<usize>,
@@ -49,6 +51,7 @@ impl Smoother {
     /// all the nodes. With too few nodes for a quadratic, every row keeps its node's value.
     pub fn new(x: &[f64], y: &[f64], at: &[usize]) -> Smoother {
         let mut s = Smoother {
+            at: at.to_vec(),
             start: vec![0],
             idx: Vec::new(),
             weight: Vec::new(),
@@ -77,6 +80,11 @@ impl Smoother {
             s.start.push(s.idx.len());
         }
         s
+    }
+
+    /// The nodes it smooths, in the order of [`apply`](Self::apply)'s values.
+    pub fn nodes(&self) -> &[usize] {
+        &self.at
     }
 
     /// The smoothed values, one per node the smoother was built for.

@@ -509,13 +509,7 @@ fn write_report(dir: &Path, s: &RunState, table: &BrdfTable) -> Result<(), RunEr
             c.seconds * 1e3
         ));
         if let Some(n) = c.noise {
-            r.push_str(&format!(
-                "measurement noise ≈ {:.2} ± {:.2} % (robust spread of the {} reciprocal pairs \
-                 measured both ways)\n\n",
-                100.0 * n.sigma,
-                100.0 * n.standard_error(),
-                n.pairs
-            ));
+            r.push_str(&format!("{}\n\n", n.summary()));
         }
         r.push_str("| θi | ρ(θi) |\n|---|---|\n");
         for (ti, rho) in table.ti.iter().zip(table.rho_all()) {

@@ -147,24 +147,13 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             w.b.tr
         ));
     }
-    if let Some(n) = tab.noise.filter(|n| n.sigma < 1e-4) {
-        lines.push(format!(
-            "the {} reciprocal pairs measured both ways agree (robust spread below 0.01 %): the \
-             noise cannot be read from them (already averaged over reciprocity?)",
-            n.pairs
-        ));
-    } else if let Some(n) = tab.noise {
+    if let Some(n) = tab.noise {
         let hint = if n.sigma >= 0.005 && job.options.method == complete::Method::Hemisphere {
             " (--method smoothed averages it instead of reproducing it)"
         } else {
             ""
         };
-        lines.push(format!(
-            "measurement noise ≈ {:.1} ± {:.1} %, from {} reciprocal pairs measured both ways{hint}",
-            100.0 * n.sigma,
-            100.0 * n.standard_error(),
-            n.pairs
-        ));
+        lines.push(format!("{}{hint}", n.summary()));
     }
     // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them all.
     if job.scene.is_none() {

@@ -93,6 +93,30 @@ impl NoiseEstimate {
     pub fn standard_error(&self) -> f64 {
         1.16 * self.sigma / (self.pairs as f64).sqrt()
     }
+
+    /// Whether the pairs agree too well to tell any noise (robust spread below 0.01 %): the
+    /// input was most likely averaged over reciprocity before it was written.
+    pub fn exact(&self) -> bool {
+        self.sigma < 1e-4
+    }
+
+    /// One sentence for the user, as `gonio complete` and the run report give it.
+    pub fn summary(&self) -> String {
+        if self.exact() {
+            format!(
+                "the {} reciprocal pairs measured both ways agree (robust spread below 0.01 %): \
+                 the noise cannot be read from them (already averaged over reciprocity?)",
+                self.pairs
+            )
+        } else {
+            format!(
+                "measurement noise ≈ {:.1} ± {:.1} %, from {} reciprocal pairs measured both ways",
+                100.0 * self.sigma,
+                100.0 * self.standard_error(),
+                self.pairs
+            )
+        }
+    }
 }
 
 /// Fewer pairs than this give no estimate.

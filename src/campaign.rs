@@ -224,7 +224,7 @@ pub async fn run(
 fn finish(campaign: &Campaign, dir: PathBuf, mut state: RunState) -> Result<RunOutcome, RunError> {
     state.status = Status::Acquired;
     rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-    let (table, samples) = match complete_run(campaign, &dir, &mut state) {
+    let (table, u, samples) = match complete_run(campaign, &dir, &mut state) {
         Ok(t) => t,
         Err(e) => {
             state.status = Status::Failed;
@@ -237,7 +237,7 @@ fn finish(campaign: &Campaign, dir: PathBuf, mut state: RunState) -> Result<RunO
     state.message = None;
     state.finished = Some(jiff::Timestamp::now());
     rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-    write_report(&dir, &state, &table)?;
+    write_report(&dir, &state, &table, u.as_ref())?;
     let rtable = crate::road::RTable::of(&|a, b, c| table.lookup(a, b, c));
     crate::atomic::write(&dir.join(files::RTABLE), rtable.to_text().as_bytes())
         .map_err(io(&dir))?;
@@ -528,13 +528,17 @@ fn failure(outcome: &PointOutcome) -> Option<String> {
     }
 }
 
-/// Completes the run's journal into its tables; returns the table and the raw samples for the
-/// report and the plots.
+/// The completed table, its per-cell uncertainty (for methods that state one), and the raw
+/// samples it was made from.
+type Completed = (BrdfTable, Option<BrdfTable>, Vec<Sample>);
+
+/// Completes the run's journal into its tables; returns the table, its uncertainty and the raw
+/// samples for the report and the plots.
 fn complete_run(
     campaign: &Campaign,
     dir: &Path,
     state: &mut RunState,
-) -> Result<(BrdfTable, Vec<Sample>), RunError> {
+) -> Result<Completed, RunError> {
     let raw_path = dir.join(files::RAW);
     let samples = raw::read_raw(&raw_path, raw::Layout::Paper)
         .map_err(|e| RunError::Completion(e.to_string()))?;
@@ -551,7 +555,7 @@ fn complete_run(
         tracing::warn!("completion: {w}");
     }
     bsdf::write(&dir.join(files::BSDF), &done.table, "Measured").map_err(io(dir))?;
-    tsv::write(&dir.join(files::TSV), &done.table).map_err(io(dir))?;
+    tsv::write_with(&dir.join(files::TSV), &done.table, done.u.as_ref()).map_err(io(dir))?;
     if campaign.completion.zemax {
         crate::formats::zemax::write(&dir.join(files::ZEMAX), &done.table, "Measured")
             .map_err(io(dir))?;
@@ -563,10 +567,15 @@ fn complete_run(
         seconds,
         noise: tab.noise,
     });
-    Ok((done.table, samples))
+    Ok((done.table, done.u, samples))
 }
 
-fn write_report(dir: &Path, s: &RunState, table: &BrdfTable) -> Result<(), RunError> {
+fn write_report(
+    dir: &Path,
+    s: &RunState,
+    table: &BrdfTable,
+    u: Option<&BrdfTable>,
+) -> Result<(), RunError> {
     let mut r = String::new();
     r.push_str(&format!(
         "# Run {} of campaign {}\n\n",
@@ -604,13 +613,23 @@ fn write_report(dir: &Path, s: &RunState, table: &BrdfTable) -> Result<(), RunEr
         if let Some(n) = c.noise {
             r.push_str(&format!("{}\n\n", n.summary()));
         }
+        if let Some(u) = u {
+            r.push_str(&format!(
+                "{} (column u of `{}`).\n\n",
+                complete::uncertainty_summary(u),
+                files::TSV
+            ));
+        }
         r.push_str("| θi | ρ(θi) |\n|---|---|\n");
         for (ti, rho) in table.ti.iter().zip(table.rho_all()) {
             r.push_str(&format!("| {ti} | {rho:.4} |\n"));
         }
         r.push_str(&format!(
             "\n## Road lighting\n\n{}\nThe r-table is in `{}` (for DIALux: `{}`); plots in `{}/`.\n",
-            crate::road::Indicators::of_table(table).to_markdown(),
+            crate::road::Indicators::of_table(table).to_markdown_with(
+                u.map(|u| crate::road::Indicators::uncertainty_of(table, u))
+                    .as_ref()
+            ),
             files::RTABLE,
             files::RTB,
             files::PLOTS

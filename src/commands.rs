@@ -135,6 +135,17 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         };
         lines.push(format!("{}{hint}", n.summary()));
     }
+    if let Some(u) = &done.u {
+        lines.push(format!(
+            "{}{}",
+            complete::uncertainty_summary(u),
+            if job.tsv.is_some() {
+                " (the TSV's column u)"
+            } else {
+                " (write it with --table)"
+            }
+        ));
+    }
     // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them all.
     if job.scene.is_none() {
         let rho_all = t.rho_all();
@@ -154,7 +165,7 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.tsv {
-        write_with(p, || tsv::write(p, t))?;
+        write_with(p, || tsv::write_with(p, t, done.u.as_ref()))?;
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.zemax {
@@ -281,9 +292,13 @@ pub fn rtable_file(
     rtb: Option<&Path>,
     name: Option<&str>,
 ) -> Result<String, CommandError> {
-    let t = crate::formats::read_table(table).map_err(|e| CommandError::Usage(e.to_string()))?;
+    let (t, u) =
+        crate::formats::read_table_with_u(table).map_err(|e| CommandError::Usage(e.to_string()))?;
     let rt = crate::road::RTable::of(&|a, b, c| t.lookup(a, b, c));
     let ind = crate::road::Indicators::of_table(&t);
+    let ind_u = u
+        .as_ref()
+        .map(|u| crate::road::Indicators::uncertainty_of(&t, u));
     if let Some(p) = output {
         write_with(p, || crate::atomic::write(p, rt.to_text().as_bytes()))?;
     }
@@ -300,7 +315,11 @@ pub fn rtable_file(
             }
         })?;
     }
-    Ok(format!("{}\n{}", ind.to_markdown(), rt.to_text()))
+    Ok(format!(
+        "{}\n{}",
+        ind.to_markdown_with(ind_u.as_ref()),
+        rt.to_text()
+    ))
 }
 
 /// Runs `gonio plot`: the PNG plots of a completed table, with the raw measurements drawn over

@@ -128,6 +128,20 @@ pub struct Indicators {
     pub rl: f64,
 }
 
+/// Relative standard uncertainties (k = 1) of [`Indicators`], from a table's per-cell
+/// uncertainty ([`Indicators::uncertainty_of`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IndicatorUncertainty {
+    /// Of Q0.
+    pub q0: f64,
+    /// Of S1.
+    pub s1: f64,
+    /// Of Qd.
+    pub qd: f64,
+    /// Of RL at 30 m.
+    pub rl: f64,
+}
+
 /// Midpoint-rule cells in γ and in β (or φ) for the integrals: q is piecewise trilinear in a
 /// table, so a fine midpoint rule converges as h²; 300 × 180 cells put the quadrature error
 /// near 1e-5 relative, far below any table's own error.
@@ -196,25 +210,76 @@ impl Indicators {
         Indicators::of(&|ti, phr, tr| t.lookup(ti, phr, tr))
     }
 
-    /// Markdown lines for a report.
-    pub fn to_markdown(&self) -> String {
+    /// The relative standard uncertainties of the indicators of table `t`, whose cells have
+    /// the standard uncertainty of ln q `u` (a table on the same axes; see
+    /// `complete::hemisphere::uncertainty`).
+    ///
+    /// Method: Q0, Qd and RL are read as if the errors of the cells they use were fully
+    /// correlated (a table whose every cell is off by +u or by −u; neighbouring cells share
+    /// nodes and the lobe, so their errors do not average out): u = ln(X₊ / X₋) / 2 with X±
+    /// the indicator of q·e^{±u}. S1 is a ratio of two lookups in distinct parts of the table
+    /// (the specular direction at tan γ = 2 and the normal), taken as independent: their u in
+    /// quadrature.
+    pub fn uncertainty_of(t: &BrdfTable, u: &BrdfTable) -> IndicatorUncertainty {
+        let shifted = |sign: f64| {
+            move |ti: f64, phr: f64, tr: f64| {
+                t.lookup(ti, phr, tr) * (sign * u.lookup(ti, phr, tr)).exp()
+            }
+        };
+        let (hi, lo) = (shifted(1.0), shifted(-1.0));
+        let half_log = |a: f64, b: f64| {
+            if a > 0.0 && b > 0.0 {
+                0.5 * (a / b).ln().abs()
+            } else {
+                f64::INFINITY
+            }
+        };
+        let u_at = |beta: f64, tan_gamma: f64| {
+            let g = tan_gamma.atan().to_degrees();
+            u.lookup(g, 180.0 - beta, OBSERVER_TR)
+        };
+        IndicatorUncertainty {
+            q0: half_log(q0(&hi), q0(&lo)),
+            s1: u_at(0.0, 2.0).hypot(u_at(0.0, 0.0)),
+            qd: half_log(qd(&hi), qd(&lo)),
+            rl: half_log(rl30(&hi), rl30(&lo)),
+        }
+    }
+
+    /// Markdown lines for a report, each value with its relative standard uncertainty when
+    /// `u` is given.
+    pub fn to_markdown_with(&self, u: Option<&IndicatorUncertainty>) -> String {
+        let pm = |x: Option<f64>| match x {
+            Some(v) if v.is_finite() => format!(" ± {:.1} %", 100.0 * v),
+            Some(_) => " (uncertainty unbounded)".to_string(),
+            None => String::new(),
+        };
         format!(
             "| indicator | value |\n|---|---|\n\
-             | Q0 (average luminance coefficient, sr⁻¹) | {:.4} |\n\
-             | S1 (specular factor) | {:.3} |\n\
+             | Q0 (average luminance coefficient, sr⁻¹) | {:.4}{} |\n\
+             | S1 (specular factor) | {:.3}{} |\n\
              | S2 (Q0 / r(0,0)) | {:.3} |\n\
              | class (R / N / C systems) | {} / {} / {} |\n\
-             | Qd (diffuse, observer 2.29°, mcd·m⁻²·lx⁻¹) | {:.1} |\n\
-             | RL (30 m geometry, mcd·m⁻²·lx⁻¹) | {:.1} |\n",
+             | Qd (diffuse, observer 2.29°, mcd·m⁻²·lx⁻¹) | {:.1}{} |\n\
+             | RL (30 m geometry, mcd·m⁻²·lx⁻¹) | {:.1}{} |\n",
             self.q0,
+            pm(u.map(|u| u.q0)),
             self.s1,
+            pm(u.map(|u| u.s1)),
             self.s2,
             self.classes.r,
             self.classes.n,
             self.classes.c,
             self.qd,
-            self.rl
+            pm(u.map(|u| u.qd)),
+            self.rl,
+            pm(u.map(|u| u.rl)),
         )
+    }
+
+    /// Markdown lines for a report.
+    pub fn to_markdown(&self) -> String {
+        self.to_markdown_with(None)
     }
 }
 

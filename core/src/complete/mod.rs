@@ -178,6 +178,9 @@ pub struct Options {
 pub struct Completion {
     /// The table.
     pub table: BrdfTable,
+    /// The standard uncertainty of ln q of every cell, on the table's axes (k = 1; see
+    /// [`hemisphere::uncertainty`]). `None` for the paper's method, which states none.
+    pub u: Option<BrdfTable>,
     /// Human-readable warnings (fallbacks taken, negative values, energy conservation).
     pub warnings: Vec<String>,
 }
@@ -293,21 +296,26 @@ pub fn complete_for(
     let subset = scene.map(|s| s.subset(&axes));
     let mut warnings = Vec::new();
     check_support(tab, &mut warnings)?;
-    let table = match opts.method {
+    let (table, u) = match opts.method {
         Method::Paper => {
             let full = paper(&tab.samples, axes, &mut warnings);
-            match &subset {
+            let table = match &subset {
                 Some(s) => full.restricted(s),
                 None => full,
-            }
+            };
+            (table, None)
         }
-        Method::Hemisphere | Method::Smoothed => hemisphere::complete_subset(
-            &tab.samples,
-            axes,
-            subset.as_ref(),
-            opts.method == Method::Smoothed,
-            &mut warnings,
-        ),
+        Method::Hemisphere | Method::Smoothed => {
+            let done = hemisphere::complete_subset(
+                &tab.samples,
+                axes,
+                subset.as_ref(),
+                opts.method == Method::Smoothed,
+                noise_of(tab),
+                &mut warnings,
+            );
+            (done.table, Some(done.u))
+        }
     };
     let negative = table.count_negative();
     if negative > 0 {
@@ -330,7 +338,9 @@ pub fn complete_for(
     };
     // The last guard: a table is never written with a non-finite cell, whatever went wrong.
     let bad = table.q.iter().filter(|v| !v.is_finite()).count()
-        + rho.iter().filter(|v| !v.is_finite()).count();
+        + rho.iter().filter(|v| !v.is_finite()).count()
+        + u.as_ref()
+            .map_or(0, |u| u.q.iter().filter(|v| !v.is_finite()).count());
     if bad > 0 {
         let first = table
             .q
@@ -355,7 +365,33 @@ pub fn complete_for(
             ));
         }
     }
-    Ok(Completion { table, warnings })
+    Ok(Completion { table, u, warnings })
+}
+
+/// One sentence on a table's per-cell uncertainty u (ln q): its median, 95th percentile and
+/// largest value, as `gonio complete` and the run report give it.
+pub fn uncertainty_summary(u: &BrdfTable) -> String {
+    let mut v: Vec<f64> = u.q.iter().copied().collect();
+    if v.is_empty() {
+        return "no cells, no uncertainty".to_string();
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |f: f64| 100.0 * v[((v.len() - 1) as f64 * f).round() as usize];
+    format!(
+        "standard uncertainty of the cells (of ln q, k = 1): median {:.1} %, 95th percentile \
+         {:.1} %, largest {:.1} %",
+        at(0.5),
+        at(0.95),
+        at(1.0)
+    )
+}
+
+/// The relative noise the uncertainty assumes: read from the reciprocal pairs when they tell
+/// it, else [`hemisphere::uncertainty::ASSUMED_NOISE`].
+fn noise_of(tab: &Tabulated) -> f64 {
+    tab.noise
+        .filter(|n| !n.exact())
+        .map_or(hemisphere::uncertainty::ASSUMED_NOISE, |n| n.sigma)
 }
 
 fn grid_axes(tab: &Tabulated, g: &GridSpec, method: Method) -> Result<Axes, CompleteError> {

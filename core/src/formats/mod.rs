@@ -32,13 +32,21 @@ impl fmt::Display for FormatError {
 
 /// Reads a completed table, BSDF if the file name ends in `.bsdf`, else TSV.
 pub fn read_table(path: &Path) -> Result<crate::table::BrdfTable, FormatError> {
+    read_table_with_u(path).map(|(t, _)| t)
+}
+
+/// [`read_table`], with the TSV's uncertainty column `u` when it has one (a BSDF file holds
+/// none).
+pub fn read_table_with_u(
+    path: &Path,
+) -> Result<(crate::table::BrdfTable, Option<crate::table::BrdfTable>), FormatError> {
     if path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("bsdf"))
     {
-        bsdf::read(path).map(|f| f.table)
+        bsdf::read(path).map(|f| (f.table, None))
     } else {
-        tsv::read(path)
+        tsv::read_with_u(path)
     }
 }
 

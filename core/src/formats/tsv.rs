@@ -1,4 +1,6 @@
 //! Flat TSV table: header `ti\tphr\ttr\tq`, one row per grid node, θi slowest, θr fastest.
+//! A table with uncertainties has a fifth column `u`, the standard uncertainty of ln q
+//! (k = 1): header `ti\tphr\ttr\tq\tu`. The reader takes either.
 
 use rayon::prelude::*;
 use std::path::Path;
@@ -16,6 +18,21 @@ pub fn to_string(t: &BrdfTable) -> String {
 
 /// The table's bytes, as [`to_string`] (what [`write`] writes).
 pub fn to_bytes(t: &BrdfTable) -> Vec<u8> {
+    to_bytes_with(t, None)
+}
+
+/// The bytes of a table with, if given, its uncertainty `u` (a table on the same axes) as a
+/// fifth column.
+///
+/// # Panics
+/// If `u` is not on `t`'s axes.
+pub fn to_bytes_with(t: &BrdfTable, u: Option<&BrdfTable>) -> Vec<u8> {
+    if let Some(u) = u {
+        assert!(
+            u.ti == t.ti && u.phr == t.phr && u.tr == t.tr,
+            "the uncertainty is on the table's axes"
+        );
+    }
     let text = |a: &[f64]| a.iter().map(|v| v.to_string()).collect::<Vec<String>>();
     let (ti, phr, tr) = (text(&t.ti), text(&t.phr), text(&t.tr));
     let blocks: Vec<Vec<u8>> = (0..t.ti.len())
@@ -23,13 +40,18 @@ pub fn to_bytes(t: &BrdfTable) -> Vec<u8> {
         .map(|i| {
             let mut s = Vec::with_capacity(t.phr.len() * t.tr.len() * 24);
             let block = t.q.index_axis(ndarray::Axis(0), i);
-            for (p, row) in phr.iter().zip(block.outer_iter()) {
-                for (r, &v) in tr.iter().zip(row.iter()) {
+            let u_block = u.map(|u| u.q.index_axis(ndarray::Axis(0), i));
+            for (a, (p, row)) in phr.iter().zip(block.outer_iter()).enumerate() {
+                for (c, (r, &v)) in tr.iter().zip(row.iter()).enumerate() {
                     for field in [&ti[i], p, r] {
                         s.extend_from_slice(field.as_bytes());
                         s.push(b'\t');
                     }
                     push_value(&mut s, v);
+                    if let Some(ub) = &u_block {
+                        s.push(b'\t');
+                        push_value(&mut s, ub[[a, c]]);
+                    }
                     s.push(b'\n');
                 }
             }
@@ -37,7 +59,11 @@ pub fn to_bytes(t: &BrdfTable) -> Vec<u8> {
         })
         .collect();
     let mut s = Vec::with_capacity(blocks.iter().map(Vec::len).sum::<usize>() + 16);
-    s.extend_from_slice(b"ti\tphr\ttr\tq\n");
+    s.extend_from_slice(if u.is_some() {
+        b"ti\tphr\ttr\tq\tu\n".as_slice()
+    } else {
+        b"ti\tphr\ttr\tq\n".as_slice()
+    });
     blocks.iter().for_each(|b| s.extend_from_slice(b));
     s
 }
@@ -45,6 +71,11 @@ pub fn to_bytes(t: &BrdfTable) -> Vec<u8> {
 /// Writes a table atomically.
 pub fn write(path: &Path, t: &BrdfTable) -> std::io::Result<()> {
     crate::atomic::write(path, &to_bytes(t))
+}
+
+/// Writes a table and, if given, its uncertainty column, atomically.
+pub fn write_with(path: &Path, t: &BrdfTable, u: Option<&BrdfTable>) -> std::io::Result<()> {
+    crate::atomic::write(path, &to_bytes_with(t, u))
 }
 
 /// What to say about a first line that is not the table header: a raw measurement file (a
@@ -72,26 +103,35 @@ fn header_error(path: &Path, text: &str) -> String {
 }
 
 /// Reads a TSV table; rows may come in any order but must fill the full grid exactly once.
+/// A `u` column, if any, is read and dropped (see [`read_with_u`]).
 pub fn read(path: &Path) -> Result<BrdfTable, FormatError> {
+    read_with_u(path).map(|(t, _)| t)
+}
+
+/// Reads a TSV table and its `u` column if it has one (on the same axes).
+pub fn read_with_u(path: &Path) -> Result<(BrdfTable, Option<BrdfTable>), FormatError> {
     let text = read_text(path)?;
     let mut rows = Vec::new();
+    let mut columns = 4;
     for (idx, line) in text.lines().enumerate() {
         let lineno = idx + 1;
         if idx == 0 {
-            if line.split('\t').collect::<Vec<_>>() != ["ti", "phr", "tr", "q"] {
-                return Err(format_err(path, Some(1), header_error(path, &text)));
-            }
+            columns = match line.split('\t').collect::<Vec<_>>()[..] {
+                ["ti", "phr", "tr", "q"] => 4,
+                ["ti", "phr", "tr", "q", "u"] => 5,
+                _ => return Err(format_err(path, Some(1), header_error(path, &text))),
+            };
             continue;
         }
         if line.trim().is_empty() {
             continue;
         }
         let f: Vec<&str> = line.split('\t').collect();
-        if f.len() != 4 {
+        if f.len() != columns {
             return Err(format_err(
                 path,
                 Some(lineno),
-                format!("expected 4 columns, found {}", f.len()),
+                format!("expected {columns} columns, found {}", f.len()),
             ));
         }
         let v: Vec<f64> = f
@@ -107,6 +147,7 @@ pub fn read(path: &Path) -> Result<BrdfTable, FormatError> {
     let phr = tabulate::axis(rows.iter().map(|r| r.1[1]));
     let tr = tabulate::axis(rows.iter().map(|r| r.1[2]));
     let mut t = BrdfTable::zeros(ti, phr, tr);
+    let mut u = (columns == 5).then(|| t.clone());
     if rows.len() != t.len() {
         return Err(format_err(
             path,
@@ -134,6 +175,9 @@ pub fn read(path: &Path) -> Result<BrdfTable, FormatError> {
             return Err(format_err(path, Some(lineno), "grid node given twice"));
         }
         t.q[[i, j, k]] = v[3];
+        if let Some(u) = &mut u {
+            u.q[[i, j, k]] = v[4];
+        }
     }
-    Ok(t)
+    Ok((t, u))
 }

@@ -104,6 +104,11 @@ impl RetroLobe {
         self.ln_amplitude + self.grazing * 0.5 * (t_i + t_r) - power(u, self.shape)
     }
 
+    /// ln of the lobe from the mean grazing variable t̄ = (t(θi) + t(θr))/2 and `alpha`.
+    pub fn ln_value_at_mean_t(&self, t_bar: f64, alpha: f64) -> f64 {
+        self.ln_amplitude + self.grazing * t_bar - power(alpha / self.width, self.shape)
+    }
+
     /// Peak height (α = 0) at θi = θr = θ.
     pub fn peak(&self, theta: f64) -> f64 {
         (self.ln_amplitude + self.grazing * grazing_t(theta)).exp()
@@ -273,6 +278,80 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
         .expect("finite candidates exist");
     let needed = base * (2.0 * (2.0 / n_rows as f64).sqrt()).max(0.02);
     (base - res >= needed).then_some(lobe)
+}
+
+/// How well a fitted lobe explains the data closest to the hole, and how far its law is
+/// carried past them: what the uncertainty of the completed retro hole is built from
+/// (`complete::hemisphere::uncertainty`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RimFit {
+    /// Root-mean-square relative residual of the fit (lobe and each ring's background) at the
+    /// ring nodes within [`RIM_ALPHA`] of retro: noise and misfit together.
+    pub rms: f64,
+    /// Nodes it was read from.
+    pub nodes: usize,
+    /// The smallest retro angle of any ring node (degrees): inside it the lobe is extrapolated.
+    pub alpha_min: f64,
+    /// The largest grazing variable t(θi) of a ring: beyond it the lobe's growth toward grazing
+    /// is extrapolated.
+    pub t_top: f64,
+}
+
+/// Ring nodes within this retro angle (degrees) tell the rim misfit.
+pub const RIM_ALPHA: f64 = 6.0;
+
+/// The misfit of `lobe` at the rims of the holes of `slices` (the rings [`fit`] used): per
+/// ring, the weighted least-squares residual of the data once the lobe and the ring's best
+/// smooth background are taken out, relative to q. `None` without rings.
+pub fn rim_fit(slices: &[(f64, &[Sample])], lobe: &RetroLobe) -> Option<RimFit> {
+    let rings: Vec<(f64, Ring)> = slices
+        .iter()
+        .filter_map(|(ti, n)| ring(*ti, n).map(|r| (*ti, r)))
+        .collect();
+    if rings.is_empty() {
+        return None;
+    }
+    let (mut sum, mut nodes) = (0.0, 0usize);
+    let mut alpha_min = f64::INFINITY;
+    let mut t_top = f64::NEG_INFINITY;
+    for (ti, r) in &rings {
+        t_top = t_top.max(grazing_t(*ti));
+        // g = √w · L per row, then its part the background cannot take up.
+        let g: Vec<f64> = r
+            .rows
+            .iter()
+            .map(|row| {
+                let alpha = row.2.exp();
+                row.1 * lobe.ln_value_at_mean_t(row.3, alpha).exp()
+            })
+            .collect();
+        let mut xg = [0.0; 3];
+        for (row, gi) in r.rows.iter().zip(&g) {
+            for (a, x) in xg.iter_mut().zip(row.0) {
+                *a += x * gi;
+            }
+        }
+        let c: Vec<f64> = (0..3)
+            .map(|i| (0..3).map(|j| r.m[i][j] * xg[j]).sum())
+            .collect();
+        for ((row, gi), py) in r.rows.iter().zip(&g).zip(&r.py) {
+            let alpha = row.2.exp();
+            alpha_min = alpha_min.min(alpha);
+            if alpha > RIM_ALPHA {
+                continue;
+            }
+            let g_perp = gi - (0..3).map(|i| row.0[i] * c[i]).sum::<f64>();
+            let res = py - g_perp;
+            sum += res * res;
+            nodes += 1;
+        }
+    }
+    (nodes > 0).then(|| RimFit {
+        rms: (sum / nodes as f64).sqrt(),
+        nodes,
+        alpha_min,
+        t_top,
+    })
 }
 
 /// Slopes per row in the fit's inner loop: N_B padded to a multiple of any SIMD width.

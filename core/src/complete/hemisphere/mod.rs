@@ -40,10 +40,12 @@ use crate::tabulate;
 mod combine;
 mod reciprocity;
 mod slices;
+pub mod uncertainty;
 
 use combine::{theta_i_weights, Combine};
 use reciprocity::symmetrize;
 use slices::{finish_slice, prepare_slice, slice_reach, SliceGrid, SliceNodes};
+use uncertainty::LobeDoubt;
 
 /// S = q − L is kept above this fraction of q (noise at a lobe's peak must not make ln S
 /// undefined).
@@ -67,9 +69,25 @@ type GriddedSlice = (SliceGrid, Option<String>);
 
 pub use crate::table::Subset;
 
-/// Completes tabulated samples on `axes` with the hemisphere method.
-pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTable {
-    complete_subset(samples, axes, None, false, warnings)
+/// A completed table and the standard uncertainty of ln q of each of its cells
+/// ([`uncertainty`]), on the same axes.
+#[derive(Debug, Clone)]
+pub struct Completed {
+    /// q.
+    pub table: BrdfTable,
+    /// u of ln q (k = 1).
+    pub u: BrdfTable,
+}
+
+/// Completes tabulated samples on `axes` with the hemisphere method; `noise` is the relative
+/// measurement noise σ (for the uncertainty).
+pub fn complete(
+    samples: &[Sample],
+    axes: Axes,
+    noise: f64,
+    warnings: &mut Vec<String>,
+) -> Completed {
+    complete_subset(samples, axes, None, false, noise, warnings)
 }
 
 /// Completes only the cells `only` of the grid `axes` (all of them with `None`): the table
@@ -83,13 +101,17 @@ pub fn complete(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> B
 /// With `smooth`, each gridded slice's ln S at the nodes is first smoothed by local quadratic
 /// regression ([`crate::interp::smooth`]; `--method smoothed`): every node of every slice the
 /// cells need, so that a subset still equals the full completion.
+///
+/// Every cell gets its uncertainty too ([`uncertainty`]), `noise` being the relative
+/// measurement noise σ.
 pub fn complete_subset(
     samples: &[Sample],
     axes: Axes,
     only: Option<&Subset>,
     smooth: bool,
+    noise: f64,
     warnings: &mut Vec<String>,
-) -> BrdfTable {
+) -> Completed {
     let Axes { ti, phr, tr } = axes;
     let all = |n: usize| (0..n).collect::<Vec<usize>>();
     let out = match only {
@@ -104,6 +126,11 @@ pub fn complete_subset(
     let whole = only.is_none();
     let mut slices = tabulate::slices(samples);
     let lobe = lobe::fit(&slices).map(|l| l.capped(samples));
+    let doubt = lobe
+        .as_ref()
+        .and_then(|l| lobe::rim_fit(&slices, l))
+        .map(|r| LobeDoubt::new(&r, noise));
+    let u_noise = uncertainty::NOISE_SHARE * noise;
     // Slices too sparse to carry a surface of their own (typically the reciprocal images of a
     // few scattered points) are left out: their θi is interpolated from the dense slices
     // around it, and their data come back through reciprocity from the slices where they were
@@ -283,36 +310,44 @@ pub fn complete_subset(
         g[s].as_ref()
             .expect("a slice the combination uses is gridded")
     };
-    // ln S along θi on the needed pairs: ext[pair * nj + je].
+    // ln S along θi on the needed pairs: ext[pair * nj + je]; the uncertainty of that
+    // combination in `across`, the same layout.
     let mut ext = vec![0.0; pairs.len() * nj];
+    let mut across = vec![0.0; pairs.len() * nj];
     let np = phr.len();
     ext.par_chunks_mut(nj)
+        .zip(across.par_chunks_mut(nj))
         .zip(&pairs)
-        .for_each(|(row, &(i, k))| {
+        .for_each(|((row, u_row), &(i, k))| {
             let (cover, per_ti) = combos[k].as_ref().expect("a column asked for");
             // Slice s's θr row k, contiguous in φr.
             let at = |s: usize| &grid(cover[s]).ln_s[k * np..(k + 1) * np];
-            let picked = j_out.iter().zip(row.iter_mut());
+            let picked = j_out.iter().zip(row.iter_mut()).zip(u_row.iter_mut());
             match per_ti[i] {
                 Combine::Linear(a, b, wa) => {
                     let (ra, rb) = (at(a), at(b));
-                    for (&j, out) in picked {
+                    for ((&j, out), u) in picked {
                         *out = wa * ra[j] + (1.0 - wa) * rb[j];
+                        *u = uncertainty::between(wa, ra[j], rb[j]);
                     }
                 }
-                Combine::Grazing(a, b, u) => {
+                Combine::Grazing(a, b, dt_out) => {
                     let (ra, rb) = (at(a), at(b));
                     let dt = grazing_t(grid(cover[b]).ti) - grazing_t(grid(cover[a]).ti);
-                    for (&j, out) in picked {
+                    for ((&j, out), u) in picked {
                         let slope =
                             ((rb[j] - ra[j]) / dt).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
-                        *out = rb[j] + slope * u;
+                        *out = rb[j] + slope * dt_out;
+                        *u = uncertainty::beyond(slope, dt_out);
                     }
                 }
                 Combine::Constant(a) => {
                     let ra = at(a);
-                    for (&j, out) in picked {
+                    // Zero at the slice itself; below the first covering slice, how far.
+                    let dt = grazing_t(ti[i]) - grazing_t(grid(cover[a]).ti);
+                    for ((&j, out), u) in picked {
                         *out = ra[j];
+                        *u = uncertainty::beyond(0.0, dt);
                     }
                 }
             }
@@ -321,9 +356,9 @@ pub fn complete_subset(
         .iter()
         .map(|&t| dropped_ti.iter().any(|&d| (d - t).abs() < 1e-6))
         .collect();
-    symmetrize(
-        &mut ext, &pairs, &slot, nt, nj, &ti_of_tr, &tr_of_ti, &sparse,
-    );
+    for values in [&mut ext, &mut across] {
+        symmetrize(values, &pairs, &slot, nt, nj, &ti_of_tr, &tr_of_ti, &sparse);
+    }
     // q = S + L on the output cells. The retro angle comes from precomputed sines and cosines
     // of the axes (cos α = sin θi sin θr cos φr + cos θi cos θr), and only cells within the
     // lobe's reach pay for an arc cosine.
@@ -341,24 +376,31 @@ pub fn complete_subset(
     // block at a time through a copy: no second table-sized buffer to allocate and fault in.
     let nko = k_out.len();
     ext.truncate(t_out.len() * nko * nj);
+    across.truncate(t_out.len() * nko * nj);
     ext.par_chunks_mut(nj * nko)
+        .zip(across.par_chunks_mut(nj * nko))
         .enumerate()
-        .for_each(|(io, block)| {
+        .for_each(|(io, (block, u_block))| {
             let rows = block.to_vec();
+            let u_rows = u_block.to_vec();
             let i = t_out[io];
             let (si, ci) = ti_sc[i];
             let mut smooth = vec![0.0; nj];
+            let mut u_lobe = vec![0.0; nj];
             let (mut lobe_at, mut lobe_ln, mut lobe_q) = (Vec::new(), Vec::new(), Vec::new());
+            let mut lobe_rise = Vec::new();
             // Per θr, the pair's row (in the block's copy) is contiguous in φr; the block (≤ one
             // θi of the table) stays in cache for the strided writes.
             for (ko, &k) in k_out.iter().enumerate() {
                 debug_assert_eq!(slot[i * nt + k], Some(io * nko + ko));
                 vexp::exp_into(&rows[ko * nj..(ko + 1) * nj], &mut smooth);
+                u_lobe.fill(0.0);
                 if let Some(l) = &lobe {
                     // The lobe where it reaches, its exponentials in one call.
                     let (sr, cr) = tr_sc[k];
                     lobe_at.clear();
                     lobe_ln.clear();
+                    lobe_rise.clear();
                     for (je, &j) in j_out.iter().enumerate() {
                         let cos_a = si * sr * phr_cos[j] + ci * cr;
                         if cos_a > cos_reach {
@@ -369,22 +411,41 @@ pub fn complete_subset(
                                 cos_a.acos().to_degrees()
                             };
                             lobe_at.push(je);
-                            lobe_ln.push(l.ln_value_at(ti_t[i], tr_t[k], alpha));
+                            let ln_l = l.ln_value_at(ti_t[i], tr_t[k], alpha);
+                            lobe_ln.push(ln_l);
+                            if let Some(d) = &doubt {
+                                let rim = d.alpha_min();
+                                lobe_rise.push(if alpha < rim {
+                                    ln_l - l.ln_value_at(ti_t[i], tr_t[k], rim)
+                                } else {
+                                    0.0
+                                });
+                            }
                         }
                     }
                     lobe_q.resize(lobe_ln.len(), 0.0);
                     vexp::exp_into(&lobe_ln, &mut lobe_q);
-                    for (&je, v) in lobe_at.iter().zip(&lobe_q) {
+                    let t_bar = 0.5 * (ti_t[i] + tr_t[k]);
+                    for (n, (&je, v)) in lobe_at.iter().zip(&lobe_q).enumerate() {
+                        if let Some(d) = &doubt {
+                            let share = v / (smooth[je] + v);
+                            u_lobe[je] = d.at(share, lobe_rise[n], t_bar);
+                        }
                         smooth[je] += v;
                     }
                 }
+                let u_row = &u_rows[ko * nj..(ko + 1) * nj];
                 for (je, q) in smooth.iter().enumerate() {
                     block[je * nko + ko] = *q;
+                    u_block[je * nko + ko] = uncertainty::total(u_noise, u_row[je], u_lobe[je]);
                 }
             }
         });
     let (ti_out, phr_out, tr_out) = out.axes(&ti, &phr, &tr);
-    BrdfTable::from_vec(ti_out, phr_out, tr_out, ext)
+    Completed {
+        table: BrdfTable::from_vec(ti_out.clone(), phr_out.clone(), tr_out.clone(), ext),
+        u: BrdfTable::from_vec(ti_out, phr_out, tr_out, across),
+    }
 }
 
 #[cfg(test)]

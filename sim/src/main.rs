@@ -24,7 +24,9 @@ struct Args {
     /// Keep a symlink here pointing at the current PTY.
     #[arg(long)]
     link: Option<PathBuf>,
-    /// Sample preset: asphalt, marking, marking-cusp, lambert.
+    /// Sample preset: asphalt, marking, marking-cusp, lambert, glossy-asphalt, concrete,
+    /// marking-lorentz, wet-asphalt, hapke-asphalt, hg-asphalt, marking-beads, marking-double,
+    /// marking-worn (gonio_sim::models::Model::PRESETS; the last six are held out from tuning).
     #[arg(long, default_value = "asphalt")]
     sample: String,
     /// Speed: `instant`, or a factor on real time (1 = real time).

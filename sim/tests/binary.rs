@@ -70,3 +70,19 @@ fn bad_arguments_are_refused() {
         assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
     }
 }
+
+#[test]
+fn the_help_names_every_preset() {
+    let out = Command::new(env!("CARGO_BIN_EXE_gonio-sim"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    // clap rewraps the doc comment: compare without line breaks.
+    let help = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    for name in gonio_sim::models::Model::PRESETS {
+        assert!(help.contains(name), "--help misses {name}: {help}");
+    }
+}

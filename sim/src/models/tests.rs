@@ -1,0 +1,216 @@
+//! Properties every preset must have, and the presets' magnitudes.
+
+use std::collections::HashSet;
+use std::f64::consts::PI;
+
+use rand::{Rng, SeedableRng};
+
+use super::*;
+
+/// The RL 30 m geometry (EN 1436): illumination 1.24° and observation 2.29° above the surface.
+const RL30: (f64, f64, f64) = (88.76, 0.0, 87.71);
+
+fn presets() -> impl Iterator<Item = Model> {
+    Model::PRESETS.iter().map(|n| Model::preset(n).unwrap())
+}
+
+fn rl30(m: &Model) -> f64 {
+    m.q(RL30.0, RL30.1, RL30.2)
+}
+
+#[test]
+fn the_lists_are_consistent() {
+    let all: HashSet<_> = Model::PRESETS.iter().collect();
+    assert_eq!(all.len(), Model::PRESETS.len(), "duplicate preset");
+    for name in Model::PRESETS {
+        assert_eq!(Model::preset(name).unwrap().name, name);
+    }
+    assert!(Model::preset("gravel").is_none());
+    let tuning: HashSet<_> = Model::TUNING.iter().collect();
+    let held: HashSet<_> = Model::HELD_OUT.iter().collect();
+    assert!(tuning.is_subset(&all) && held.is_subset(&all));
+    assert!(tuning.is_disjoint(&held));
+    for old in ["asphalt", "marking", "marking-cusp"] {
+        assert!(tuning.contains(&old));
+    }
+    assert!(Model::TUNING.len() >= 5);
+    assert!(Model::HELD_OUT.len() >= 6);
+    let families: HashSet<_> = Model::HELD_OUT
+        .iter()
+        .map(|n| Model::preset(n).unwrap().family)
+        .collect();
+    assert!(families.len() >= 4, "{families:?}");
+    // The held-out families are not the one the completion method was designed on.
+    assert!(!families.contains(Model::preset("asphalt").unwrap().family));
+}
+
+#[test]
+fn every_preset_is_reciprocal_and_non_negative() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for m in presets() {
+        let name = &m.name;
+        let check = |ti: f64, phr: f64, tr: f64| {
+            let (a, b) = (m.q(ti, phr, tr), m.q(tr, phr, ti));
+            assert!(a >= 0.0 && a.is_finite(), "{name} q({ti},{phr},{tr}) = {a}");
+            assert!(
+                (a - b).abs() <= 1e-12 * a.abs().max(b.abs()),
+                "{name} at ({ti},{phr},{tr}): {a} vs {b}"
+            );
+        };
+        for _ in 0..20_000 {
+            check(
+                rng.gen_range(0.0..=90.0),
+                rng.gen_range(0.0..=180.0),
+                rng.gen_range(0.0..=90.0),
+            );
+        }
+        // Exactly at grazing, at α = 0 and at the corners.
+        for phr in [0.0, 1e-9, 30.0, 90.0, 179.0, 180.0] {
+            for t in [0.0, 10.0, 60.0, 88.76, 89.999, 90.0] {
+                check(90.0, phr, t);
+                check(t, phr, t);
+            }
+        }
+        check(0.0, 0.0, 0.0);
+    }
+}
+
+#[test]
+fn energy_is_conserved() {
+    for m in presets() {
+        for ti in [0.0, 30.0, 60.0, 80.0, 85.0, 89.0, 90.0] {
+            let r = m.rho(ti);
+            assert!(r > 0.0 && r <= 1.0, "{}: ρ({ti}) = {r}", m.name);
+        }
+    }
+    let l = Model::preset("lambert").unwrap();
+    assert!((l.rho(40.0) - 0.3).abs() < 1e-3);
+}
+
+#[test]
+fn magnitudes_are_those_of_roads() {
+    for m in presets() {
+        let (q, r0) = (rl30(&m), m.rho(0.0));
+        if m.name.starts_with("marking") {
+            // Retroreflective markings: RL from ~50 to ~650 mcd·m⁻²·lx⁻¹.
+            assert!((2.0..=30.0).contains(&q), "{}: q(RL30) = {q}", m.name);
+            assert!((0.3..=0.7).contains(&r0), "{}: ρ(0) = {r0}", m.name);
+        } else if m.name.ends_with("asphalt") {
+            assert!(q < 1.5, "{}: q(RL30) = {q}", m.name);
+            // Diffuse luminance coefficient away from lobes and grazing.
+            let diffuse = m.q(20.0, 90.0, 30.0);
+            assert!((0.015..=0.1).contains(&diffuse), "{}: {diffuse}", m.name);
+        }
+    }
+}
+
+#[test]
+fn the_surfaces_without_a_lobe_have_no_retro_peak() {
+    // q at the retro direction is not above all of its neighbours 5° away.
+    let peaked = |m: &Model, t: f64| {
+        let at = m.q(t, 0.0, t);
+        let g = phr_at_alpha(t, 5.0);
+        let around = [m.q(t, 0.0, t - 5.0), m.q(t, 0.0, t + 5.0), m.q(t, g, t)];
+        around.iter().all(|&n| n < at)
+    };
+    for name in ["glossy-asphalt", "wet-asphalt"] {
+        let m = Model::preset(name).unwrap();
+        for t in [10.0, 30.0, 50.0, 70.0, 80.0] {
+            assert!(!peaked(&m, t), "{name} at {t}");
+        }
+        // And it rises toward grazing on the specular side.
+        assert!(m.q(85.0, 180.0, 85.0) > 5.0 * m.q(40.0, 180.0, 40.0));
+    }
+    // The test has teeth: the markings and the opposition surge peak there.
+    for name in [
+        "marking",
+        "marking-beads",
+        "marking-double",
+        "hapke-asphalt",
+    ] {
+        let m = Model::preset(name).unwrap();
+        for t in [30.0, 70.0] {
+            assert!(peaked(&m, t), "{name} at {t}");
+        }
+    }
+}
+
+#[test]
+fn asphalt_lands_in_plausible_cie_classes() {
+    let m = Model::preset("asphalt").unwrap();
+    let (q0, s1) = (cie::q0(&m), cie::s1(&m));
+    assert!((0.05..=0.10).contains(&q0), "Q0 = {q0}");
+    assert!((0.3..=1.5).contains(&s1), "S1 = {s1}");
+    // A Lambertian surface: S1 = cos³(arctan 2), Q0 = ρ/π.
+    let l = Model::preset("lambert").unwrap();
+    assert!((cie::s1(&l) - (2f64.atan().cos().powi(3))).abs() < 1e-12);
+    assert!((cie::q0(&l) - 0.3 / PI).abs() < 1e-9);
+}
+
+#[test]
+fn marking_at_the_30m_geometry() {
+    for name in ["marking", "marking-cusp"] {
+        let m = Model::preset(name).unwrap();
+        let q = rl30(&m);
+        assert!((5.0..=15.0).contains(&q), "{name}: q = {q}");
+        // The retro lobe is narrow: a few degrees off, it has mostly gone.
+        assert!(m.q(88.76, 0.0, 80.0) < 0.3 * q);
+    }
+    let m = Model::preset("marking").unwrap();
+    assert_eq!(m.terms[0], Term::Lambert(diffuse::Lambert { rho: 0.5 }));
+}
+
+#[test]
+fn the_geometry_is_the_vector_one() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..1000 {
+        let (ti, phr, tr): (f64, f64, f64) = (
+            rng.gen_range(0.0..=90.0),
+            rng.gen_range(0.0..=180.0),
+            rng.gen_range(0.0..=90.0),
+        );
+        let (a, b, p) = (ti.to_radians(), tr.to_radians(), phr.to_radians());
+        let l = [a.sin(), 0.0, a.cos()];
+        let v = [b.sin() * p.cos(), b.sin() * p.sin(), b.cos()];
+        let dot = l[0] * v[0] + l[1] * v[1] + l[2] * v[2];
+        let g = Geometry::new(ti, phr, tr);
+        assert!((g.cos_alpha() - dot).abs() < 1e-12);
+        assert!((g.d2 - (2.0 - 2.0 * dot)).abs() < 1e-12);
+        assert!((g.p2 - (2.0 + 2.0 * dot)).abs() < 1e-12);
+        if let Some((cos_h, cos_d)) = g.half() {
+            let n = g.p2.sqrt();
+            assert!((cos_h - (l[2] + v[2]) / n).abs() < 1e-9);
+            assert!((cos_d - (g.alpha / 2.0).cos()).abs() < 1e-12);
+        }
+    }
+    assert!(retro_angle(40.0, 0.0, 40.0).abs() < 1e-12);
+    assert!((retro_angle(40.0, 180.0, 40.0) - 80.0).abs() < 1e-9);
+    assert!((retro_angle(RL30.0, RL30.1, RL30.2) - 1.05).abs() < 1e-9);
+}
+
+#[test]
+#[ignore = "prints the preset table"]
+fn print_presets() {
+    for m in presets() {
+        let list = if Model::TUNING.contains(&m.name.as_str()) {
+            "tuning"
+        } else if Model::HELD_OUT.contains(&m.name.as_str()) {
+            "held-out"
+        } else {
+            "-"
+        };
+        println!(
+            "{:16} {:9} {:34} q(RL30) = {:8.4}  ρ(0) = {:.3}  ρ(85) = {:.3}  ρ(89) = {:.3}  ρ(90) = {:.3}  q(20,90,30) = {:.4}  Q0 = {:.4}",
+            m.name,
+            list,
+            m.family,
+            rl30(&m),
+            m.rho(0.0),
+            m.rho(85.0),
+            m.rho(89.0),
+            m.rho(90.0),
+            m.q(20.0, 90.0, 30.0),
+            cie::q0(&m)
+        );
+    }
+}

@@ -1,57 +1,317 @@
-//! Accuracy versus time: method × grid × material → completion time and relative error on
-//! held-out angles, looked up in the completed table by trilinear interpolation as lighting
-//! software would. `cargo bench --bench accuracy` prints the table of docs/accuracy.md.
+//! Accuracy of the completion on surfaces it was not built on, and whether its stated
+//! uncertainty holds. `cargo bench --bench accuracy` prints the tables of docs/accuracy.md.
 //!
-//! Data: the simulator's models sampled like the paper (θi 0..80 step 10; θr 0..85 step 5 plus
-//! 88, 89; φr 0..180 step 10 plus 2, 5), the 2.5° retro cone removed, 2 % multiplicative noise
-//! (seeded). Regions of held-out angles:
-//! - retro hole: within 2.5° of retroreflection, θi 5..80;
-//! - grazing: θi 85..90, any φr, θr 0..89;
-//! - RL 30 m: the road-marking geometry θi 88.76°, θr 87.71°, φr 0;
-//! - interior: θi, θr ≤ 80, at least 5° from retroreflection.
+//! Discipline: the simulator's zoo is split (`Model::TUNING`, `Model::HELD_OUT`). Methods and
+//! their constants (the uncertainty's calibration included) may be tuned on the tuning set
+//! only; the headline numbers are the held-out set's, which no choice was made on.
+//!
+//! Data: each surface "measured" (its model, 2 % multiplicative noise) on the paper's plan
+//! (θi 0…80 step 10; θr 0…85 step 5 plus 88, 89; φr 0…180 step 10 plus 2, 5; the 2.5° retro
+//! cone removed) and on the adaptive plan of 40 % of its points, each with five noise draws
+//! (seeds 1–5) whose errors are pooled. Each completed with `--method paper` and the default.
+//! Regions of held-out angles (benches/common): retro hole, grazing, RL 30 m, interior.
+//! Errors |table − truth| / truth, the table read by trilinear interpolation as lighting
+//! software reads it. Coverage: the share of held-out points whose true ln q lies within ±u of
+//! the table's (u read from the uncertainty table the same way; 68 % is ideal).
+//!
+//! Environment: `GONIO_SET=tuning|held-out|all` (default all), `GONIO_DENSE=1` adds the dense
+//! plan (θi every 2.5°, θr every 1°, φr every 2.5°: ~230 k points, one draw), `GONIO_TIMING=1`
+//! the method × grid timing table on the tuning materials.
 
 use std::time::Instant;
 
 #[path = "common/mod.rs"]
 mod common;
 
+use common::Region;
 use gonio::angles::retro_angle;
 use gonio::complete::{complete, GridSpec, Method, Options};
-use gonio::raw::Sample;
+use gonio::instrument::protocol::Limits;
+use gonio::plan;
+use gonio::raw::{PlanPoint, Sample};
+use gonio::table::BrdfTable;
 use gonio::tabulate::tabulate;
 use gonio_sim::models::Model;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
-fn paper_samples(m: &Model, noise: f64, seed: u64) -> Vec<Sample> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut v = Vec::new();
-    for ti in (0..=8).map(|i| 10.0 * i as f64) {
-        for phr in [0.0, 2.0, 5.0]
-            .into_iter()
-            .chain((1..=18).map(|i| 10.0 * i as f64))
-        {
-            for tr in (0..=17).map(|i| 5.0 * i as f64).chain([88.0, 89.0]) {
-                if retro_angle(ti, phr, tr) < 2.5 {
-                    continue;
+/// Noise draws per plan (seeds 1 …).
+const DRAWS: u64 = 5;
+const NOISE: f64 = 0.02;
+
+fn measure(points: &[PlanPoint], m: &Model, noise: f64, seed: u64) -> Vec<Sample> {
+    let at: Vec<(f64, f64, f64)> = points.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
+    points
+        .iter()
+        .zip(m.measure(&at, noise, seed))
+        .map(|(p, q)| p.measured(q))
+        .collect()
+}
+
+/// Errors and coverage of one region over several completions.
+struct RegionScore {
+    errors: Vec<f64>,
+    /// The stated u at each point (relative, e^u − 1), for methods that state one.
+    stated: Vec<f64>,
+    covered: Option<(usize, usize)>,
+}
+
+impl RegionScore {
+    fn of(done: &[(BrdfTable, Option<BrdfTable>)], model: &Model, r: &Region) -> RegionScore {
+        let mut errors = Vec::new();
+        let mut stated = Vec::new();
+        let (mut inside, mut total) = (0, 0);
+        for (t, u) in done {
+            for &(a, b, c) in &r.points {
+                let truth = model.q(a, b, c);
+                let got = t.lookup(a, b, c);
+                errors.push((got - truth).abs() / truth);
+                if let Some(u) = u {
+                    total += 1;
+                    let u = u.lookup(a, b, c);
+                    stated.push(u.exp_m1());
+                    if got > 0.0 && (got.ln() - truth.ln()).abs() <= u {
+                        inside += 1;
+                    }
                 }
-                let z: f64 = StandardNormal.sample(&mut rng);
-                v.push(Sample {
-                    ti,
-                    phr,
-                    tr,
-                    q: m.q(ti, phr, tr) * (1.0 + noise * z).max(0.0),
-                });
+            }
+        }
+        RegionScore {
+            errors,
+            stated,
+            covered: (total > 0).then_some((inside, total)),
+        }
+    }
+
+    /// The headline figure: the median, or for grazing the 95th percentile.
+    fn headline(&self, region: &str) -> f64 {
+        let q = if region == "grazing" { 0.95 } else { 0.5 };
+        quantile(&self.errors, q)
+    }
+
+    fn cell(&self, region: &str) -> String {
+        let top = if self.errors.len() <= DRAWS as usize {
+            1.0
+        } else {
+            0.95
+        };
+        let _ = region;
+        format!(
+            "{:.1} / {:.1} %",
+            100.0 * quantile(&self.errors, 0.5),
+            100.0 * quantile(&self.errors, top)
+        )
+    }
+}
+
+fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// One surface × plan × method: its completions over the draws.
+fn completions(
+    model: &Model,
+    points: &[PlanPoint],
+    method: Method,
+) -> (Vec<(BrdfTable, Option<BrdfTable>)>, f64) {
+    let opts = Options {
+        method,
+        grid: GridSpec::Default,
+    };
+    let mut secs = 0.0;
+    let done = (1..=DRAWS)
+        .map(|seed| {
+            let tab = tabulate(&measure(points, model, NOISE, seed));
+            let t = Instant::now();
+            let c = complete(&tab, &opts).unwrap();
+            secs += t.elapsed().as_secs_f64();
+            (c.table, c.u)
+        })
+        .collect();
+    (done, secs / DRAWS as f64)
+}
+
+/// The per-surface table of a set, and its pooled summary.
+fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
+    let paper = plan::paper_grid(&Limits::LAB);
+    let plans: Vec<(&str, Vec<PlanPoint>)> = vec![
+        ("paper", paper.clone()),
+        (
+            "adaptive 40 %",
+            plan::adaptive(&Limits::LAB, paper.len() * 40 / 100),
+        ),
+    ];
+    let methods = [("paper", Method::Paper), ("default", Method::Hemisphere)];
+    println!("\n### {set} surfaces ({} draws pooled, 2 % noise)\n", DRAWS);
+    let heads: Vec<String> = regions
+        .iter()
+        .map(|r| {
+            if r.points.len() == 1 {
+                format!("{} median / worst", r.name)
+            } else {
+                format!("{} median / p95", r.name)
+            }
+        })
+        .collect();
+    println!(
+        "| surface | plan | method | ms | {} | coverage % (median u %): retro / grazing / RL / interior |",
+        heads.join(" | ")
+    );
+    println!("|---|---|---|---|{}---|", "---|".repeat(regions.len()));
+    // Per plan × method: the worst surface's headline figure per region; per plan, the worst
+    // excess of the default over the paper's method; pooled coverage counts.
+    let mut worst = vec![vec![vec![0.0f64; regions.len()]; methods.len()]; plans.len()];
+    let mut excess = vec![vec![f64::NEG_INFINITY; regions.len()]; plans.len()];
+    let mut pooled = vec![vec![(0usize, 0usize); regions.len()]; plans.len()];
+    for name in names {
+        let model = Model::preset(name).unwrap();
+        for (p, (pname, points)) in plans.iter().enumerate() {
+            let mut headline = vec![vec![0.0; regions.len()]; methods.len()];
+            for (m, (mname, method)) in methods.iter().enumerate() {
+                let (done, secs) = completions(&model, points, *method);
+                let scores: Vec<RegionScore> = regions
+                    .iter()
+                    .map(|r| RegionScore::of(&done, &model, r))
+                    .collect();
+                let cov: Vec<String> = scores
+                    .iter()
+                    .zip(&mut pooled[p])
+                    .map(|(s, pool)| match s.covered {
+                        Some((i, t)) => {
+                            if *method == Method::Hemisphere {
+                                pool.0 += i;
+                                pool.1 += t;
+                            }
+                            format!(
+                                "{:.0} ({:.1})",
+                                100.0 * i as f64 / t as f64,
+                                100.0 * quantile(&s.stated, 0.5)
+                            )
+                        }
+                        None => "–".into(),
+                    })
+                    .collect();
+                for (r, s) in regions
+                    .iter()
+                    .zip(&scores)
+                    .enumerate()
+                    .map(|(i, x)| (i, x.1))
+                {
+                    headline[m][r] = s.headline(regions[r].name);
+                    worst[p][m][r] = worst[p][m][r].max(headline[m][r]);
+                }
+                println!(
+                    "| {name} | {pname} | {mname} | {:.1} | {} | {} |",
+                    secs * 1e3,
+                    scores
+                        .iter()
+                        .zip(regions)
+                        .map(|(s, r)| s.cell(r.name))
+                        .collect::<Vec<_>>()
+                        .join(" | "),
+                    cov.join(" / ")
+                );
+            }
+            for r in 0..regions.len() {
+                excess[p][r] = excess[p][r].max(headline[1][r] - headline[0][r]);
+            }
+        }
+    }
+    println!("\nSummary of the {set} set (worst surface; grazing: p95, others: median):\n");
+    println!(
+        "| plan | method | {} |",
+        regions
+            .iter()
+            .map(|r| r.name)
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    println!("|---|---|{}", "---|".repeat(regions.len()));
+    for (p, (pname, _)) in plans.iter().enumerate() {
+        for (m, (mname, _)) in methods.iter().enumerate() {
+            println!(
+                "| {pname} | {mname} | {} |",
+                worst[p][m]
+                    .iter()
+                    .map(|v| format!("{:.1} %", 100.0 * v))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            );
+        }
+        println!(
+            "| {pname} | default − paper, worst surface | {} |",
+            excess[p]
+                .iter()
+                .map(|v| format!("{:+.1} pp", 100.0 * v))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        println!(
+            "| {pname} | coverage of ±u, pooled | {} |",
+            pooled[p]
+                .iter()
+                .map(|(i, t)| format!("{:.0} %", 100.0 * *i as f64 / (*t).max(1) as f64))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+    }
+}
+
+/// The dense plan of the consistency check: θi every 2.5° (0…80), θr every 1° (0…89), φr
+/// every 2.5°, outside the retro cone.
+fn dense_plan() -> Vec<PlanPoint> {
+    let mut v = Vec::new();
+    for i in 0..=32 {
+        let ti = 2.5 * i as f64;
+        for j in 0..=72 {
+            let phr = 2.5 * j as f64;
+            for tr in 0..=89 {
+                let tr = tr as f64;
+                if retro_angle(ti, phr, tr) >= Limits::LAB.retro_min {
+                    v.push(PlanPoint { ti, phr, tr });
+                }
             }
         }
     }
     v
 }
 
-fn main() {
-    // `cargo bench` passes --bench; a name filter is ignored.
-    let regions = common::regions(2);
+fn dense(names: &[&str], regions: &[Region]) {
+    let points = dense_plan();
+    println!(
+        "\n### Dense plan ({} points, one draw, default method)\n",
+        points.len()
+    );
+    println!(
+        "| surface | completion (ms) | retro hole median / p95 | RL 30 m | coverage retro / RL |"
+    );
+    println!("|---|---|---|---|---|");
+    for name in names {
+        let model = Model::preset(name).unwrap();
+        let tab = tabulate(&measure(&points, &model, NOISE, 1));
+        let t = Instant::now();
+        let c = complete(&tab, &Options::default()).unwrap();
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let done = [(c.table, c.u)];
+        let retro = RegionScore::of(&done, &model, &regions[0]);
+        let rl = RegionScore::of(&done, &model, &regions[2]);
+        let cov = |s: &RegionScore| {
+            s.covered.map_or("–".into(), |(i, t)| {
+                format!("{:.0} %", 100.0 * i as f64 / t as f64)
+            })
+        };
+        println!(
+            "| {name} | {ms:.0} | {} | {:.1} % | {} / {} |",
+            retro.cell("retro"),
+            100.0 * rl.errors[0],
+            cov(&retro),
+            cov(&rl)
+        );
+    }
+}
+
+/// Method × grid timing and error on the tuning materials, one draw (seed 1).
+fn timing(regions: &[Region]) {
     let cases = [
         ("paper", Method::Paper, "measured", GridSpec::Measured),
         (
@@ -75,25 +335,21 @@ fn main() {
         ("smoothed", Method::Smoothed, "measured", GridSpec::Measured),
         ("smoothed", Method::Smoothed, "adaptive", GridSpec::Adaptive),
     ];
-    let heads = common::heads(&regions, 1);
+    println!("\n### Method × grid (seed 1, best of three)\n");
     println!(
         "| material | method | grid | cells | time (ms) | {} |",
-        heads.join(" | ")
+        common::heads(regions, 1).join(" | ")
     );
-    println!("|---|---|---|---|---|{}", "---|".repeat(heads.len()));
+    println!("|---|---|---|---|---|{}", "---|".repeat(regions.len()));
+    let paper = plan::paper_grid(&Limits::LAB);
     for material in ["asphalt", "marking", "marking-cusp"] {
         let model = Model::preset(material).unwrap();
-        let seed: u64 = std::env::var("GONIO_NOISE_SEED")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(1);
-        let samples = paper_samples(&model, 0.02, seed);
+        let tab = tabulate(&measure(&paper, &model, NOISE, 1));
         for (mname, method, gname, grid) in &cases {
             let opts = Options {
                 method: *method,
                 grid: grid.clone(),
             };
-            let tab = tabulate(&samples);
             let mut best = f64::INFINITY;
             let mut table = None;
             for _ in 0..3 {
@@ -103,13 +359,31 @@ fn main() {
                 table = Some(c.table);
             }
             let table = table.unwrap();
-            let cells = common::score(std::slice::from_ref(&table), &model, &regions);
             println!(
                 "| {material} | {mname} | {gname} | {} | {:.1} | {} |",
                 table.len(),
                 best * 1e3,
-                cells.join(" | ")
+                common::score(std::slice::from_ref(&table), &model, regions).join(" | ")
             );
         }
+    }
+}
+
+fn main() {
+    // `cargo bench` passes --bench; a name filter is ignored.
+    let regions = common::regions(2);
+    let set = std::env::var("GONIO_SET").unwrap_or_else(|_| "all".into());
+    let on = |k: &str| std::env::var(k).is_ok_and(|v| v == "1");
+    if set == "all" || set == "held-out" {
+        zoo_table("Held-out", Model::HELD_OUT, &regions);
+    }
+    if set == "all" || set == "tuning" {
+        zoo_table("Tuning", Model::TUNING, &regions);
+    }
+    if on("GONIO_DENSE") {
+        dense(Model::HELD_OUT, &regions);
+    }
+    if on("GONIO_TIMING") {
+        timing(&regions);
     }
 }

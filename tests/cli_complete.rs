@@ -355,3 +355,58 @@ fn grid_help_shows_no_placeholder_default() {
         .stdout(predicate::str::contains("--grid <GRID>"))
         .stdout(predicate::str::contains("[default: default]").not());
 }
+
+#[test]
+fn the_default_table_states_each_cells_uncertainty() {
+    let d = tempfile::tempdir().unwrap();
+    let tsv = d.path().join("t.tsv");
+    gonio()
+        .args(["complete", "--grid", "measured"])
+        .arg(fixture_raw())
+        .arg("-o")
+        .arg(d.path().join("t.bsdf"))
+        .arg("--table")
+        .arg(&tsv)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains(
+            "standard uncertainty of the cells (of ln q, k = 1): median",
+        ));
+    let text = std::fs::read_to_string(&tsv).unwrap();
+    assert!(text.starts_with("ti\tphr\ttr\tq\tu\n"), "{}", &text[..40]);
+    let (t, u) = gonio::formats::tsv::read_with_u(&tsv).unwrap();
+    let u = u.expect("a u column");
+    assert_eq!(u.q.dim(), t.q.dim());
+    assert!(u.q.iter().all(|&v| v.is_finite() && v > 0.0));
+    // θi = 90 is extrapolated from the last measured slices: less certain than θi = 40,
+    // which was measured.
+    let mean = |ti: f64| {
+        let i = gonio::table::BrdfTable::node_index(&u.ti, ti).unwrap();
+        u.q.index_axis(ndarray::Axis(0), i).mean().unwrap()
+    };
+    assert!(
+        mean(90.0) > 2.0 * mean(40.0),
+        "{} vs {}",
+        mean(90.0),
+        mean(40.0)
+    );
+    // `gonio rtable` reads the column back and gives the indicators with their uncertainty.
+    gonio().arg("rtable").arg(&tsv).assert().success().stdout(
+        predicate::str::is_match(r"RL \(30 m geometry, mcd·m⁻²·lx⁻¹\) \| [0-9.]+ ± [0-9.]+ %")
+            .unwrap(),
+    );
+    // The paper's method states none: four columns, as the paper writes them.
+    let paper = d.path().join("p.tsv");
+    gonio()
+        .args(["complete", "--method", "paper"])
+        .arg(fixture_raw())
+        .arg("-o")
+        .arg(d.path().join("p.bsdf"))
+        .arg("--table")
+        .arg(&paper)
+        .assert()
+        .success();
+    assert!(std::fs::read_to_string(&paper)
+        .unwrap()
+        .starts_with("ti\tphr\ttr\tq\n"));
+}

@@ -102,17 +102,24 @@ proptest! {
         // Data no slice can carry is refused, and only such data.
         let dense = densest_slice(&tab.samples) >= 10;
         for method in [Method::Hemisphere, Method::Smoothed, Method::Paper] {
-            let t = match (complete(&tab, &measured(method)), dense) {
+            let (t, u) = match (complete(&tab, &measured(method)), dense) {
                 (Err(CompleteError::TooSparse { .. }), false) => continue,
                 (r, _) => {
                     prop_assert!(dense, "data no slice can carry was completed ({:?})", method);
-                    r.unwrap().table
+                    let c = r.unwrap();
+                    (c.table, c.u)
                 }
             };
             prop_assert_eq!(t.count_non_finite(), 0, "{:?}", method);
             if method != Method::Paper {
                 prop_assert_eq!(t.count_negative(), 0);
                 prop_assert!(t.q.iter().all(|&v| v > 0.0));
+                // Every cell states its uncertainty: finite, positive, on the table's axes.
+                let u = u.expect("the hemisphere methods state an uncertainty");
+                prop_assert_eq!((&u.ti, &u.phr, &u.tr), (&t.ti, &t.phr, &t.tr));
+                prop_assert!(u.q.iter().all(|&v| v.is_finite() && v > 0.0), "{:?}", method);
+            } else {
+                prop_assert!(u.is_none());
             }
         }
     }
@@ -158,15 +165,28 @@ fn huge_dynamic_range_stays_positive_and_bounded() {
             }
         }
     }
-    let t = complete(
+    let c = complete(
         &tabulate(&samples),
         &Options {
             method: Method::Hemisphere,
             grid: GridSpec::Uniform(5.0),
         },
     )
-    .unwrap()
-    .table;
+    .unwrap();
+    let t = c.table;
+    // Six decades do not make the uncertainty overflow or vanish; where nothing was measured
+    // (beyond θi = 80) it is larger than inside.
+    let u = c.u.unwrap();
+    assert!(u.q.iter().all(|&v| v.is_finite() && v > 0.0));
+    let i85 = BrdfTable::node_index(&u.ti, 85.0).unwrap();
+    let i40 = BrdfTable::node_index(&u.ti, 40.0).unwrap();
+    let mean = |i: usize| u.q.index_axis(ndarray::Axis(0), i).mean().unwrap();
+    assert!(
+        mean(i85) > mean(i40),
+        "u at 85°: {}, at 40°: {}",
+        mean(i85),
+        mean(i40)
+    );
     let (lo, hi) =
         t.q.iter()
             .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));

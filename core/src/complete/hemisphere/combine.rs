@@ -1,6 +1,7 @@
 //! Across θi: how each output θi is made from the gridded slices that cover it — linear
-//! between two, the one slice, or the bounded extension in the grazing variable past the last
-//! two.
+//! between two (in θi; between the last two in the grazing variable), the one slice, or the
+//! bounded extension in the grazing variable past the last two, which continues the last
+//! interval's line (a continuous slope where the measured θi end).
 
 use crate::interp::lobe::grazing_t;
 
@@ -30,6 +31,13 @@ pub(super) fn theta_i_weights(cover: &[f64], t: f64) -> Combine {
     }
     let b = cover.partition_point(|&s| s <= t);
     let a = b - 1;
-    let wa = (cover[b] - t) / (cover[b] - cover[a]);
+    // Linear in θi, but between the last two slices linear in the grazing variable: the
+    // extension beyond the last slice continues that same line, so the slope does not jump
+    // where measured θi end (a kink there showed as a bump in the r-table).
+    let wa = if b == n - 1 {
+        (grazing_t(cover[b]) - grazing_t(t)) / (grazing_t(cover[b]) - grazing_t(cover[a]))
+    } else {
+        (cover[b] - t) / (cover[b] - cover[a])
+    };
     Combine::Linear(a, b, wa)
 }

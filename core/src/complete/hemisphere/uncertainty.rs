@@ -42,13 +42,13 @@ pub const ASSUMED_NOISE: f64 = 0.02;
 /// Linear interpolation across θi: u per unit |ln Sa − ln Sb| at the midpoint.
 pub(super) const BETWEEN: f64 = 0.15;
 /// Extension past the last slice: u per unit of |slope · Δt|.
-pub(super) const SLOPE: f64 = 0.5;
+pub(super) const SLOPE: f64 = 0.1;
 /// Extension past the last slice: u per unit of Δt, whatever the slope.
-pub(super) const REACH: f64 = 0.05;
+pub(super) const REACH: f64 = 0.02;
 /// The lobe inside the rim: u per unit of ln L risen.
-pub(super) const SHAPE: f64 = 0.1;
+pub(super) const SHAPE: f64 = 0.15;
 /// The lobe past the last ring: u per unit of t̄.
-pub(super) const GROWTH: f64 = 0.15;
+pub(super) const GROWTH: f64 = 0.1;
 
 /// u of linear interpolation between two slices with weight `wa` on `a`.
 pub(super) fn between(wa: f64, a: f64, b: f64) -> f64 {

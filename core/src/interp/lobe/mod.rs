@@ -27,12 +27,16 @@
 
 use rayon::prelude::*;
 
+pub mod modulation;
+pub use modulation::Modulation;
+
 use crate::angles::retro_angle;
 use crate::interp::vexp;
 use crate::raw::Sample;
 
 /// Shape exponents tried.
-const SHAPES: [f64; 5] = [1.0, 1.25, 1.5, 1.75, 2.0];
+/// Below 1 the lobe is heavy-tailed (a stretched exponential), as opposition peaks are.
+const SHAPES: [f64; 7] = [0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0];
 /// Widths tried (degrees), log-spaced.
 const W_MIN: f64 = 1.0;
 const W_MAX: f64 = 12.0;
@@ -55,10 +59,15 @@ pub fn grazing_t(theta: f64) -> f64 {
     -(theta.to_radians().cos().max(0.0) + GRAZING_EPS).ln()
 }
 
-/// u^s, without a general power for the shapes fitted (quarters from 1 to 2): this runs per
+/// u^s, without a general power for the shapes fitted (quarters from 1/2 to 2): this runs per
 /// table cell, and square roots cost a fraction of `powf` (the results agree to a few ulps).
 fn power(u: f64, s: f64) -> f64 {
-    if s == 1.0 {
+    if s == 0.5 {
+        u.sqrt()
+    } else if s == 0.75 {
+        let r = u.sqrt();
+        r * r.sqrt()
+    } else if s == 1.0 {
         u
     } else if s == 2.0 {
         u * u
@@ -85,6 +94,8 @@ pub struct RetroLobe {
     pub ln_amplitude: f64,
     /// Growth toward grazing b.
     pub grazing: f64,
+    /// How width and gain change with incidence ([`modulation`]).
+    pub modulation: Modulation,
 }
 
 impl RetroLobe {
@@ -100,18 +111,24 @@ impl RetroLobe {
 
     /// ln of [`value_at`](Self::value_at).
     pub fn ln_value_at(&self, t_i: f64, t_r: f64, alpha: f64) -> f64 {
-        let u = alpha / self.width;
-        self.ln_amplitude + self.grazing * 0.5 * (t_i + t_r) - power(u, self.shape)
+        self.ln_value_at_mean_t(0.5 * (t_i + t_r), alpha)
     }
 
     /// ln of the lobe from the mean grazing variable t̄ = (t(θi) + t(θr))/2 and `alpha`.
+    #[inline]
     pub fn ln_value_at_mean_t(&self, t_bar: f64, alpha: f64) -> f64 {
-        self.ln_amplitude + self.grazing * t_bar - power(alpha / self.width, self.shape)
+        let (ln_f, ln_g) = self.modulation.at(t_bar);
+        let width = if ln_f == 0.0 {
+            self.width
+        } else {
+            self.width * ln_f.exp()
+        };
+        self.ln_amplitude + ln_g + self.grazing * t_bar - power(alpha / width, self.shape)
     }
 
     /// Peak height (α = 0) at θi = θr = θ.
     pub fn peak(&self, theta: f64) -> f64 {
-        (self.ln_amplitude + self.grazing * grazing_t(theta)).exp()
+        self.ln_value_at_mean_t(grazing_t(theta), 0.0).exp()
     }
 
     /// The lobe scaled down, if needed, so that it exceeds none of `samples`: where it would,
@@ -127,12 +144,15 @@ impl RetroLobe {
             .map(|s| s.q)
             .filter(|&q| q > 0.0)
             .fold(f64::INFINITY, f64::min);
-        let top =
-            self.ln_amplitude + (self.grazing * grazing_t(0.0)).max(self.grazing * grazing_t(90.0));
+        let (ln_f, ln_g) = self.modulation.max_factors();
+        let top = self.ln_amplitude
+            + ln_g
+            + (self.grazing * grazing_t(0.0)).max(self.grazing * grazing_t(90.0));
         if !(q_min.is_finite() && top > q_min.ln()) {
             return self;
         }
-        let within = self.width * (top - q_min.ln()).powf(1.0 / self.shape) * (1.0 + 1e-9);
+        let within =
+            self.width * ln_f.exp() * (top - q_min.ln()).powf(1.0 / self.shape) * (1.0 + 1e-9);
         let over = samples
             .iter()
             .filter(|s| s.q > 0.0 && (s.tr - s.ti).abs() <= within)
@@ -146,7 +166,11 @@ impl RetroLobe {
 
     /// Retro angle beyond which the lobe is below `rel` of its peak.
     pub fn reach(&self, rel: f64) -> f64 {
-        self.width * (-rel.ln()).powf(1.0 / self.shape)
+        // The modulation may widen the lobe and raise its peak above the joint law's: the
+        // reach is taken for the widest, relative to the lowest peak it is compared with.
+        let (ln_f, ln_g) = self.modulation.max_factors();
+        let low = self.modulation.knots().map(|k| k.2).fold(0.0, f64::min);
+        self.width * ln_f.exp() * (-rel.ln() + ln_g - low).powf(1.0 / self.shape)
     }
 }
 
@@ -255,11 +279,11 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
     let pairs: Vec<(usize, usize)> = (0..SHAPES.len())
         .flat_map(|s| (0..N_W).map(move |i| (s, i)))
         .collect();
-    let all: Vec<(f64, RetroLobe)> = pairs
+    let all: Vec<Candidate> = pairs
         .par_iter()
         .flat_map_iter(|&(s, i)| fits_for(s, i, &rings, &rows, &slopes, base))
         .collect();
-    let res_min = all.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+    let res_min = all.iter().map(|c| c.res).fold(f64::INFINITY, f64::min);
     if !res_min.is_finite() {
         return None;
     }
@@ -267,17 +291,28 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
     // the peak rises above the lobe's value at the rim of the hole: along a ridge of fits the
     // data cannot tell apart, the lower peak wins. On noiseless data the penalty vanishes.
     let sigma2 = (res_min / n_rows as f64).max(base * 1e-12);
-    let (res, lobe) = all
-        .into_iter()
-        .min_by(|a, b| {
-            let score = |c: &(f64, RetroLobe)| {
-                c.0 / sigma2 + PEAK_PENALTY * (HOLE / c.1.width).powf(c.1.shape)
-            };
-            score(a).total_cmp(&score(b))
-        })
+    let best = all
+        .iter()
+        .min_by(|a, b| a.score(a.res, sigma2).total_cmp(&b.score(b.res, sigma2)))
         .expect("finite candidates exist");
     let needed = base * (2.0 * (2.0 / n_rows as f64).sqrt()).max(0.02);
-    (base - res >= needed).then_some(lobe)
+    if base - best.res < needed {
+        return None;
+    }
+    // "No lobe" is a real outcome: with three rings or more, the lobe is kept only if it
+    // predicts the rings it was not fitted to better than their backgrounds alone do.
+    if rings.len() >= 3 {
+        let base_k: Vec<f64> = rings
+            .iter()
+            .map(|r| r.py.iter().map(|v| v * v).sum())
+            .collect();
+        if cross_validated(&all, &base_k, base, sigma2) >= base {
+            return None;
+        }
+    }
+    let mut lobe = best.lobe;
+    lobe.modulation = modulation::fit(&lobe, &rings, sigma2);
+    Some(lobe)
 }
 
 /// How well a fitted lobe explains the data closest to the hole, and how far its law is
@@ -480,7 +515,7 @@ fn fits_for(
     rows: &Rows,
     slopes: &[f64],
     base: f64,
-) -> Vec<(f64, RetroLobe)> {
+) -> Vec<Candidate> {
     let shape = SHAPES[s];
     let w = W_MIN * (W_MAX / W_MIN).powf(i as f64 / (N_W - 1) as f64);
     let w_s = w.powf(-shape);
@@ -492,6 +527,8 @@ fn fits_for(
         *g *= sw;
     }
     let (mut sgy, mut sgg) = ([0.0f64; LANES], [0.0f64; LANES]);
+    // Per slope, per ring: its share of both sums (for the cross-validation over rings).
+    let mut per_ring: Vec<Vec<[f64; 2]>> = vec![Vec::with_capacity(rings.len()); slopes.len()];
     for (k, r) in rings.iter().enumerate() {
         let span = rows.start[k]..rows.start[k + 1];
         let sums = slope_sums(&g[span.clone()], &rows.x[span.clone()], &rows.growth[span]);
@@ -500,28 +537,80 @@ fn fits_for(
             let proj: f64 = (0..3)
                 .map(|a| (0..3).map(|c| xg[a] * r.m[a][c] * xg[c]).sum::<f64>())
                 .sum();
+            let gg = (sums[1][b] - proj).max(0.0);
             sgy[b] += sums[0][b];
-            sgg[b] += (sums[1][b] - proj).max(0.0);
+            sgg[b] += gg;
+            per_ring[b].push([sums[0][b], gg]);
         }
     }
     let mut fits = Vec::with_capacity(slopes.len());
-    for (b, &slope) in slopes.iter().enumerate() {
+    for ((b, &slope), per_ring) in slopes.iter().enumerate().zip(per_ring) {
         let (sgy, sgg) = (sgy[b], sgg[b]);
         if sgg <= 0.0 || sgy <= 0.0 {
             continue;
         }
-        let res = base - sgy * sgy / sgg;
-        fits.push((
-            res,
-            RetroLobe {
+        fits.push(Candidate {
+            res: base - sgy * sgy / sgg,
+            sums: [sgy, sgg],
+            per_ring,
+            lobe: RetroLobe {
                 shape,
                 width: w,
                 ln_amplitude: (sgy / sgg).ln(),
                 grazing: slope,
+                modulation: Modulation::NONE,
             },
-        ));
+        });
     }
     fits
+}
+
+/// One lobe of the search grid and what it leaves of the data.
+struct Candidate {
+    /// Total weighted residual.
+    res: f64,
+    /// Σ g·py and Σ g⊥² over every ring.
+    sums: [f64; 2],
+    /// The same per ring.
+    per_ring: Vec<[f64; 2]>,
+    lobe: RetroLobe,
+}
+
+impl Candidate {
+    /// The selection score: residual in noise units plus the peak-height penalty.
+    fn score(&self, res: f64, sigma2: f64) -> f64 {
+        res / sigma2 + PEAK_PENALTY * (HOLE / self.lobe.width).powf(self.lobe.shape)
+    }
+}
+
+/// Leave-one-ring-out cross-validation of the lobe against no lobe: each ring is predicted by
+/// the lobe chosen (shape, width, growth and amplitude) on the other rings alone, its residual
+/// summed over the rings. No lobe predicts each ring by its background alone, whose residual
+/// is the ring's own `base`. Returns the lobe's summed predictive residual.
+fn cross_validated(all: &[Candidate], base_k: &[f64], base: f64, sigma2: f64) -> f64 {
+    let mut total = 0.0;
+    for (k, &bk) in base_k.iter().enumerate() {
+        let mut best: Option<(f64, f64, usize)> = None;
+        for (c, cand) in all.iter().enumerate() {
+            let [ry, rg] = cand.per_ring[k];
+            let (sy, sg) = (cand.sums[0] - ry, cand.sums[1] - rg);
+            if sy <= 0.0 || sg <= 0.0 {
+                continue;
+            }
+            let score = cand.score((base - bk) - sy * sy / sg, sigma2);
+            if best.is_none_or(|b| score < b.0) {
+                best = Some((score, sy / sg, c));
+            }
+        }
+        total += match best {
+            Some((_, a, c)) => {
+                let [ry, rg] = all[c].per_ring[k];
+                (bk - 2.0 * a * ry + a * a * rg).max(0.0)
+            }
+            None => bk,
+        };
+    }
+    total
 }
 
 #[cfg(test)]
@@ -624,6 +713,7 @@ mod tests {
                 width: w,
                 ln_amplitude: ln_a,
                 grazing: b,
+                modulation: Modulation::NONE,
             };
             assert_eq!(l.capped(&samples).ln_amplitude, brute(l, &samples), "{l:?}");
         }
@@ -667,6 +757,7 @@ mod tests {
             width: 2.0,
             ln_amplitude: -1.0,
             grazing: 1.0,
+            modulation: Modulation::NONE,
         };
         for (a, p, b) in [(10.0, 3.0, 12.0), (80.0, 0.0, 85.0), (88.0, 1.0, 87.0)] {
             assert!(

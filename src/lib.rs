@@ -24,6 +24,7 @@
 // The processing core, under the paths the rest of gonio (and its users) know.
 pub use gonio_core::{
     angles, atomic, complete, formats, hemisphere, interp, raw, road, scene, table, tabulate,
+    ParseNameError,
 };
 
 pub mod campaign;

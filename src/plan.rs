@@ -14,6 +14,7 @@ use crate::instrument::profile::MotionProfile;
 
 use crate::instrument::protocol::Limits;
 use crate::raw::PlanPoint;
+use crate::ParseNameError;
 
 /// The paper's grid: θi 0…80 step 10; φr 0…180 step 10 plus 2 and 5; θr 0…85 step 5 plus 88
 /// and 89 — the points `limits` can reach, in that nested order.
@@ -189,19 +190,23 @@ impl std::fmt::Display for Strategy {
 }
 
 impl TryFrom<String> for Strategy {
-    type Error = String;
-    fn try_from(s: String) -> Result<Strategy, String> {
+    type Error = ParseNameError;
+    fn try_from(s: String) -> Result<Strategy, ParseNameError> {
         s.parse()
     }
 }
 
 impl std::str::FromStr for Strategy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Strategy, String> {
+    type Err = ParseNameError;
+    fn from_str(s: &str) -> Result<Strategy, ParseNameError> {
         match s {
             "paper" => Ok(Strategy::Paper),
             "adaptive" => Ok(Strategy::Adaptive),
-            _ => Err(format!("unknown strategy '{s}' (one of: paper, adaptive)")),
+            _ => Err(ParseNameError {
+                what: "strategy",
+                value: s.to_string(),
+                expected: "one of: paper, adaptive",
+            }),
         }
     }
 }

@@ -30,3 +30,17 @@ pub mod road;
 pub mod scene;
 pub mod table;
 pub mod tabulate;
+
+/// A name that is none of those a setting or flag accepts (a completion method, a grid, a
+/// planning strategy…): `unknown {what} '{value}' ({expected})`. The `FromStr` (and serde
+/// `try_from`) error of gonio's named enums, so the CLI and the config say it alike.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {what} '{value}' ({expected})")]
+pub struct ParseNameError {
+    /// What was being named, e.g. `completion method`.
+    pub what: &'static str,
+    /// The name given.
+    pub value: String,
+    /// What would have been accepted, e.g. `one of: hemisphere, smoothed, paper`.
+    pub expected: &'static str,
+}

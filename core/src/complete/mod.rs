@@ -24,6 +24,7 @@ use paper::paper;
 use crate::raw::Sample;
 use crate::table::BrdfTable;
 use crate::tabulate::{self, Tabulated};
+use crate::ParseNameError;
 
 /// Completion method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
@@ -93,50 +94,53 @@ impl std::fmt::Display for GridSpec {
 }
 
 impl TryFrom<String> for Method {
-    type Error = String;
-    fn try_from(s: String) -> Result<Method, String> {
+    type Error = ParseNameError;
+    fn try_from(s: String) -> Result<Method, ParseNameError> {
         s.parse()
     }
 }
 
 impl TryFrom<String> for GridSpec {
-    type Error = String;
-    fn try_from(s: String) -> Result<GridSpec, String> {
+    type Error = ParseNameError;
+    fn try_from(s: String) -> Result<GridSpec, ParseNameError> {
         s.parse()
     }
 }
 
 impl std::str::FromStr for Method {
-    type Err = String;
+    type Err = ParseNameError;
 
     /// The method called `name` (CLI flag and config key).
-    fn from_str(name: &str) -> Result<Method, String> {
+    fn from_str(name: &str) -> Result<Method, ParseNameError> {
         match name {
             "paper" => Ok(Method::Paper),
             "hemisphere" => Ok(Method::Hemisphere),
             "smoothed" => Ok(Method::Smoothed),
-            other => Err(format!(
-                "unknown completion method '{other}' (one of: hemisphere, smoothed, paper)"
-            )),
+            other => Err(ParseNameError {
+                what: "completion method",
+                value: other.to_string(),
+                expected: "one of: hemisphere, smoothed, paper",
+            }),
         }
     }
 }
 
 impl std::str::FromStr for GridSpec {
-    type Err = String;
+    type Err = ParseNameError;
 
     /// The grid called `name` (CLI flag and config key): a name, or a step in degrees.
-    fn from_str(name: &str) -> Result<GridSpec, String> {
+    fn from_str(name: &str) -> Result<GridSpec, ParseNameError> {
         match name {
             "default" => Ok(GridSpec::Default),
             "measured" => Ok(GridSpec::Measured),
             "adaptive" => Ok(GridSpec::Adaptive),
             step => match step.parse::<f64>() {
                 Ok(s) if s.is_finite() && (0.05..=45.0).contains(&s) => Ok(GridSpec::Uniform(s)),
-                _ => Err(format!(
-                    "unknown grid '{step}' (measured, adaptive, default, or a step in degrees \
-                     from 0.05 to 45)"
-                )),
+                _ => Err(ParseNameError {
+                    what: "grid",
+                    value: step.to_string(),
+                    expected: "measured, adaptive, default, or a step in degrees from 0.05 to 45",
+                }),
             },
         }
     }

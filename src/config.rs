@@ -330,7 +330,8 @@ impl Config {
         let base = std::fs::canonicalize(&base).unwrap_or(base);
         cfg.source = path.to_path_buf();
         cfg.output = normalize(&base.join(&cfg.output));
-        let tz = crate::schedule::time_zone(&cfg.timezone).map_err(|m| at("timezone".into(), m))?;
+        let tz = crate::schedule::time_zone(&cfg.timezone)
+            .map_err(|e| at("timezone".into(), e.to_string()))?;
         if cfg.instruments.is_empty() {
             return Err(at(
                 "instruments".into(),
@@ -432,7 +433,7 @@ impl Config {
             }
             if let Some(pattern) = &c.schedule {
                 crate::schedule::Schedule::parse(pattern, tz.clone())
-                    .map_err(|m| at(format!("{key}.schedule"), m))?;
+                    .map_err(|e| at(format!("{key}.schedule"), e.to_string()))?;
             }
         }
         Ok(cfg)

@@ -13,6 +13,51 @@ use croner::Cron;
 use jiff::tz::TimeZone;
 use jiff::Timestamp;
 
+/// A schedule or a time zone that cannot be used; the text names the pattern or the zone as
+/// written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScheduleError {
+    /// The pattern is not a cron pattern gonio accepts.
+    #[error(
+        "'{pattern}' is not a cron pattern ({why}); expected 5 fields (minute hour day month \
+         weekday) or 6 with seconds first"
+    )]
+    NotCron {
+        /// The pattern as written.
+        pattern: String,
+        /// What is wrong with it.
+        why: CronFault,
+    },
+    /// No such time zone.
+    #[error("unknown time zone '{name}' ({source})")]
+    TimeZone {
+        /// The name as written.
+        name: String,
+        /// Why the lookup failed.
+        source: jiff::Error,
+    },
+}
+
+/// What makes a pattern no cron pattern.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CronFault {
+    /// A step larger than its field's span (`*/61` in the minutes) or zero.
+    #[error("step '/{step}' of the {field} field must be 1 to {span}")]
+    Step {
+        /// The step as written.
+        step: String,
+        /// The field's name (`minute`, `day of week`…).
+        field: &'static str,
+        /// The field's span.
+        span: u32,
+    },
+    /// The parser refused it.
+    #[error("{0}")]
+    Parser(croner::CronError),
+}
+
 /// A parsed schedule.
 #[derive(Debug, Clone)]
 pub struct Schedule {
@@ -23,24 +68,18 @@ pub struct Schedule {
 
 impl Schedule {
     /// Parses `pattern` to fire in `tz`.
-    pub fn parse(pattern: &str, tz: TimeZone) -> Result<Schedule, String> {
-        check_steps(pattern).map_err(|why| {
-            format!(
-                "'{pattern}' is not a cron pattern ({why}); expected 5 fields \
-                 (minute hour day month weekday) or 6 with seconds first"
-            )
-        })?;
+    pub fn parse(pattern: &str, tz: TimeZone) -> Result<Schedule, ScheduleError> {
+        let not_cron = |why: CronFault| ScheduleError::NotCron {
+            pattern: pattern.to_string(),
+            why,
+        };
+        check_steps(pattern).map_err(not_cron)?;
         let cron = CronParser::builder()
             .seconds(Seconds::Optional)
             .year(Year::Disallowed)
             .build()
             .parse(pattern)
-            .map_err(|e| {
-                format!(
-                    "'{pattern}' is not a cron pattern ({e}); expected 5 fields \
-                     (minute hour day month weekday) or 6 with seconds first"
-                )
-            })?;
+            .map_err(|e| not_cron(CronFault::Parser(e)))?;
         Ok(Schedule {
             cron,
             tz,
@@ -85,7 +124,7 @@ impl Schedule {
 /// Refuses a step larger than its field's span (`*/61` in the minutes), which `croner` takes
 /// silently as "the first value only". Named weekdays and months have no step here; the parser
 /// judges everything else.
-fn check_steps(pattern: &str) -> Result<(), String> {
+fn check_steps(pattern: &str) -> Result<(), CronFault> {
     let fields: Vec<&str> = pattern.split_whitespace().collect();
     const FIVE: [(&str, u32); 5] = [
         ("minute", 60),
@@ -105,9 +144,11 @@ fn check_steps(pattern: &str) -> Result<(), String> {
                 match step.parse::<u32>() {
                     Ok(n) if (1..=span).contains(&n) => {}
                     _ => {
-                        return Err(format!(
-                            "step '/{step}' of the {name} field must be 1 to {span}"
-                        ))
+                        return Err(CronFault::Step {
+                            step: step.to_string(),
+                            field: name,
+                            span,
+                        })
                     }
                 }
             }
@@ -124,8 +165,11 @@ pub fn show_in(tz: &TimeZone, t: Timestamp) -> String {
 }
 
 /// Looks a time-zone name up (IANA names such as `Europe/Paris`, or `UTC`).
-pub fn time_zone(name: &str) -> Result<TimeZone, String> {
-    TimeZone::get(name).map_err(|e| format!("unknown time zone '{name}' ({e})"))
+pub fn time_zone(name: &str) -> Result<TimeZone, ScheduleError> {
+    TimeZone::get(name).map_err(|source| ScheduleError::TimeZone {
+        name: name.to_string(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -167,7 +211,8 @@ mod tests {
             "0 0 1-31/32 * *",
         ] {
             let e = Schedule::parse(bad, TimeZone::UTC).unwrap_err();
-            assert!(e.contains("cron"), "{bad}: {e}");
+            assert!(matches!(e, ScheduleError::NotCron { .. }), "{bad}: {e}");
+            assert!(e.to_string().contains("cron"), "{bad}: {e}");
         }
     }
 

@@ -282,8 +282,19 @@ fn normalize(p: &Path) -> PathBuf {
     out
 }
 
+/// A name that cannot be used as one path component inside the output directory.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "'{name}' must be 1–100 characters of letters, digits, '-', '_' or '.', not starting with \
+     '.' (it names a directory inside the output directory)"
+)]
+pub struct NameError {
+    /// The name as written.
+    pub name: String,
+}
+
 /// Whether `name` can be used as one path component inside the output directory.
-pub fn check_name(name: &str) -> Result<(), String> {
+pub fn check_name(name: &str) -> Result<(), NameError> {
     let ok = !name.is_empty()
         && name.len() <= 100
         && !name.starts_with('.')
@@ -293,10 +304,9 @@ pub fn check_name(name: &str) -> Result<(), String> {
     if ok {
         Ok(())
     } else {
-        Err(format!(
-            "'{name}' must be 1–100 characters of letters, digits, '-', '_' or '.', not \
-             starting with '.' (it names a directory inside the output directory)"
-        ))
+        Err(NameError {
+            name: name.to_string(),
+        })
     }
 }
 
@@ -340,7 +350,7 @@ impl Config {
         }
         for (name, inst) in &cfg.instruments {
             let key = format!("instruments.{name}");
-            check_name(name).map_err(|m| at(key.clone(), m))?;
+            check_name(name).map_err(|e| at(key.clone(), e.to_string()))?;
             inst.driver
                 .validate()
                 .map_err(|e| at(format!("{key}.driver.{}", e.key), e.message))?;
@@ -372,8 +382,8 @@ impl Config {
             .flatten();
         for (i, c) in cfg.campaigns.iter_mut().enumerate() {
             let key = format!("campaign[{i}] ('{}')", c.name);
-            check_name(&c.name).map_err(|m| at(format!("{key}.name"), m))?;
-            check_name(&c.sample).map_err(|m| at(format!("{key}.sample"), m))?;
+            check_name(&c.name).map_err(|e| at(format!("{key}.name"), e.to_string()))?;
+            check_name(&c.sample).map_err(|e| at(format!("{key}.sample"), e.to_string()))?;
             if !seen.insert(c.name.clone()) {
                 return Err(at(
                     format!("{key}.name"),

@@ -5,23 +5,53 @@
 
 use std::fs::File;
 use std::io::{Seek, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why a lock file could not be taken.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TakeError {
+    /// Another process holds the lock.
+    #[error("{} is locked by another process", path.display())]
+    Held {
+        /// The lock file.
+        path: PathBuf,
+        /// What the holder wrote into it (empty if unreadable).
+        holder: String,
+    },
+    /// The lock file could not be opened or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The lock file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
 
 /// Takes the lock on `path` (created if missing) and writes `holder` into it (fsynced), or
-/// returns what the current holder wrote (`Ok(Err(text))`).
-pub fn take(path: &Path, holder: &str) -> std::io::Result<Result<File, String>> {
+/// says what the current holder wrote ([`TakeError::Held`]).
+pub fn take(path: &Path, holder: &str) -> Result<File, TakeError> {
+    let io = |source| TakeError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let mut file = std::fs::OpenOptions::new()
         .read(true)
         .write(true)
         .create(true)
         .truncate(false)
-        .open(path)?;
+        .open(path)
+        .map_err(io)?;
     if file.try_lock().is_err() {
-        return Ok(Err(std::fs::read_to_string(path).unwrap_or_default()));
+        return Err(TakeError::Held {
+            path: path.to_path_buf(),
+            holder: std::fs::read_to_string(path).unwrap_or_default(),
+        });
     }
-    file.set_len(0)?;
-    file.rewind()?;
-    file.write_all(holder.as_bytes())?;
-    file.sync_all()?;
-    Ok(Ok(file))
+    file.set_len(0).map_err(io)?;
+    file.rewind().map_err(io)?;
+    file.write_all(holder.as_bytes()).map_err(io)?;
+    file.sync_all().map_err(io)?;
+    Ok(file)
 }

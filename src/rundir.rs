@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::instrument::driver::RecoveryCounts;
 use crate::instrument::protocol::Identity;
+use crate::lockfile::TakeError;
 
 /// Where a run stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -276,17 +277,16 @@ pub enum LockError {
 /// an atomic write killed half-way left behind: with the lock held, nobody else writes here.
 pub fn lock(dir: &Path) -> Result<RunLock, LockError> {
     let path = dir.join(files::LOCK);
-    let taken =
-        crate::lockfile::take(&path, &format!("{}\n", std::process::id())).map_err(|source| {
-            LockError::Io {
-                path: path.clone(),
-                source,
-            }
-        })?;
-    let file = taken.map_err(|held| LockError::Held {
-        dir: dir.to_path_buf(),
-        pid: held.trim().parse().ok(),
-    })?;
+    let file =
+        crate::lockfile::take(&path, &format!("{}\n", std::process::id())).map_err(
+            |e| match e {
+                TakeError::Held { holder, .. } => LockError::Held {
+                    dir: dir.to_path_buf(),
+                    pid: holder.trim().parse().ok(),
+                },
+                TakeError::Io { path, source } => LockError::Io { path, source },
+            },
+        )?;
     for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
         if e.file_name()
             .to_string_lossy()

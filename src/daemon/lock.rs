@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::LOCK_FILE;
 use crate::config::Config;
+use crate::lockfile::TakeError;
 
 /// The daemon's lock on its output directory, held while it runs.
 pub struct Lock {
@@ -26,8 +27,37 @@ pub struct LockInfo {
     pub started: Timestamp,
 }
 
+/// Why the daemon could not take its output directory's lock.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LockError {
+    /// Another daemon holds it.
+    #[error(
+        "another daemon already runs on {}{}",
+        output.display(),
+        holder
+            .as_ref()
+            .map(|i| format!(" (pid {}, config {})", i.pid, i.config.display()))
+            .unwrap_or_default()
+    )]
+    Held {
+        /// The output directory.
+        output: PathBuf,
+        /// Who holds it, when its lock file says so.
+        holder: Option<LockInfo>,
+    },
+    /// The lock file could not be opened or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The lock file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
 /// Takes the output directory's daemon lock, or says who holds it.
-pub fn lock(cfg: &Config) -> Result<Lock, String> {
+pub fn lock(cfg: &Config) -> Result<Lock, LockError> {
     let path = cfg.output.join(LOCK_FILE);
     let info = LockInfo {
         pid: std::process::id(),
@@ -35,17 +65,12 @@ pub fn lock(cfg: &Config) -> Result<Lock, String> {
         started: Timestamp::now(),
     };
     let text = serde_json::to_string(&info).expect("serializable");
-    let taken =
-        crate::lockfile::take(&path, &text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let file = taken.map_err(|held| {
-        let who = serde_json::from_str::<LockInfo>(&held)
-            .ok()
-            .map(|i| format!(" (pid {}, config {})", i.pid, i.config.display()))
-            .unwrap_or_default();
-        format!(
-            "another daemon already runs on {}{who}",
-            cfg.output.display()
-        )
+    let file = crate::lockfile::take(&path, &text).map_err(|e| match e {
+        TakeError::Held { holder, .. } => LockError::Held {
+            output: cfg.output.clone(),
+            holder: serde_json::from_str(&holder).ok(),
+        },
+        TakeError::Io { path, source } => LockError::Io { path, source },
     })?;
     Ok(Lock { _file: file })
 }

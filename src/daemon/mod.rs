@@ -38,7 +38,7 @@ use tracing::Instrument as _;
 mod lock;
 mod status;
 
-pub use lock::{lock, running_daemon, Lock, LockInfo};
+pub use lock::{lock, running_daemon, Lock, LockError, LockInfo};
 pub use status::status;
 
 use crate::campaign::{self, RunOptions};
@@ -667,7 +667,7 @@ pub enum DaemonError {
 pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
     let cfg = Config::load(config_path)?;
     check_startup(&cfg)?;
-    let _lock = lock(&cfg).map_err(|message| ConfigError::new(&cfg.source, None, message))?;
+    let _lock = lock(&cfg).map_err(|e| ConfigError::new(&cfg.source, None, e.to_string()))?;
     // The handlers are in place before the daemon says it started: a signal sent on that line
     // must not find the default action (death without a word, SIGHUP included).
     use tokio::signal::unix::{signal, SignalKind};
@@ -1097,7 +1097,13 @@ schedule = "*/10 * * * * *"
         let info = running_daemon(&cfg.output).expect("seen as running");
         assert_eq!(info.pid, std::process::id());
         let e = lock(&cfg).err().expect("second lock refused");
-        assert!(e.contains("another daemon"), "{e}");
+        match &e {
+            LockError::Held {
+                holder: Some(i), ..
+            } => assert_eq!(i.pid, std::process::id()),
+            other => panic!("{other}"),
+        }
+        assert!(e.to_string().contains("another daemon"), "{e}");
         drop(held);
         assert!(running_daemon(&cfg.output).is_none());
     }

@@ -549,7 +549,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
     /// closed without a stop (its sender died), is a failure: the daemon stops as it would on
     /// a stop — runs interrupted, resumable — and says why, so that the process exits non-zero
     /// and a service manager restarts it rather than taking a silent death for a clean exit.
-    pub async fn run(mut self, mut control: mpsc::Receiver<Control>) -> Result<(), String> {
+    pub async fn run(mut self, mut control: mpsc::Receiver<Control>) -> Result<(), Failure> {
         let mut failure = None;
         self.start();
         loop {
@@ -578,7 +578,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                         // resumed at the next start).
                         let inst = self.task_instrument.remove(&e.id()).unwrap_or_default();
                         self.busy.remove(&inst);
-                        let why = format!("the run on instrument '{inst}' panicked: {e}");
+                        let why = Failure::RunPanicked { instrument: inst, source: e };
                         tracing::error!("{why}; stopping the daemon");
                         failure = Some(why);
                         break;
@@ -588,7 +588,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                     Some(Control::Reload(cfg)) => self.reload(*cfg),
                     Some(Control::Stop) => break,
                     None => {
-                        let why = "the signal handler stopped unexpectedly".to_string();
+                        let why = Failure::ControlLost;
                         tracing::error!("{why}; stopping the daemon");
                         failure = Some(why);
                         break;
@@ -660,7 +660,24 @@ pub enum DaemonError {
     Config(#[from] ConfigError),
     /// The daemon ran and failed (a task panicked); the runs are resumable.
     #[error("daemon failed: {0}")]
-    Failed(String),
+    Failed(#[from] Failure),
+}
+
+/// Why a running daemon stopped by itself (the runs are interrupted, resumable).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Failure {
+    /// A run task panicked (a bug): its run directory says where it stopped.
+    #[error("the run on instrument '{instrument}' panicked: {source}")]
+    RunPanicked {
+        /// The instrument it ran on.
+        instrument: String,
+        /// The task's end.
+        source: tokio::task::JoinError,
+    },
+    /// The control channel closed without a stop: its sender (the signal handler) died.
+    #[error("the signal handler stopped unexpectedly")]
+    ControlLost,
 }
 
 /// `gonio daemon CONFIG`: validates, locks, wires the signals and runs until SIGTERM/SIGINT.
@@ -714,7 +731,7 @@ pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
             tracing::info!("daemon stopped");
             Ok(())
         }
-        Err(why) => Err(DaemonError::Failed(why)),
+        Err(why) => Err(why.into()),
     }
 }
 
@@ -822,9 +839,11 @@ mod tests {
             .await
             .expect("the daemon stops by itself")
             .unwrap_err();
+        assert!(matches!(e, Failure::RunPanicked { .. }), "{e}");
+        let text = e.to_string();
         assert!(
-            e.contains("panicked") && e.contains("a bug in the run"),
-            "{e}"
+            text.contains("panicked") && text.contains("a bug in the run"),
+            "{text}"
         );
 
         let rec = Recorder {
@@ -843,7 +862,8 @@ mod tests {
         tokio::time::sleep(Duration::from_secs(3)).await;
         drop(tx);
         let e = h.await.unwrap().unwrap_err();
-        assert!(e.contains("signal handler"), "{e}");
+        assert!(matches!(e, Failure::ControlLost), "{e}");
+        assert!(e.to_string().contains("signal handler"), "{e}");
     }
 
     const INSTRUMENT: &str = "\n[instruments.sim]\nport = \"sim\"\n";

@@ -317,7 +317,7 @@ pub fn plot_file(
     };
     crate::plot::write_all(output, &t, &samples).map_err(|e| CommandError::Write {
         path: output.to_path_buf(),
-        source: std::io::Error::other(e.to_string()),
+        source: std::io::Error::other(e),
     })
 }
 

@@ -32,14 +32,37 @@ const BAR_WIDTH: u32 = 90;
 /// Size of the ρ(θi) and r-table plots.
 pub const CHART_SIZE: (u32, u32) = (700, 450);
 
+/// What `plotters` says when it cannot draw on the RGB canvas.
+pub type DrawError = DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>;
+
 /// A plot that could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
-#[error("{what}: {message}")]
-pub struct PlotError {
-    /// Which plot or file.
-    pub what: String,
-    /// Why.
-    pub message: String,
+#[non_exhaustive]
+pub enum PlotError {
+    /// `plotters` could not draw it.
+    #[error("{what}: {source}")]
+    Draw {
+        /// Which plot.
+        what: String,
+        /// Why.
+        source: DrawError,
+    },
+    /// The PNG encoder refused it.
+    #[error("{what}: {source}")]
+    Encode {
+        /// Which plot.
+        what: String,
+        /// Why.
+        source: png::EncodingError,
+    },
+    /// The output directory or a file could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The directory or file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
 }
 
 fn register_font() {
@@ -54,40 +77,40 @@ fn register_font() {
 fn render(
     what: &str,
     size: (u32, u32),
-    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), DrawError>,
 ) -> Result<Vec<u8>, PlotError> {
     register_font();
-    let err = |message: String| PlotError {
+    let drawn = |source| PlotError::Draw {
         what: what.to_string(),
-        message,
+        source,
+    };
+    let encoded = |source| PlotError::Encode {
+        what: what.to_string(),
+        source,
     };
     let mut rgb = vec![0u8; (size.0 * size.1 * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-        draw(&root).map_err(&err)?;
-        root.present().map_err(|e| err(e.to_string()))?;
+        root.fill(&WHITE).map_err(drawn)?;
+        draw(&root).map_err(drawn)?;
+        root.present().map_err(drawn)?;
     }
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, size.0, size.1);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().map_err(|e| err(e.to_string()))?;
-        w.write_image_data(&rgb).map_err(|e| err(e.to_string()))?;
+        let mut w = enc.write_header().map_err(encoded)?;
+        w.write_image_data(&rgb).map_err(encoded)?;
     }
     Ok(out)
-}
-
-fn s<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
 }
 
 /// The legend of a chart's labelled series, in the charts' common style.
 fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
     position: SeriesLabelPosition,
-) -> Result<(), String> {
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     chart
         .configure_series_labels()
         .position(position)
@@ -95,7 +118,6 @@ fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>
         .border_style(BLACK)
         .label_font((FAMILY, 12))
         .draw()
-        .map_err(s)
 }
 
 /// A perceptually ordered colour ramp (dark blue → green → yellow) for t ∈ [0, 1].
@@ -296,34 +318,28 @@ pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, 
             .margin(12)
             .x_label_area_size(34)
             .y_label_area_size(40)
-            .build_cartesian_2d(-90f64..90f64, 0f64..90f64)
-            .map_err(s)?;
+            .build_cartesian_2d(-90f64..90f64, 0f64..90f64)?;
         chart
             .configure_mesh()
             .disable_mesh()
             .x_desc("θr·cos φr (°)   ← specular side | retro side →")
             .y_desc("θr·sin φr (°)")
             .label_style((FAMILY, 12))
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         let h = step / 2.0;
-        chart
-            .draw_series(cells.iter().map(|&(x, y, q)| {
-                let t = if q > 0.0 {
-                    (q.log10() - lo) / span
-                } else {
-                    0.0
-                };
-                Rectangle::new([(x - h, y - h), (x + h, y + h)], ramp(t).filled())
-            }))
-            .map_err(s)?;
-        chart
-            .draw_series(
-                measured
-                    .iter()
-                    .map(|p| Circle::new(map_xy(p.phr, p.tr), 2, BLACK.filled())),
-            )
-            .map_err(s)?;
+        chart.draw_series(cells.iter().map(|&(x, y, q)| {
+            let t = if q > 0.0 {
+                (q.log10() - lo) / span
+            } else {
+                0.0
+            };
+            Rectangle::new([(x - h, y - h), (x + h, y + h)], ramp(t).filled())
+        }))?;
+        chart.draw_series(
+            measured
+                .iter()
+                .map(|p| Circle::new(map_xy(p.phr, p.tr), 2, BLACK.filled())),
+        )?;
         // The colour bar: the ramp against q, labelled like the log axes.
         let bar_hi = if hi - lo < 1e-6 { lo + 1e-6 } else { hi };
         let mut cb = ChartBuilder::on(&bar)
@@ -333,20 +349,17 @@ pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, 
             .margin_right(4)
             .right_y_label_area_size(56)
             .caption("q (sr⁻¹)", (FAMILY, 12))
-            .build_cartesian_2d(0f64..1f64, lo..bar_hi)
-            .map_err(s)?
+            .build_cartesian_2d(0f64..1f64, lo..bar_hi)?
             .set_secondary_coord(0f64..1f64, LogAxis::new(lo, bar_hi));
         cb.configure_mesh()
             .disable_mesh()
             .disable_x_axis()
             .disable_y_axis()
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         cb.configure_secondary_axes()
             .y_label_formatter(&|t| tick_label(*t))
             .label_style((FAMILY, 11))
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         let steps = 64;
         cb.draw_series((0..steps).map(|i| {
             let (a, b) = (i as f64 / steps as f64, (i + 1) as f64 / steps as f64);
@@ -354,8 +367,7 @@ pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, 
                 [(0.0, lo + a * (bar_hi - lo)), (1.0, lo + b * (bar_hi - lo))],
                 ramp((a + b) / 2.0).filled(),
             )
-        }))
-        .map_err(s)?;
+        }))?;
         // Right: the lighting plane, θr negative on the specular side (φr = 180), log10 q on
         // a linear axis with our own ticks.
         let signed = |phr: f64, tr: f64| if phr > 90.0 { -tr } else { tr };
@@ -385,8 +397,7 @@ pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, 
             .margin(12)
             .x_label_area_size(34)
             .y_label_area_size(60)
-            .build_cartesian_2d(-90f64..90f64, LogAxis::new(ylo, yhi))
-            .map_err(s)?;
+            .build_cartesian_2d(-90f64..90f64, LogAxis::new(ylo, yhi))?;
         chart
             .configure_mesh()
             .light_line_style(RGBColor(238, 238, 238))
@@ -394,16 +405,13 @@ pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, 
             .y_desc("q (sr⁻¹), log scale")
             .y_label_formatter(&|t| tick_label(*t))
             .label_style((FAMILY, 12))
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         chart
-            .draw_series(LineSeries::new(curve.iter().copied(), &BLUE))
-            .map_err(s)?
+            .draw_series(LineSeries::new(curve.iter().copied(), &BLUE))?
             .label("completed")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLUE));
         chart
-            .draw_series(in_plane.iter().map(|&c| Circle::new(c, 3, RED.filled())))
-            .map_err(s)?
+            .draw_series(in_plane.iter().map(|&c| Circle::new(c, 3, RED.filled())))?
             .label("measured")
             .legend(|(x, y)| Circle::new((x + 8, y), 3, RED.filled()));
         let frac: Vec<(f64, f64)> = curve
@@ -426,21 +434,15 @@ pub fn rho_png(table: &BrdfTable) -> Result<Vec<u8>, PlotError> {
             .margin(14)
             .x_label_area_size(36)
             .y_label_area_size(56)
-            .build_cartesian_2d(0f64..90f64, 0f64..top)
-            .map_err(s)?;
+            .build_cartesian_2d(0f64..90f64, 0f64..top)?;
         chart
             .configure_mesh()
             .x_desc("θi (°)")
             .y_desc("ρ")
             .label_style((FAMILY, 12))
-            .draw()
-            .map_err(s)?;
-        chart
-            .draw_series(LineSeries::new(rho.iter().copied(), &BLUE))
-            .map_err(s)?;
-        chart
-            .draw_series(rho.iter().map(|&p| Circle::new(p, 2, BLUE.filled())))
-            .map_err(s)?;
+            .draw()?;
+        chart.draw_series(LineSeries::new(rho.iter().copied(), &BLUE))?;
+        chart.draw_series(rho.iter().map(|&p| Circle::new(p, 2, BLUE.filled())))?;
         Ok(())
     })
 }
@@ -456,8 +458,7 @@ pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
             .margin(14)
             .x_label_area_size(36)
             .y_label_area_size(60)
-            .build_cartesian_2d(0f64..12f64, LogAxis::new(ylo, yhi))
-            .map_err(s)?;
+            .build_cartesian_2d(0f64..12f64, LogAxis::new(ylo, yhi))?;
         chart
             .configure_mesh()
             .light_line_style(RGBColor(238, 238, 238))
@@ -465,8 +466,7 @@ pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
             .y_desc("r × 10⁴, log scale")
             .y_label_formatter(&|t| tick_label(*t))
             .label_style((FAMILY, 12))
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         let mut all = Vec::new();
         for (n, &beta) in shown.iter().enumerate() {
             let Some(col) = t.beta.iter().position(|&b| b == beta) else {
@@ -486,8 +486,7 @@ pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
                     .map(|&(x, y)| (x / 12.0, (y - ylo) / (yhi - ylo).max(1e-12))),
             );
             chart
-                .draw_series(LineSeries::new(pts, colour))
-                .map_err(s)?
+                .draw_series(LineSeries::new(pts, colour))?
                 .label(format!("β = {beta}°"))
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour));
         }
@@ -516,9 +515,9 @@ fn slice_angles(table: &BrdfTable, raw: &[Sample]) -> Vec<f64> {
 /// Writes every plot into `dir` (created if needed): `slice-ti-<θi>.png` per lighting angle,
 /// `rho.png`, `rtable.png`. Returns the files written.
 pub fn write_all(dir: &Path, table: &BrdfTable, raw: &[Sample]) -> Result<Vec<PathBuf>, PlotError> {
-    std::fs::create_dir_all(dir).map_err(|e| PlotError {
-        what: dir.display().to_string(),
-        message: e.to_string(),
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::Write {
+        path: dir.to_path_buf(),
+        source,
     })?;
     let mut jobs: Vec<(PathBuf, Vec<u8>)> = Vec::new();
     for ti in slice_angles(table, raw) {
@@ -532,9 +531,9 @@ pub fn write_all(dir: &Path, table: &BrdfTable, raw: &[Sample]) -> Result<Vec<Pa
     jobs.push((dir.join("rtable.png"), rtable_png(&rt)?));
     let mut written = Vec::new();
     for (path, bytes) in jobs {
-        crate::atomic::write_fast(&path, &bytes).map_err(|e| PlotError {
-            what: path.display().to_string(),
-            message: e.to_string(),
+        crate::atomic::write_fast(&path, &bytes).map_err(|source| PlotError::Write {
+            path: path.clone(),
+            source,
         })?;
         written.push(path);
     }

@@ -106,12 +106,91 @@ pub struct Scene {
 
 /// A scene that cannot be used: the message names the file (or preset) and the key.
 #[derive(Debug, thiserror::Error)]
-#[error("{source_name}: {message}")]
+#[error("{source_name}: {kind}")]
 pub struct SceneError {
     /// File or preset.
     pub source_name: String,
     /// What is wrong.
-    pub message: String,
+    pub kind: SceneErrorKind,
+}
+
+/// What is wrong with a scene.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SceneErrorKind {
+    /// Neither a preset nor a readable file.
+    #[error(
+        "not a built-in scene ({presets}) and cannot be read as a file: {0}",
+        presets = PRESETS.join(", ")
+    )]
+    Unreadable(std::io::Error),
+    /// Not a scene in TOML.
+    #[error("{}", .0.to_string().trim_end())]
+    Syntax(toml::de::Error),
+    /// Read, but asks for what cannot be computed.
+    #[error(transparent)]
+    Invalid(#[from] InvalidScene),
+}
+
+/// A scene whose contents cannot be used ([`Scene::validate`]); the text names the key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum InvalidScene {
+    /// No range, geometry or road.
+    #[error("no [[range]], [[geometry]] or [[road]]: the scene asks for nothing")]
+    Empty,
+    /// An angle out of its span.
+    #[error("{key}: {value} is outside 0…{max}°")]
+    Angle {
+        /// The key, e.g. `range[0].ti`.
+        key: String,
+        /// The angle given.
+        value: f64,
+        /// Its span's end (degrees).
+        max: f64,
+    },
+    /// A range whose start is above its end.
+    #[error("{key}: from {from} is above to {to}")]
+    Reversed {
+        /// The key, e.g. `range[0].ti`.
+        key: String,
+        /// The start given.
+        from: f64,
+        /// The end given.
+        to: f64,
+    },
+    /// A road position that is no finite number.
+    #[error("{key}: positions must be finite numbers")]
+    NotFinite {
+        /// The road, e.g. `road[0]`.
+        key: String,
+    },
+    /// An observer at or below the road.
+    #[error("{key}.observer: the eye must be above the road (z > 0)")]
+    ObserverBelow {
+        /// The road.
+        key: String,
+    },
+    /// No luminaire, or one at or below the road.
+    #[error("{key}.luminaires: at least one, each above the road (z > 0)")]
+    Luminaires {
+        /// The road.
+        key: String,
+    },
+    /// A road area that is not [from, to] with a positive step.
+    #[error("{key}: x and y are [from, to] with from ≤ to, step positive")]
+    Area {
+        /// The road.
+        key: String,
+    },
+    /// A road that expands to too many directions.
+    #[error("{key}: {directions:.0} directions; at most {MAX_ROAD_DIRECTIONS} (coarser steps)")]
+    TooManyDirections {
+        /// The road.
+        key: String,
+        /// Road points × luminaires.
+        directions: f64,
+    },
 }
 
 /// Largest number of road points × luminaires a scene may expand to.
@@ -176,37 +255,29 @@ impl Scene {
             return Ok(s);
         }
         let path = Path::new(spec);
-        let err = |message: String| SceneError {
+        let err = |kind: SceneErrorKind| SceneError {
             source_name: spec.to_string(),
-            message,
+            kind,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            err(format!(
-                "not a built-in scene ({}) and cannot be read as a file: {e}",
-                PRESETS.join(", ")
-            ))
-        })?;
-        let mut scene: Scene =
-            toml::from_str(&text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| err(SceneErrorKind::Unreadable(e)))?;
+        let mut scene: Scene = toml::from_str(&text).map_err(|e| err(SceneErrorKind::Syntax(e)))?;
         if scene.name.is_empty() {
             scene.name = spec.to_string();
         }
-        scene.validate().map_err(err)?;
+        scene.validate().map_err(|e| err(e.into()))?;
         Ok(scene)
     }
 
     /// Checks ranges, angles and road layouts; the message names the key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidScene> {
         if self.ranges.is_empty() && self.geometries.is_empty() && self.roads.is_empty() {
-            return Err(
-                "no [[range]], [[geometry]] or [[road]]: the scene asks for nothing".into(),
-            );
+            return Err(InvalidScene::Empty);
         }
-        let angle = |key: String, v: f64, max: f64| {
-            if v.is_finite() && (0.0..=max).contains(&v) {
+        let angle = |key: String, value: f64, max: f64| {
+            if value.is_finite() && (0.0..=max).contains(&value) {
                 Ok(())
             } else {
-                Err(format!("{key}: {v} is outside 0…{max}°"))
+                Err(InvalidScene::Angle { key, value, max })
             }
         };
         for (n, r) in self.ranges.iter().enumerate() {
@@ -219,10 +290,11 @@ impl Scene {
                     angle(format!("range[{n}].{name}"), v, max)?;
                 }
                 if pair[0] > pair[1] {
-                    return Err(format!(
-                        "range[{n}].{name}: from {} is above to {}",
-                        pair[0], pair[1]
-                    ));
+                    return Err(InvalidScene::Reversed {
+                        key: format!("range[{n}].{name}"),
+                        from: pair[0],
+                        to: pair[1],
+                    });
                 }
             }
         }
@@ -239,32 +311,27 @@ impl Scene {
                 && finite(&r.x)
                 && finite(&r.y))
             {
-                return Err(format!("{key}: positions must be finite numbers"));
+                return Err(InvalidScene::NotFinite { key });
             }
             if r.observer[2] <= 0.0 {
-                return Err(format!(
-                    "{key}.observer: the eye must be above the road (z > 0)"
-                ));
+                return Err(InvalidScene::ObserverBelow { key });
             }
             if r.luminaires.is_empty() || r.luminaires.iter().any(|l| l[2] <= 0.0) {
-                return Err(format!(
-                    "{key}.luminaires: at least one, each above the road (z > 0)"
-                ));
+                return Err(InvalidScene::Luminaires { key });
             }
             if !(r.step.iter().all(|s| s.is_finite() && *s > 0.0))
                 || r.x[0] > r.x[1]
                 || r.y[0] > r.y[1]
             {
-                return Err(format!(
-                    "{key}: x and y are [from, to] with from ≤ to, step positive"
-                ));
+                return Err(InvalidScene::Area { key });
             }
             let count = |a: [f64; 2], s: f64| ((a[1] - a[0]) / s).floor() + 1.0;
             let n_dir = count(r.x, r.step[0]) * count(r.y, r.step[1]) * r.luminaires.len() as f64;
             if n_dir > MAX_ROAD_DIRECTIONS as f64 {
-                return Err(format!(
-                    "{key}: {n_dir:.0} directions; at most {MAX_ROAD_DIRECTIONS} (coarser steps)"
-                ));
+                return Err(InvalidScene::TooManyDirections {
+                    key,
+                    directions: n_dir,
+                });
             }
         }
         Ok(())

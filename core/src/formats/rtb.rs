@@ -30,23 +30,40 @@ use crate::road::RTable;
 /// The file's first line, which DIALux requires unchanged.
 pub const MAGIC: &str = "RTable.v1";
 
+/// A surface name that cannot go on the file's second line.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum NameError {
+    /// Empty or blank.
+    #[error("the surface name is empty")]
+    Empty,
+    /// It would not fit on one line.
+    #[error(
+        "the surface name '{}' contains a control character (it must fit on one line)",
+        name.escape_default()
+    )]
+    Control {
+        /// The name, trimmed.
+        name: String,
+    },
+}
+
 /// A surface name usable on the file's second line: one line of printable text.
-fn check_name(name: &str) -> Result<&str, String> {
+fn check_name(name: &str) -> Result<&str, NameError> {
     let name = name.trim();
     if name.is_empty() {
-        return Err("the surface name is empty".into());
+        return Err(NameError::Empty);
     }
     if name.chars().any(char::is_control) {
-        return Err(format!(
-            "the surface name '{}' contains a control character (it must fit on one line)",
-            name.escape_default()
-        ));
+        return Err(NameError::Control {
+            name: name.to_string(),
+        });
     }
     Ok(name)
 }
 
 /// The file's text for `table` (r·10⁴, as [`RTable::of`] stores it) and `q0` (sr⁻¹).
-pub fn to_string(table: &RTable, q0: f64, name: &str) -> Result<String, String> {
+pub fn to_string(table: &RTable, q0: f64, name: &str) -> Result<String, NameError> {
     let name = check_name(name)?;
     let mut s = String::with_capacity(8 * (table.r.len() * table.beta.len() + 64));
     let _ = writeln!(s, "{MAGIC}\n{name}\n{}", table.tan_gamma.len());
@@ -70,7 +87,7 @@ pub fn to_string(table: &RTable, q0: f64, name: &str) -> Result<String, String> 
 /// Writes the file atomically. An unusable surface name is an `InvalidInput` error.
 pub fn write(path: &Path, table: &RTable, q0: f64, name: &str) -> std::io::Result<()> {
     let text = to_string(table, q0, name)
-        .map_err(|m| std::io::Error::new(std::io::ErrorKind::InvalidInput, m))?;
+        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
     crate::atomic::write(path, text.as_bytes())
 }
 
@@ -110,8 +127,15 @@ mod tests {
     #[test]
     fn names_must_fit_on_one_line() {
         let t = RTable::of(&|_: f64, _: f64, _: f64| 0.1);
-        assert!(to_string(&t, 0.1, "a\nb").unwrap_err().contains("control"));
-        assert!(to_string(&t, 0.1, "  ").unwrap_err().contains("empty"));
+        let e = to_string(&t, 0.1, "a\nb").unwrap_err();
+        assert_eq!(
+            e,
+            NameError::Control {
+                name: "a\nb".into()
+            }
+        );
+        assert!(e.to_string().contains("control character"), "{e}");
+        assert_eq!(to_string(&t, 0.1, "  ").unwrap_err(), NameError::Empty);
         assert_eq!(name_of(Path::new("/x/asphalt-A1.tsv")), "asphalt-A1");
     }
 }

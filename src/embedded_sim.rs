@@ -34,7 +34,7 @@ pub fn check(s: &SimulatorConfig) -> Result<(), SettingError> {
         }
         s.speed
             .parse::<gonio_sim::server::Speed>()
-            .map_err(|m| SettingError::new("simulator.speed", m))?;
+            .map_err(|e| SettingError::new("simulator.speed", e.to_string()))?;
         if !(s.noise.is_finite() && s.noise >= 0.0 && s.noise < 1.0) {
             return Err(SettingError::new("simulator.noise", "must be in [0, 1)"));
         }

@@ -39,11 +39,56 @@ pub struct FaultSpec {
 }
 
 /// A malformed fault spec.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("fault spec '{spec}': {why}")]
 pub struct FaultSpecError {
-    spec: String,
-    why: String,
+    /// The spec as written.
+    pub spec: String,
+    /// What is wrong with it.
+    pub why: FaultSpecErrorKind,
+}
+
+/// What is wrong with a fault spec.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FaultSpecErrorKind {
+    /// An item without `=`.
+    #[error("'{item}' is not kind=value")]
+    NotKindValue {
+        /// The item.
+        item: String,
+    },
+    /// A value that is no non-negative number.
+    #[error("'{value}' is not a non-negative number")]
+    NotANumber {
+        /// The value as written.
+        value: String,
+    },
+    /// A rate above 1.
+    #[error("rate {rate} of '{kind}' is above 1")]
+    RateAboveOne {
+        /// The kind.
+        kind: String,
+        /// The rate.
+        rate: f64,
+    },
+    /// A stall or outage longer than [`MAX_FAULT_SECS`].
+    #[error("'{kind}' of {secs} s is above {MAX_FAULT_SECS} s (an hour)")]
+    TooLong {
+        /// The kind (`stall-secs`, `reconnect-secs`).
+        kind: String,
+        /// The duration asked for.
+        secs: f64,
+    },
+    /// No such kind.
+    #[error(
+        "unknown kind '{kind}' (drop, garble, stall, reset, disconnect, exposure, stall-secs, \
+         reconnect-secs)"
+    )]
+    UnknownKind {
+        /// The kind as written.
+        kind: String,
+    },
 }
 
 impl FaultSpec {
@@ -58,26 +103,35 @@ impl FaultSpec {
 
     /// Parses a spec such as `drop=0.05,garble=0.01,reset=0.001`.
     pub fn parse(spec: &str) -> Result<Self, FaultSpecError> {
-        let fail = |why: String| FaultSpecError {
+        let fail = |why: FaultSpecErrorKind| FaultSpecError {
             spec: spec.to_string(),
             why,
         };
         let mut f = FaultSpec::none();
         for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let (k, v) = item
-                .split_once('=')
-                .ok_or_else(|| fail(format!("'{item}' is not kind=value")))?;
+            let (k, v) = item.split_once('=').ok_or_else(|| {
+                fail(FaultSpecErrorKind::NotKindValue {
+                    item: item.to_string(),
+                })
+            })?;
             let v: f64 = v
                 .trim()
                 .parse()
                 .ok()
                 .filter(|v: &f64| v.is_finite() && *v >= 0.0)
-                .ok_or_else(|| fail(format!("'{v}' is not a non-negative number")))?;
+                .ok_or_else(|| {
+                    fail(FaultSpecErrorKind::NotANumber {
+                        value: v.to_string(),
+                    })
+                })?;
             let rate = |v: f64| {
                 if v <= 1.0 {
                     Ok(v)
                 } else {
-                    Err(fail(format!("rate {v} of '{k}' is above 1")))
+                    Err(fail(FaultSpecErrorKind::RateAboveOne {
+                        kind: k.to_string(),
+                        rate: v,
+                    }))
                 }
             };
             match k.trim() {
@@ -90,10 +144,9 @@ impl FaultSpec {
                 "stall-secs" => f.stall_time = duration(k, v).map_err(fail)?,
                 "reconnect-secs" => f.reconnect_time = duration(k, v).map_err(fail)?,
                 other => {
-                    return Err(fail(format!(
-                        "unknown kind '{other}' (drop, garble, stall, reset, disconnect, \
-                         exposure, stall-secs, reconnect-secs)"
-                    )))
+                    return Err(fail(FaultSpecErrorKind::UnknownKind {
+                        kind: other.to_string(),
+                    }))
                 }
             }
         }
@@ -105,13 +158,14 @@ impl FaultSpec {
 /// timeout, and keeps the figure inside what a `Duration` holds.
 pub const MAX_FAULT_SECS: f64 = 3600.0;
 
-fn duration(kind: &str, v: f64) -> Result<Duration, String> {
+fn duration(kind: &str, v: f64) -> Result<Duration, FaultSpecErrorKind> {
     if v <= MAX_FAULT_SECS {
         Ok(Duration::from_secs_f64(v))
     } else {
-        Err(format!(
-            "'{kind}' of {v} s is above {MAX_FAULT_SECS} s (an hour)"
-        ))
+        Err(FaultSpecErrorKind::TooLong {
+            kind: kind.to_string(),
+            secs: v,
+        })
     }
 }
 
@@ -239,10 +293,14 @@ mod tests {
         assert_eq!((f.drop, f.garble), (0.1, 0.2));
         assert_eq!(f.stall_time, Duration::from_secs(2));
         assert!(FaultSpec::parse("drop=2").is_err());
-        assert!(FaultSpec::parse("dorp=0.1")
-            .unwrap_err()
-            .to_string()
-            .contains("dorp"));
+        let e = FaultSpec::parse("dorp=0.1").unwrap_err();
+        assert_eq!(
+            e.why,
+            FaultSpecErrorKind::UnknownKind {
+                kind: "dorp".into()
+            }
+        );
+        assert!(e.to_string().contains("dorp"), "{e}");
         assert!(FaultSpec::parse("drop").is_err());
         assert!(FaultSpec::parse("drop=-1").is_err());
         for huge in ["stall-secs=1e20", "reconnect-secs=1e300", "stall-secs=3601"] {

@@ -27,17 +27,25 @@ pub enum Speed {
     Factor(f64),
 }
 
+/// A speed that is neither `instant` nor a factor in range.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("speed '{value}' is neither 'instant' nor a factor from {MIN_SPEED} to {MAX_SPEED:e}")]
+pub struct SpeedError {
+    /// The speed as written.
+    pub value: String,
+}
+
 impl std::str::FromStr for Speed {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = SpeedError;
+    fn from_str(s: &str) -> Result<Self, SpeedError> {
         if s == "instant" {
             return Ok(Speed::Instant);
         }
         match s.parse::<f64>() {
             Ok(x) if x.is_finite() && (MIN_SPEED..=MAX_SPEED).contains(&x) => Ok(Speed::Factor(x)),
-            _ => Err(format!(
-                "speed '{s}' is neither 'instant' nor a factor from {MIN_SPEED} to {MAX_SPEED:e}"
-            )),
+            _ => Err(SpeedError {
+                value: s.to_string(),
+            }),
         }
     }
 }

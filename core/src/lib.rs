@@ -8,9 +8,10 @@
 //! - [`tabulate`]: reciprocity augmentation, duplicate averaging, axes, the noise estimate.
 //! - [`interp`]: the kernels — Renka's cubic Shepard (CSHEP2D), not-a-knot spline, PCHIP,
 //!   local quadratic smoothing, the retro-lobe fit, a vectorised exponential.
-//! - [`complete`]: the completion pipeline and its grids; `complete::paper`, the paper's
-//!   method; [`complete::hemisphere`], the default (log q on the hemisphere, retro lobe), in
-//!   slices, their combination across θi, and reciprocity.
+//! - [`complete`]: the completion pipeline; `complete::grid`, the output grids
+//!   ([`complete::GridSpec`]); `complete::paper`, the paper's method; [`complete::hemisphere`],
+//!   the default (log q on the hemisphere, retro lobe), in slices, their combination across
+//!   θi, and reciprocity.
 //! - [`table`]: the completed table, its axes and subsets, trilinear lookup, ρ(θi).
 //! - [`scene`]: scenes (ranges, geometries, road layouts) and the cells they need.
 //! - [`road`]: road-lighting outputs: CIE r-table, Q0, S1, S2, classes, Qd, RL.

@@ -16,9 +16,12 @@
 //! Negative values, which the cubic Shepard can give in the grazing corner, are kept in paper
 //! mode (faithfulness) and counted in a warning.
 
+mod grid;
 pub mod hemisphere;
 mod paper;
 
+use grid::grid_axes;
+pub use grid::{adaptive_phr, GridError, GridSpec};
 use paper::paper;
 
 use crate::raw::Sample;
@@ -43,27 +46,6 @@ pub enum Method {
     Smoothed,
 }
 
-/// Which grid the completed table is written on.
-#[derive(Debug, Clone, PartialEq, Default, serde::Deserialize)]
-#[serde(try_from = "String")]
-#[non_exhaustive]
-pub enum GridSpec {
-    /// The method's own default: `Measured` for the paper's method, `Adaptive` otherwise.
-    #[default]
-    Default,
-    /// The paper's grid: every θi after reciprocity plus 90; φr and θr: every value present
-    /// after reciprocity.
-    Measured,
-    /// Uniform steps (degrees): θi 0..90, φr 0..180, θr 0..89.
-    Uniform(f64),
-    /// 1° in θi and θr (0..90; a retro lobe a few degrees wide lies along their diagonal, so
-    /// linear interpolation needs that step everywhere), φr every 0.5° near the retro side,
-    /// every 1° near the specular side, 5° between.
-    Adaptive,
-    /// Explicit axes.
-    Axes(Axes),
-}
-
 /// Names as configs and the command line spell them (`FromStr` reads them back).
 impl std::fmt::Display for Method {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -75,20 +57,13 @@ impl std::fmt::Display for Method {
     }
 }
 
-impl std::fmt::Display for GridSpec {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+impl Method {
+    /// The grid [`GridSpec::Default`] stands for with this method: the measured angles for
+    /// the paper's, the adaptive grid for the hemisphere methods.
+    pub fn default_grid(self) -> GridSpec {
         match self {
-            GridSpec::Default => f.write_str("default"),
-            GridSpec::Measured => f.write_str("measured"),
-            GridSpec::Adaptive => f.write_str("adaptive"),
-            GridSpec::Uniform(step) => write!(f, "{step}"),
-            GridSpec::Axes(a) => write!(
-                f,
-                "explicit axes ({}×{}×{})",
-                a.ti.len(),
-                a.phr.len(),
-                a.tr.len()
-            ),
+            Method::Paper => GridSpec::Measured,
+            Method::Hemisphere | Method::Smoothed => GridSpec::Adaptive,
         }
     }
 }
@@ -96,13 +71,6 @@ impl std::fmt::Display for GridSpec {
 impl TryFrom<String> for Method {
     type Error = ParseNameError;
     fn try_from(s: String) -> Result<Method, ParseNameError> {
-        s.parse()
-    }
-}
-
-impl TryFrom<String> for GridSpec {
-    type Error = ParseNameError;
-    fn try_from(s: String) -> Result<GridSpec, ParseNameError> {
         s.parse()
     }
 }
@@ -125,48 +93,7 @@ impl std::str::FromStr for Method {
     }
 }
 
-impl std::str::FromStr for GridSpec {
-    type Err = ParseNameError;
-
-    /// The grid called `name` (CLI flag and config key): a name, or a step in degrees.
-    fn from_str(name: &str) -> Result<GridSpec, ParseNameError> {
-        match name {
-            "default" => Ok(GridSpec::Default),
-            "measured" => Ok(GridSpec::Measured),
-            "adaptive" => Ok(GridSpec::Adaptive),
-            step => match step.parse::<f64>() {
-                Ok(s) if s.is_finite() && (0.05..=45.0).contains(&s) => Ok(GridSpec::Uniform(s)),
-                _ => Err(ParseNameError {
-                    what: "grid",
-                    value: step.to_string(),
-                    expected: "measured, adaptive, default, or a step in degrees from 0.05 to 45",
-                }),
-            },
-        }
-    }
-}
-
 pub use crate::table::Axes;
-
-/// The adaptive grid's φr axis.
-pub fn adaptive_phr() -> Vec<f64> {
-    let mut v: Vec<f64> = (0..=10).map(|i| 0.5 * i as f64).collect();
-    v.extend((6..=10).map(f64::from));
-    v.extend((6..=10).map(|i| 2.0 * i as f64));
-    v.extend((5..=31).map(|i| 5.0 * i as f64));
-    v.extend((80..=85).map(|i| 2.0 * i as f64));
-    v.extend((171..=180).map(f64::from));
-    tabulate::axis(v)
-}
-
-fn steps(to: f64, step: f64) -> Vec<f64> {
-    let n = (to / step + 1e-9).floor() as usize;
-    let mut v: Vec<f64> = (0..=n).map(|i| (i as f64 * step).min(to)).collect();
-    if (v[v.len() - 1] - to).abs() > 1e-9 {
-        v.push(to);
-    }
-    v
-}
 
 /// Completion options.
 #[derive(Debug, Clone, Default)]
@@ -194,8 +121,8 @@ pub enum CompleteError {
     #[error("no samples to complete")]
     Empty,
     /// A requested grid axis is empty or not increasing.
-    #[error("grid axis {0} is empty or not strictly increasing")]
-    BadGrid(&'static str),
+    #[error(transparent)]
+    BadGrid(#[from] GridError),
     /// The computation produced non-finite values; nothing is written.
     #[error(
         "the completion produced {count} non-finite value(s), first at (θi, φr, θr) = \
@@ -293,7 +220,7 @@ pub fn complete_for(
     if tab.samples.is_empty() {
         return Err(CompleteError::Empty);
     }
-    let axes = grid_axes(tab, &opts.grid, opts.method)?;
+    let axes = grid_axes(tab, &opts.grid, &opts.method.default_grid())?;
     let subset = scene.map(|s| s.subset(&axes));
     let mut warnings = Vec::new();
     check_support(tab, &mut warnings)?;
@@ -360,44 +287,6 @@ pub fn complete_for(
         }
     }
     Ok(Completion { table, warnings })
-}
-
-fn grid_axes(tab: &Tabulated, g: &GridSpec, method: Method) -> Result<Axes, CompleteError> {
-    let s = &tab.samples;
-    match g {
-        GridSpec::Default => match method {
-            Method::Paper => grid_axes(tab, &GridSpec::Measured, method),
-            Method::Hemisphere | Method::Smoothed => grid_axes(tab, &GridSpec::Adaptive, method),
-        },
-        GridSpec::Uniform(step) => {
-            if !(step.is_finite() && *step >= 0.05 && *step <= 45.0) {
-                return Err(CompleteError::BadGrid("step"));
-            }
-            Ok(Axes {
-                ti: steps(90.0, *step),
-                phr: steps(180.0, *step),
-                tr: steps(89.0, *step),
-            })
-        }
-        GridSpec::Adaptive => Ok(Axes {
-            ti: steps(90.0, 1.0),
-            phr: adaptive_phr(),
-            tr: steps(90.0, 1.0),
-        }),
-        GridSpec::Measured => Ok(Axes {
-            ti: tabulate::axis(s.iter().map(|p| p.ti).chain([90.0])),
-            phr: tabulate::axis(s.iter().map(|p| p.phr)),
-            tr: tabulate::axis(s.iter().map(|p| p.tr)),
-        }),
-        GridSpec::Axes(a) => {
-            for (name, v) in [("ti", &a.ti), ("phr", &a.phr), ("tr", &a.tr)] {
-                if v.is_empty() || !v.windows(2).all(|w| w[0] < w[1]) {
-                    return Err(CompleteError::BadGrid(name));
-                }
-            }
-            Ok(a.clone())
-        }
-    }
 }
 
 #[cfg(test)]

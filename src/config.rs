@@ -40,6 +40,9 @@ use serde::Deserialize;
 use crate::instrument::driver::DriverSettings;
 use crate::instrument::profile::MotionProfile;
 
+/// The embedded simulator's settings (`[instruments.NAME.simulator]`), defined with it.
+pub use crate::embedded_sim::SimulatorConfig;
+
 /// A configuration that cannot be used: the file, the key's path in it (when one key is at
 /// fault, e.g. `instruments.sim.driver.timeout_secs`), and what is wrong.
 #[derive(Debug, thiserror::Error)]
@@ -121,34 +124,6 @@ impl InstrumentConfig {
     /// Whether this is the embedded simulator.
     pub fn is_sim(&self) -> bool {
         self.port == "sim"
-    }
-}
-
-/// Settings of the embedded simulator.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimulatorConfig {
-    /// Sample preset (`asphalt`, `marking`, `marking-cusp`, `lambert`).
-    pub sample: String,
-    /// `"instant"` or a real-time factor (`"1"` = real time, `"20"` = 20× faster).
-    pub speed: String,
-    /// Seed of noise and faults.
-    pub seed: u64,
-    /// Relative noise.
-    pub noise: f64,
-    /// Fault spec (see gonio-sim).
-    pub faults: String,
-}
-
-impl Default for SimulatorConfig {
-    fn default() -> Self {
-        SimulatorConfig {
-            sample: "asphalt".into(),
-            speed: "instant".into(),
-            seed: 1,
-            noise: 0.02,
-            faults: String::new(),
-        }
     }
 }
 

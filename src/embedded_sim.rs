@@ -10,12 +10,40 @@
 
 use std::path::PathBuf;
 
+use serde::Deserialize;
 use tokio::sync::watch;
 
-use crate::config::SimulatorConfig;
 use crate::instrument::driver::Connector;
 use crate::instrument::serial::{self, OpenError};
 use crate::setting::SettingError;
+
+/// Settings of the embedded simulator (`[instruments.NAME.simulator]` in the config).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulatorConfig {
+    /// Sample preset (`asphalt`, `marking`, `marking-cusp`, `lambert`).
+    pub sample: String,
+    /// `"instant"` or a real-time factor (`"1"` = real time, `"20"` = 20× faster).
+    pub speed: String,
+    /// Seed of noise and faults.
+    pub seed: u64,
+    /// Relative noise.
+    pub noise: f64,
+    /// Fault spec (see gonio-sim).
+    pub faults: String,
+}
+
+impl Default for SimulatorConfig {
+    fn default() -> Self {
+        SimulatorConfig {
+            sample: "asphalt".into(),
+            speed: "instant".into(),
+            seed: 1,
+            noise: 0.02,
+            faults: String::new(),
+        }
+    }
+}
 
 /// Checks a config's simulator settings; the message names the key below the instrument's.
 pub fn check(s: &SimulatorConfig) -> Result<(), SettingError> {

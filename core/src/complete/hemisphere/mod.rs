@@ -43,27 +43,14 @@ mod slices;
 
 use combine::{theta_i_weights, Combine};
 use reciprocity::symmetrize;
-use slices::{finish_slice, prepare_slice, slice_reach, SliceGrid, SliceNodes};
+use slices::{
+    finish_slice, prepare_slice, slice_reach, GriddedSlice, SliceGrid, SliceNodes, LOBE_CUT,
+};
 
-/// S = q − L is kept above this fraction of q (noise at a lobe's peak must not make ln S
-/// undefined).
-const SMOOTH_FLOOR: f64 = 0.05;
-/// Nodes within this azimuth (degrees) of the lighting plane are mirrored across it.
-const MIRROR_BAND: f64 = 45.0;
-/// Nodes per nodal fit and per weight radius. Smaller than Scilab's 17 and 30: ln S is smooth
-/// once the lobe is out, the mirrored disks are dense, and the fits are most of the run time.
-const FIT_NODES: usize = 13;
-const WEIGHT_NODES: usize = 20;
 /// Slices with fewer nodes are not gridded.
 const MIN_SLICE_NODES: usize = 30;
-/// The lobe is left out (at the nodes and in the table) beyond the retro angle where it falls
-/// below this fraction of its peak.
-const LOBE_CUT: f64 = 1e-9;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
-
-/// A gridded slice and the warning its gridding gave, if any.
-type GriddedSlice = (SliceGrid, Option<String>);
 
 pub use crate::table::Subset;
 

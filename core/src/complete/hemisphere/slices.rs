@@ -4,7 +4,6 @@
 
 use std::sync::Arc;
 
-use super::{GriddedSlice, FIT_NODES, LOBE_CUT, MIRROR_BAND, SMOOTH_FLOOR, WEIGHT_NODES};
 use crate::angles::{angle_between, light_dir, view_dir_trig};
 use crate::interp::lobe::{grazing_t, RetroLobe};
 use crate::interp::pchip;
@@ -14,6 +13,22 @@ use crate::interp::shepard::{
 use crate::interp::smooth::Smoother;
 use crate::raw::Sample;
 use crate::tabulate;
+
+/// S = q − L is kept above this fraction of q (noise at a lobe's peak must not make ln S
+/// undefined).
+const SMOOTH_FLOOR: f64 = 0.05;
+/// Nodes within this azimuth (degrees) of the lighting plane are mirrored across it.
+const MIRROR_BAND: f64 = 45.0;
+/// Nodes per nodal fit and per weight radius. Smaller than Scilab's 17 and 30: ln S is smooth
+/// once the lobe is out, the mirrored disks are dense, and the fits are most of the run time.
+const FIT_NODES: usize = 13;
+const WEIGHT_NODES: usize = 20;
+/// The lobe is left out (at the nodes and in the table) beyond the retro angle where it falls
+/// below this fraction of its peak.
+pub(super) const LOBE_CUT: f64 = 1e-9;
+
+/// A gridded slice and the warning its gridding gave, if any.
+pub(super) type GriddedSlice = (SliceGrid, Option<String>);
 
 /// One θi slice of the smooth part, resampled on the output (φr, θr) grid.
 pub(super) struct SliceGrid {

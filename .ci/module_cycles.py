@@ -43,6 +43,7 @@ def blank(text):
     """Comments and string/char literals replaced by spaces (newlines kept), in one pass."""
     out, i, n = [], 0, len(text)
     keep = lambda a, b: out.append(re.sub(r"[^\n]", " ", text[a:b]))
+    word = lambda k: k >= 0 and (text[k].isalnum() or text[k] == "_")
     while i < n:
         c, two = text[i], text[i : i + 2]
         if two == "//":
@@ -59,7 +60,7 @@ def blank(text):
                         break
                 else:
                     j += 1
-        elif m := re.match(r'b?r(#*)"', text[i:]) if c in "br" and (i == 0 or not (text[i - 1].isalnum() or text[i - 1] == "_")) else None:
+        elif m := re.match(r'b?r(#*)"', text[i:]) if c in "br" and not word(i - 1) else None:
             j = text.find('"' + m.group(1), i + m.end())
             j = n if j == -1 else j + 1 + len(m.group(1))
         elif c == '"':

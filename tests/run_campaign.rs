@@ -60,11 +60,19 @@ fn small_plan() -> String {
 
 const FAST_DRIVER: &str = "timeout_secs = 0.3\nmotion_timeout_secs = 1.0\nmeasure_timeout_secs = 1.0\nretry_initial_secs = 0.001\nreconnect_initial_secs = 0.05\nreconnect_max_secs = 0.5\nreconnect_attempts = 40";
 
-fn only_run(dir: &Path) -> PathBuf {
-    let runs: Vec<PathBuf> = std::fs::read_dir(dir.join("runs/c"))
-        .unwrap()
+/// The run directories of `campaign_dir`, without the hidden `.creating-*` staging directory
+/// a run is written in before it is renamed into place.
+fn run_dirs(campaign_dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(campaign_dir)
+        .into_iter()
+        .flatten()
         .map(|e| e.unwrap().path())
-        .collect();
+        .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
+        .collect()
+}
+
+fn only_run(dir: &Path) -> PathBuf {
+    let runs = run_dirs(&dir.join("runs/c"));
     assert_eq!(runs.len(), 1, "{runs:?}");
     runs.into_iter().next().unwrap()
 }
@@ -344,10 +352,7 @@ fn sigterm_marks_the_run_interrupted_and_it_resumes() {
         .unwrap();
     let runs = d.path().join("runs/c");
     let started = Instant::now();
-    while std::fs::read_dir(&runs)
-        .map(|mut r| r.next().is_none())
-        .unwrap_or(true)
-    {
+    while run_dirs(&runs).is_empty() {
         assert!(started.elapsed() < Duration::from_secs(30));
         std::thread::sleep(Duration::from_millis(20));
     }

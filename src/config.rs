@@ -40,6 +40,9 @@ use serde::Deserialize;
 use crate::instrument::driver::DriverSettings;
 use crate::instrument::profile::MotionProfile;
 
+/// The embedded simulator's settings (`[instruments.NAME.simulator]`), defined with it.
+pub use crate::embedded_sim::SimulatorConfig;
+
 /// A configuration that cannot be used: the file, the key's path in it (when one key is at
 /// fault, e.g. `instruments.sim.driver.timeout_secs`), and what is wrong.
 #[derive(Debug, thiserror::Error)]
@@ -121,34 +124,6 @@ impl InstrumentConfig {
     /// Whether this is the embedded simulator.
     pub fn is_sim(&self) -> bool {
         self.port == "sim"
-    }
-}
-
-/// Settings of the embedded simulator.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimulatorConfig {
-    /// Sample preset (`asphalt`, `marking`, `marking-cusp`, `lambert`).
-    pub sample: String,
-    /// `"instant"` or a real-time factor (`"1"` = real time, `"20"` = 20× faster).
-    pub speed: String,
-    /// Seed of noise and faults.
-    pub seed: u64,
-    /// Relative noise.
-    pub noise: f64,
-    /// Fault spec (see gonio-sim).
-    pub faults: String,
-}
-
-impl Default for SimulatorConfig {
-    fn default() -> Self {
-        SimulatorConfig {
-            sample: "asphalt".into(),
-            speed: "instant".into(),
-            seed: 1,
-            noise: 0.02,
-            faults: String::new(),
-        }
     }
 }
 
@@ -282,8 +257,19 @@ fn normalize(p: &Path) -> PathBuf {
     out
 }
 
+/// A name that cannot be used as one path component inside the output directory.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "'{name}' must be 1–100 characters of letters, digits, '-', '_' or '.', not starting with \
+     '.' (it names a directory inside the output directory)"
+)]
+pub struct NameError {
+    /// The name as written.
+    pub name: String,
+}
+
 /// Whether `name` can be used as one path component inside the output directory.
-pub fn check_name(name: &str) -> Result<(), String> {
+pub fn check_name(name: &str) -> Result<(), NameError> {
     let ok = !name.is_empty()
         && name.len() <= 100
         && !name.starts_with('.')
@@ -293,10 +279,9 @@ pub fn check_name(name: &str) -> Result<(), String> {
     if ok {
         Ok(())
     } else {
-        Err(format!(
-            "'{name}' must be 1–100 characters of letters, digits, '-', '_' or '.', not \
-             starting with '.' (it names a directory inside the output directory)"
-        ))
+        Err(NameError {
+            name: name.to_string(),
+        })
     }
 }
 
@@ -330,7 +315,8 @@ impl Config {
         let base = std::fs::canonicalize(&base).unwrap_or(base);
         cfg.source = path.to_path_buf();
         cfg.output = normalize(&base.join(&cfg.output));
-        let tz = crate::schedule::time_zone(&cfg.timezone).map_err(|m| at("timezone".into(), m))?;
+        let tz = crate::schedule::time_zone(&cfg.timezone)
+            .map_err(|e| at("timezone".into(), e.to_string()))?;
         if cfg.instruments.is_empty() {
             return Err(at(
                 "instruments".into(),
@@ -339,7 +325,7 @@ impl Config {
         }
         for (name, inst) in &cfg.instruments {
             let key = format!("instruments.{name}");
-            check_name(name).map_err(|m| at(key.clone(), m))?;
+            check_name(name).map_err(|e| at(key.clone(), e.to_string()))?;
             inst.driver
                 .validate()
                 .map_err(|e| at(format!("{key}.driver.{}", e.key), e.message))?;
@@ -371,8 +357,8 @@ impl Config {
             .flatten();
         for (i, c) in cfg.campaigns.iter_mut().enumerate() {
             let key = format!("campaign[{i}] ('{}')", c.name);
-            check_name(&c.name).map_err(|m| at(format!("{key}.name"), m))?;
-            check_name(&c.sample).map_err(|m| at(format!("{key}.sample"), m))?;
+            check_name(&c.name).map_err(|e| at(format!("{key}.name"), e.to_string()))?;
+            check_name(&c.sample).map_err(|e| at(format!("{key}.sample"), e.to_string()))?;
             if !seen.insert(c.name.clone()) {
                 return Err(at(
                     format!("{key}.name"),
@@ -432,7 +418,7 @@ impl Config {
             }
             if let Some(pattern) = &c.schedule {
                 crate::schedule::Schedule::parse(pattern, tz.clone())
-                    .map_err(|m| at(format!("{key}.schedule"), m))?;
+                    .map_err(|e| at(format!("{key}.schedule"), e.to_string()))?;
             }
         }
         Ok(cfg)

@@ -10,12 +10,40 @@
 
 use std::path::PathBuf;
 
+use serde::Deserialize;
 use tokio::sync::watch;
 
-use crate::config::SimulatorConfig;
 use crate::instrument::driver::Connector;
 use crate::instrument::serial::{self, OpenError};
 use crate::setting::SettingError;
+
+/// Settings of the embedded simulator (`[instruments.NAME.simulator]` in the config).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulatorConfig {
+    /// Sample preset (`asphalt`, `marking`, `marking-cusp`, `lambert`).
+    pub sample: String,
+    /// `"instant"` or a real-time factor (`"1"` = real time, `"20"` = 20× faster).
+    pub speed: String,
+    /// Seed of noise and faults.
+    pub seed: u64,
+    /// Relative noise.
+    pub noise: f64,
+    /// Fault spec (see gonio-sim).
+    pub faults: String,
+}
+
+impl Default for SimulatorConfig {
+    fn default() -> Self {
+        SimulatorConfig {
+            sample: "asphalt".into(),
+            speed: "instant".into(),
+            seed: 1,
+            noise: 0.02,
+            faults: String::new(),
+        }
+    }
+}
 
 /// Checks a config's simulator settings; the message names the key below the instrument's.
 pub fn check(s: &SimulatorConfig) -> Result<(), SettingError> {
@@ -34,7 +62,7 @@ pub fn check(s: &SimulatorConfig) -> Result<(), SettingError> {
         }
         s.speed
             .parse::<gonio_sim::server::Speed>()
-            .map_err(|m| SettingError::new("simulator.speed", m))?;
+            .map_err(|e| SettingError::new("simulator.speed", e.to_string()))?;
         if !(s.noise.is_finite() && s.noise >= 0.0 && s.noise < 1.0) {
             return Err(SettingError::new("simulator.noise", "must be in [0, 1)"));
         }

@@ -8,9 +8,10 @@
 //! - [`tabulate`]: reciprocity augmentation, duplicate averaging, axes, the noise estimate.
 //! - [`interp`]: the kernels — Renka's cubic Shepard (CSHEP2D), not-a-knot spline, PCHIP,
 //!   local quadratic smoothing, the retro-lobe fit, a vectorised exponential.
-//! - [`complete`]: the completion pipeline and its grids; `complete::paper`, the paper's
-//!   method; [`complete::hemisphere`], the default (log q on the hemisphere, retro lobe), in
-//!   slices, their combination across θi, and reciprocity.
+//! - [`complete`]: the completion pipeline; `complete::grid`, the output grids
+//!   ([`complete::GridSpec`]); `complete::paper`, the paper's method; [`complete::hemisphere`],
+//!   the default (log q on the hemisphere, retro lobe), in slices, their combination across
+//!   θi, and reciprocity.
 //! - [`table`]: the completed table, its axes and subsets, trilinear lookup, ρ(θi).
 //! - [`scene`]: scenes (ranges, geometries, road layouts) and the cells they need.
 //! - [`road`]: road-lighting outputs: CIE r-table, Q0, S1, S2, classes, Qd, RL.
@@ -30,3 +31,17 @@ pub mod road;
 pub mod scene;
 pub mod table;
 pub mod tabulate;
+
+/// A name that is none of those a setting or flag accepts (a completion method, a grid, a
+/// planning strategy…): `unknown {what} '{value}' ({expected})`. The `FromStr` (and serde
+/// `try_from`) error of gonio's named enums, so the CLI and the config say it alike.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {what} '{value}' ({expected})")]
+pub struct ParseNameError {
+    /// What was being named, e.g. `completion method`.
+    pub what: &'static str,
+    /// The name given.
+    pub value: String,
+    /// What would have been accepted, e.g. `one of: hemisphere, smoothed, paper`.
+    pub expected: &'static str,
+}

@@ -38,7 +38,7 @@ use tracing::Instrument as _;
 mod lock;
 mod status;
 
-pub use lock::{lock, running_daemon, Lock, LockInfo};
+pub use lock::{lock, running_daemon, Lock, LockError, LockInfo};
 pub use status::status;
 
 use crate::campaign::{self, RunOptions};
@@ -549,7 +549,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
     /// closed without a stop (its sender died), is a failure: the daemon stops as it would on
     /// a stop — runs interrupted, resumable — and says why, so that the process exits non-zero
     /// and a service manager restarts it rather than taking a silent death for a clean exit.
-    pub async fn run(mut self, mut control: mpsc::Receiver<Control>) -> Result<(), String> {
+    pub async fn run(mut self, mut control: mpsc::Receiver<Control>) -> Result<(), Failure> {
         let mut failure = None;
         self.start();
         loop {
@@ -578,7 +578,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                         // resumed at the next start).
                         let inst = self.task_instrument.remove(&e.id()).unwrap_or_default();
                         self.busy.remove(&inst);
-                        let why = format!("the run on instrument '{inst}' panicked: {e}");
+                        let why = Failure::RunPanicked { instrument: inst, source: e };
                         tracing::error!("{why}; stopping the daemon");
                         failure = Some(why);
                         break;
@@ -588,7 +588,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                     Some(Control::Reload(cfg)) => self.reload(*cfg),
                     Some(Control::Stop) => break,
                     None => {
-                        let why = "the signal handler stopped unexpectedly".to_string();
+                        let why = Failure::ControlLost;
                         tracing::error!("{why}; stopping the daemon");
                         failure = Some(why);
                         break;
@@ -660,14 +660,31 @@ pub enum DaemonError {
     Config(#[from] ConfigError),
     /// The daemon ran and failed (a task panicked); the runs are resumable.
     #[error("daemon failed: {0}")]
-    Failed(String),
+    Failed(#[from] Failure),
+}
+
+/// Why a running daemon stopped by itself (the runs are interrupted, resumable).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Failure {
+    /// A run task panicked (a bug): its run directory says where it stopped.
+    #[error("the run on instrument '{instrument}' panicked: {source}")]
+    RunPanicked {
+        /// The instrument it ran on.
+        instrument: String,
+        /// The task's end.
+        source: tokio::task::JoinError,
+    },
+    /// The control channel closed without a stop: its sender (the signal handler) died.
+    #[error("the signal handler stopped unexpectedly")]
+    ControlLost,
 }
 
 /// `gonio daemon CONFIG`: validates, locks, wires the signals and runs until SIGTERM/SIGINT.
 pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
     let cfg = Config::load(config_path)?;
     check_startup(&cfg)?;
-    let _lock = lock(&cfg).map_err(|message| ConfigError::new(&cfg.source, None, message))?;
+    let _lock = lock(&cfg).map_err(|e| ConfigError::new(&cfg.source, None, e.to_string()))?;
     // The handlers are in place before the daemon says it started: a signal sent on that line
     // must not find the default action (death without a word, SIGHUP included).
     use tokio::signal::unix::{signal, SignalKind};
@@ -714,7 +731,7 @@ pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
             tracing::info!("daemon stopped");
             Ok(())
         }
-        Err(why) => Err(DaemonError::Failed(why)),
+        Err(why) => Err(why.into()),
     }
 }
 
@@ -822,9 +839,11 @@ mod tests {
             .await
             .expect("the daemon stops by itself")
             .unwrap_err();
+        assert!(matches!(e, Failure::RunPanicked { .. }), "{e}");
+        let text = e.to_string();
         assert!(
-            e.contains("panicked") && e.contains("a bug in the run"),
-            "{e}"
+            text.contains("panicked") && text.contains("a bug in the run"),
+            "{text}"
         );
 
         let rec = Recorder {
@@ -843,7 +862,8 @@ mod tests {
         tokio::time::sleep(Duration::from_secs(3)).await;
         drop(tx);
         let e = h.await.unwrap().unwrap_err();
-        assert!(e.contains("signal handler"), "{e}");
+        assert!(matches!(e, Failure::ControlLost), "{e}");
+        assert!(e.to_string().contains("signal handler"), "{e}");
     }
 
     const INSTRUMENT: &str = "\n[instruments.sim]\nport = \"sim\"\n";
@@ -1097,7 +1117,13 @@ schedule = "*/10 * * * * *"
         let info = running_daemon(&cfg.output).expect("seen as running");
         assert_eq!(info.pid, std::process::id());
         let e = lock(&cfg).err().expect("second lock refused");
-        assert!(e.contains("another daemon"), "{e}");
+        match &e {
+            LockError::Held {
+                holder: Some(i), ..
+            } => assert_eq!(i.pid, std::process::id()),
+            other => panic!("{other}"),
+        }
+        assert!(e.to_string().contains("another daemon"), "{e}");
         drop(held);
         assert!(running_daemon(&cfg.output).is_none());
     }

@@ -29,7 +29,7 @@
 use rayon::prelude::*;
 
 use crate::angles::retro_angle;
-use crate::interp::lobe::{self, grazing_t};
+use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::smooth::Smoother;
 use crate::interp::vexp;
 use crate::raw::Sample;
@@ -112,7 +112,13 @@ pub fn complete_subset(
     let (t_out, j_out, k_out) = (&out.ti, &out.phr, &out.tr);
     let whole = only.is_none();
     let mut slices = tabulate::slices(samples);
-    let lobe = lobe::fit(&slices).map(|l| l.capped(samples));
+    let fitted = lobe::fit(&slices);
+    let lobe = fitted.as_ref().map(|f| f.lobe.capped(samples));
+    // The lobes the data cannot tell from it, capped the same way (for the uncertainty).
+    let alternatives: Vec<RetroLobe> = fitted
+        .iter()
+        .flat_map(|f| f.alternatives.iter().map(|l| l.capped(samples)))
+        .collect();
     let doubt = lobe
         .as_ref()
         .and_then(|l| lobe::rim_fit(&slices, l))
@@ -376,6 +382,8 @@ pub fn complete_subset(
             let mut u_lobe = vec![0.0; nj];
             let (mut lobe_at, mut lobe_ln, mut lobe_q) = (Vec::new(), Vec::new(), Vec::new());
             let mut lobe_rise = Vec::new();
+            let (mut lobe_alpha, mut alt_at, mut alt_ln, mut alt_q) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             // Per θr, the pair's row (in the block's copy) is contiguous in φr; the block (≤ one
             // θi of the table) stays in cache for the strided writes.
             for (ko, &k) in k_out.iter().enumerate() {
@@ -388,6 +396,7 @@ pub fn complete_subset(
                     lobe_at.clear();
                     lobe_ln.clear();
                     lobe_rise.clear();
+                    lobe_alpha.clear();
                     for (je, &j) in j_out.iter().enumerate() {
                         let cos_a = si * sr * phr_cos[j] + ci * cr;
                         if cos_a > cos_reach {
@@ -398,6 +407,7 @@ pub fn complete_subset(
                                 cos_a.acos().to_degrees()
                             };
                             lobe_at.push(je);
+                            lobe_alpha.push(alpha);
                             let ln_l = l.ln_value_at(ti_t[i], tr_t[k], alpha);
                             lobe_ln.push(ln_l);
                             if let Some(d) = &doubt {
@@ -413,10 +423,34 @@ pub fn complete_subset(
                     lobe_q.resize(lobe_ln.len(), 0.0);
                     vexp::exp_into(&lobe_ln, &mut lobe_q);
                     let t_bar = 0.5 * (ti_t[i] + tr_t[k]);
+                    // The lobes the data cannot tell apart, where the lobe is more than a
+                    // thousandth of the value: how far each moves ln q from the table's.
+                    alt_at.clear();
+                    alt_ln.clear();
+                    if !alternatives.is_empty() {
+                        for (n, (&je, v)) in lobe_at.iter().zip(&lobe_q).enumerate() {
+                            if *v > 1e-3 * smooth[je] {
+                                alt_at.push(n);
+                                for a in &alternatives {
+                                    alt_ln.push(a.ln_value_at(ti_t[i], tr_t[k], lobe_alpha[n]));
+                                }
+                            }
+                        }
+                        alt_q.resize(alt_ln.len(), 0.0);
+                        vexp::exp_into(&alt_ln, &mut alt_q);
+                    }
+                    let mut spread = vec![0.0; lobe_at.len()];
+                    for (&n, alts) in alt_at.iter().zip(alt_q.chunks(alternatives.len().max(1))) {
+                        let (s, v) = (smooth[lobe_at[n]], lobe_q[n]);
+                        spread[n] = alts
+                            .iter()
+                            .map(|&a| ((a - v) / (s + v)).ln_1p().abs())
+                            .fold(0.0, f64::max);
+                    }
                     for (n, (&je, v)) in lobe_at.iter().zip(&lobe_q).enumerate() {
                         if let Some(d) = &doubt {
                             let share = v / (smooth[je] + v);
-                            u_lobe[je] = d.at(share, lobe_rise[n], t_bar);
+                            u_lobe[je] = d.at(share, lobe_rise[n], t_bar).hypot(spread[n]);
                         }
                         smooth[je] += v;
                     }

@@ -46,9 +46,9 @@ pub(super) const SLOPE: f64 = 0.1;
 /// Extension past the last slice: u per unit of Δt, whatever the slope.
 pub(super) const REACH: f64 = 0.02;
 /// The lobe inside the rim: u per unit of ln L risen.
-pub(super) const SHAPE: f64 = 0.15;
+pub(super) const SHAPE: f64 = 0.08;
 /// The lobe past the last ring: u per unit of t̄.
-pub(super) const GROWTH: f64 = 0.1;
+pub(super) const GROWTH: f64 = 0.07;
 
 /// u of linear interpolation between two slices with weight `wa` on `a`.
 pub(super) fn between(wa: f64, a: f64, b: f64) -> f64 {

@@ -259,8 +259,54 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
     Some(Ring { rows, m, py })
 }
 
+/// The fitted lobe and the lobes the data cannot tell from it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LobeFit {
+    /// The lobe the table holds.
+    pub lobe: RetroLobe,
+    /// Lobes of the search grid whose score is within [`INDISTINCT`] of the best: the extremes
+    /// among them of peak height (at θ = 40°), width, shape and growth, each with the best's
+    /// modulation. Their spread at a cell is the part of its uncertainty the rings cannot
+    /// decide (what the peak inside the hole does).
+    pub alternatives: Vec<RetroLobe>,
+}
+
+/// Score difference (in noise χ² units, penalty included) within which two lobes are taken
+/// as indistinguishable by the data: about two standard deviations for one parameter.
+pub const INDISTINCT: f64 = 4.0;
+
+/// The extremes of `close` in peak height, width, shape and growth.
+fn representatives(close: &[&Candidate]) -> Vec<RetroLobe> {
+    let t40 = grazing_t(40.0);
+    let keys: [&dyn Fn(&RetroLobe) -> f64; 4] = [
+        &|l| l.ln_amplitude + l.grazing * t40,
+        &|l| l.width,
+        &|l| l.shape,
+        &|l| l.grazing,
+    ];
+    let mut out: Vec<RetroLobe> = Vec::new();
+    for key in keys {
+        for pick in [
+            close
+                .iter()
+                .min_by(|a, b| key(&a.lobe).total_cmp(&key(&b.lobe))),
+            close
+                .iter()
+                .max_by(|a, b| key(&a.lobe).total_cmp(&key(&b.lobe))),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            if !out.contains(&pick.lobe) {
+                out.push(pick.lobe);
+            }
+        }
+    }
+    out
+}
+
 /// Fits the lobe to tabulated slices `(θi, nodes)`; `None` when the data show none.
-pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
+pub fn fit(slices: &[(f64, &[Sample])]) -> Option<LobeFit> {
     let rings: Vec<Ring> = slices
         .par_iter()
         .filter_map(|(ti, n)| ring(*ti, n))
@@ -312,7 +358,20 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<RetroLobe> {
     }
     let mut lobe = best.lobe;
     lobe.modulation = modulation::fit(&lobe, &rings, sigma2);
-    Some(lobe)
+    let best_score = best.score(best.res, sigma2);
+    let close: Vec<&Candidate> = all
+        .iter()
+        .filter(|c| c.score(c.res, sigma2) <= best_score + INDISTINCT)
+        .collect();
+    let alternatives = representatives(&close)
+        .into_iter()
+        .filter(|l| *l != best.lobe)
+        .map(|mut l| {
+            l.modulation = lobe.modulation;
+            l
+        })
+        .collect();
+    Some(LobeFit { lobe, alternatives })
 }
 
 /// How well a fitted lobe explains the data closest to the hole, and how far its law is
@@ -645,7 +704,7 @@ mod tests {
     fn fit_of(q: impl Fn(f64, f64, f64) -> f64) -> Option<RetroLobe> {
         let s = sample_slices(q);
         let refs: Vec<(f64, &[Sample])> = s.iter().map(|(t, v)| (*t, v.as_slice())).collect();
-        fit(&refs)
+        fit(&refs).map(|f| f.lobe)
     }
 
     #[test]

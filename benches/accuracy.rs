@@ -381,7 +381,14 @@ fn main() {
         zoo_table("Tuning", Model::TUNING, &regions);
     }
     if on("GONIO_DENSE") {
-        dense(Model::HELD_OUT, &regions);
+        dense(
+            if set == "tuning" {
+                Model::TUNING
+            } else {
+                Model::HELD_OUT
+            },
+            &regions,
+        );
     }
     if on("GONIO_TIMING") {
         timing(&regions);

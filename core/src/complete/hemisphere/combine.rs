@@ -5,12 +5,17 @@
 
 use crate::interp::lobe::grazing_t;
 
+/// Smallest distance in the grazing variable t over which the extension's slope is taken
+/// (t(80°) − t(70°) = 0.65: the paper's last two slices are far enough apart).
+const SLOPE_BASE: f64 = 0.4;
+
 /// How one output θi is obtained from the covering slices.
 #[derive(Debug, Clone, Copy)]
 pub(super) enum Combine {
     /// wa·a + (1 − wa)·b.
     Linear(usize, usize, f64),
-    /// Extension beyond the last two slices a < b, by `u` in grazing variable.
+    /// Extension beyond the last slice b, by `u` in grazing variable, with the slope from
+    /// slice a < b (the nearest at least `SLOPE_BASE` below b in t).
     Grazing(usize, usize, f64),
     /// The one covering slice.
     Constant(usize),
@@ -27,7 +32,15 @@ pub(super) fn theta_i_weights(cover: &[f64], t: f64) -> Combine {
         if t == cover[n - 1] {
             return Combine::Constant(n - 1);
         }
-        return Combine::Grazing(n - 2, n - 1, grazing_t(t) - grazing_t(cover[n - 1]));
+        // The slope is taken over at least SLOPE_BASE in t: from two slices a few degrees
+        // apart (a dense plan's 77.5 and 80°) a difference of noisy values, divided by their
+        // small distance, would swing the whole extension by the noise times Δt_out / Δt.
+        let top = grazing_t(cover[n - 1]);
+        let a = (0..n - 1)
+            .rev()
+            .find(|&a| top - grazing_t(cover[a]) >= SLOPE_BASE)
+            .unwrap_or(0);
+        return Combine::Grazing(a, n - 1, grazing_t(t) - top);
     }
     let b = cover.partition_point(|&s| s <= t);
     let a = b - 1;

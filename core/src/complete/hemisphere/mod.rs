@@ -349,9 +349,18 @@ pub fn complete_subset(
         .iter()
         .map(|&t| dropped_ti.iter().any(|&d| (d - t).abs() < 1e-6))
         .collect();
-    for values in [&mut ext, &mut across] {
-        symmetrize(values, &pairs, &slot, nt, nj, &ti_of_tr, &tr_of_ti, &sparse);
-    }
+    symmetrize(
+        &mut ext,
+        &mut across,
+        u_noise,
+        &pairs,
+        &slot,
+        nt,
+        nj,
+        &ti_of_tr,
+        &tr_of_ti,
+        &sparse,
+    );
     // q = S + L on the output cells. The retro angle comes from precomputed sines and cosines
     // of the axes (cos α = sin θi sin θr cos φr + cos θi cos θr), and only cells within the
     // lobe's reach pay for an arc cosine.

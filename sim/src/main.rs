@@ -25,7 +25,7 @@ struct Args {
     #[arg(long)]
     link: Option<PathBuf>,
     /// Sample preset: asphalt, marking, marking-cusp, lambert, glossy-asphalt, concrete,
-    /// marking-lorentz, wet-asphalt, hapke-asphalt, hg-asphalt, marking-beads, marking-double,
+    /// marking-lorentz, marking-narrowing, wet-asphalt, hapke-asphalt, hg-asphalt, marking-beads, marking-double,
     /// marking-worn (gonio_sim::models::Model::PRESETS; the last six are held out from tuning).
     #[arg(long, default_value = "asphalt")]
     sample: String,

@@ -211,7 +211,7 @@ impl Model {
     }
 
     /// Names of all the presets.
-    pub const PRESETS: [&'static str; 13] = [
+    pub const PRESETS: [&'static str; 14] = [
         "asphalt",
         "marking",
         "marking-cusp",
@@ -219,6 +219,7 @@ impl Model {
         "glossy-asphalt",
         "concrete",
         "marking-lorentz",
+        "marking-narrowing",
         "wet-asphalt",
         "hapke-asphalt",
         "hg-asphalt",
@@ -235,6 +236,7 @@ impl Model {
         "glossy-asphalt",
         "concrete",
         "marking-lorentz",
+        "marking-narrowing",
     ];
 
     /// Presets never to be tuned on; headline accuracy numbers come from these only (see the

@@ -106,6 +106,26 @@ pub(super) fn build(name: &str) -> Option<(&'static str, Vec<Term>)> {
                 }),
             ],
         ),
+        // A tuning surface whose lobe changes with incidence (added by the completion's
+        // developers to have one such case to tune on): it narrows toward grazing, 3° at
+        // normal to 1.2° at grazing, with a Cauchy exponent 2 and a strength rise near 70°.
+        "marking-narrowing" => (
+            "lambert+ggx+varying-retro",
+            vec![
+                lambert(0.45),
+                ggx(0.3, 0.5, 0.05),
+                Term::VaryingRetro(VaryingRetro {
+                    k: 0.3,
+                    n: 2.0,
+                    w0: 3.0,
+                    w90: 1.2,
+                    p: 1.2,
+                    bump: 1.0,
+                    bump_at: 70.0,
+                    bump_width: 15.0,
+                }),
+            ],
+        ),
 
         // --- Held-out presets, never to be tuned on. ---
         // Wet asphalt: a water film (n = 1.33) on a smoothed texture, no retro lobe, a strong

@@ -264,15 +264,16 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
 pub struct LobeFit {
     /// The lobe the table holds.
     pub lobe: RetroLobe,
-    /// Lobes of the search grid whose score is within [`INDISTINCT`] of the best: the extremes
+    /// Lobes of the search grid whose residual is within [`INDISTINCT`] (noise χ² units) of
+    /// the least: the extremes
     /// among them of peak height (at θ = 40°), width, shape and growth, each with the best's
     /// modulation. Their spread at a cell is the part of its uncertainty the rings cannot
     /// decide (what the peak inside the hole does).
     pub alternatives: Vec<RetroLobe>,
 }
 
-/// Score difference (in noise χ² units, penalty included) within which two lobes are taken
-/// as indistinguishable by the data: about two standard deviations for one parameter.
+/// Residual difference (in noise χ² units) within which two lobes are taken as
+/// indistinguishable by the data: about two standard deviations for one parameter.
 pub const INDISTINCT: f64 = 4.0;
 
 /// The extremes of `close` in peak height, width, shape and growth.
@@ -358,10 +359,11 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<LobeFit> {
     }
     let mut lobe = best.lobe;
     lobe.modulation = modulation::fit(&lobe, &rings, sigma2);
-    let best_score = best.score(best.res, sigma2);
+    // Indistinguishable by the data: the residual alone (the peak penalty is a preference
+    // among such lobes, not evidence against the taller ones).
     let close: Vec<&Candidate> = all
         .iter()
-        .filter(|c| c.score(c.res, sigma2) <= best_score + INDISTINCT)
+        .filter(|c| (c.res - res_min) / sigma2 <= INDISTINCT)
         .collect();
     let alternatives = representatives(&close)
         .into_iter()

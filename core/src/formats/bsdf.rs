@@ -42,7 +42,7 @@ pub fn to_string(t: &BrdfTable, source: &str) -> String {
     String::from_utf8(to_bytes(t, source)).expect("the writer writes UTF-8")
 }
 
-/// The file's bytes, as [`to_string`] (what [`write`] writes).
+/// The file's bytes, as [`to_string`] (what [`write()`] writes).
 pub fn to_bytes(t: &BrdfTable, source: &str) -> Vec<u8> {
     let mut s = String::with_capacity(2048);
     s.push_str(HEADER);
@@ -169,7 +169,7 @@ impl<'a> Lines<'a> {
     }
 }
 
-/// Reads a file written by [`write`] (or any file of the same layout with one rotation).
+/// Reads a file written by [`write()`] (or any file of the same layout with one rotation).
 pub fn read(path: &Path) -> Result<BsdfFile, FormatError> {
     let text = read_text(path)?;
     if super::zemax::is_zemax(&text) {

@@ -16,7 +16,7 @@ pub fn to_string(t: &BrdfTable) -> String {
     String::from_utf8(to_bytes(t)).expect("the writer writes ASCII")
 }
 
-/// The table's bytes, as [`to_string`] (what [`write`] writes).
+/// The table's bytes, as [`to_string`] (what [`write()`] writes).
 pub fn to_bytes(t: &BrdfTable) -> Vec<u8> {
     to_bytes_with(t, None)
 }

@@ -167,7 +167,7 @@ pub fn write(path: &Path, t: &BrdfTable, source: &str) -> std::io::Result<()> {
     crate::atomic::write(path, to_string(t, source).as_bytes())
 }
 
-/// Whether `text` is a file written by [`write`] (its first line is [`MARKER`]).
+/// Whether `text` is a file written by [`write()`] (its first line is [`MARKER`]).
 pub fn is_zemax(text: &str) -> bool {
     text.lines().next().is_some_and(|l| l.trim_end() == MARKER)
 }

@@ -3,7 +3,9 @@
 //!
 //! Method (docs/method.md has the reasoning):
 //! 1. The retro lobe L (see [`crate::interp::lobe`]) is fitted to the ring of data around the
-//!    retro hole of every slice that surrounds it, with one shape for the whole material.
+//!    retro hole of every slice that surrounds it, with one profile for the whole material,
+//!    its width and gain per incidence where leaving rings out shows that predicts better, and
+//!    no lobe at all where the lobe does not predict the rings left out.
 //! 2. What remains, S = q − L (floored at 5 % of q, so noise at the peak cannot make it
 //!    negative), is smooth: it is interpolated in ln S, so values spanning decades keep their
 //!    ratios and the result is positive.
@@ -16,11 +18,13 @@
 //!    are clamped to the slice's own range (no overshoot). A slice only answers up to the
 //!    largest θr it holds data for (reciprocal slices above 80° hold none near grazing).
 //! 4. Slices are resampled to the output (φr, θr) by separable monotone cubics (PCHIP), then
-//!    combined along θi linearly in ln S between the slices that cover that θr; beyond the last
-//!    covering slice ln S is extended linearly in t = −ln(cos θi + 0.01) from the last two, with
-//!    a bounded slope — the grazing corner and θi = 90 never swing like a free spline.
-//! 5. ln S is averaged with its reciprocal partner wherever both cells are on the grid, then
-//!    q = S + L. ρ(θi) > 1 is reported.
+//!    combined along θi linearly in ln S between the slices that cover that θr (between the
+//!    last two linearly in t = −ln(cos θi + 0.01)); beyond the last covering slice that line is
+//!    continued, its slope bounded and taken over at least 0.4 in t — the grazing corner and
+//!    θi = 90 never swing like a free spline.
+//! 5. ln S is averaged with its reciprocal partner wherever both cells are on the grid, each
+//!    weighted by the inverse of its variance, then q = S + L. ρ(θi) > 1 is reported.
+//! 6. Every cell gets its standard uncertainty of ln q ([`uncertainty`]).
 //!
 //! `--method smoothed` is the same with one step added between 2 and 3: per slice, ln S at each
 //! node is replaced by a local quadratic regression over its neighbours

@@ -36,19 +36,19 @@
 use crate::interp::lobe::RimFit;
 
 /// Share of the single-reading noise σ a completed cell keeps.
-pub(super) const NOISE_SHARE: f64 = 0.6;
+pub const NOISE_SHARE: f64 = 0.6;
 /// The relative noise assumed when the reciprocal pairs cannot tell it.
 pub const ASSUMED_NOISE: f64 = 0.02;
 /// Linear interpolation across θi: u per unit |ln Sa − ln Sb| at the midpoint.
-pub(super) const BETWEEN: f64 = 0.15;
+pub const BETWEEN: f64 = 0.15;
 /// Extension past the last slice: u per unit of |slope · Δt|.
-pub(super) const SLOPE: f64 = 0.1;
+pub const SLOPE: f64 = 0.1;
 /// Extension past the last slice: u per unit of Δt, whatever the slope.
-pub(super) const REACH: f64 = 0.02;
+pub const REACH: f64 = 0.02;
 /// The lobe inside the rim: u per unit of ln L risen.
-pub(super) const SHAPE: f64 = 0.08;
+pub const SHAPE: f64 = 0.08;
 /// The lobe past the last ring: u per unit of t̄.
-pub(super) const GROWTH: f64 = 0.07;
+pub const GROWTH: f64 = 0.07;
 
 /// u of linear interpolation between two slices with weight `wa` on `a`.
 pub(super) fn between(wa: f64, a: f64, b: f64) -> f64 {

@@ -2,8 +2,9 @@
 //!
 //! Model: L(θi, φr, θr) = A · exp(b·(t(θi) + t(θr))/2) · exp(−(α/w)^s), with α the angle
 //! between the lighting and viewing directions and t(θ) = −ln(cos θ + 0.01). Every factor is
-//! symmetric in θi ↔ θr, so L is exactly reciprocal. The exponent s spans cusp-like (s = 1)
-//! to Gaussian (s = 2) lobes; b is how the lobe grows toward grazing (b = 1 is the 1/cos growth
+//! symmetric in θi ↔ θr, so L is exactly reciprocal. The exponent s spans heavy-tailed
+//! stretched exponentials (s = ½, ¾), cusp-like (s = 1) and Gaussian (s = 2) lobes; b is how
+//! the lobe grows toward grazing (b = 1 is the 1/cos growth
 //! of glass beads, per direction as a geometric mean); w its width in degrees.
 //!
 //! Fit: every slice whose data surround the retro direction (nodes on both sides of θr = θi
@@ -20,10 +21,17 @@
 //! from a wide low one, nor a cusp from a Gaussian — but the slices see it at different
 //! distances, and one smooth law in θ ties them together.
 //!
+//! No lobe is an outcome: the lobe is kept only if it lowers the residual clearly more than
+//! noise would (by 2·sqrt(2/N) of the background-only residual, and ≥ 2 %) and, with three
+//! rings or more, predicts each ring, from the fit to the other rings alone, better than the
+//! ring's background does (leave-one-ring-out cross-validation, from per-ring sums of the
+//! same search). The kept lobe's width and gain may then vary with incidence
+//! ([`modulation`]), and the lobes whose residual is within [`INDISTINCT`] of the least are
+//! reported with it ([`LobeFit::alternatives`]) for the uncertainty.
+//!
 //! Limits: widths below 1° are not tried (the hole is 2.5°: such a lobe is a spike the data
-//! cannot see); b is searched in [0, 1.5]; the lobe is kept only if it lowers the residual
-//! clearly more than noise would (by 2·sqrt(2/N) of the background-only residual, and ≥ 2 %),
-//! and it is scaled down if it would exceed any measurement ([`RetroLobe::capped`]).
+//! cannot see); b is searched in [0, 1.5]; the lobe is scaled down if it would exceed any
+//! measurement ([`RetroLobe::capped`]).
 
 use rayon::prelude::*;
 

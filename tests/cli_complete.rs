@@ -228,14 +228,28 @@ fn rtable_and_plots_of_a_completed_table() {
     let rows: Vec<&str> = text.lines().skip(2).collect();
     assert_eq!(rows.len(), 29);
     assert!(rows.iter().all(|r| r.split('\t').count() == 21));
-    // The BSDF file gives the same numbers as the TSV.
+    // The BSDF file gives the same numbers as the TSV, without the uncertainties it does not
+    // hold (the TSV's column u gives the indicators their "± x %").
     let b = Command::cargo_bin("gonio")
         .unwrap()
         .arg("rtable")
         .arg(d.path().join("t.bsdf"))
         .assert()
         .success();
-    assert_eq!(String::from_utf8_lossy(&b.get_output().stdout), stdout);
+    let without_u = |s: &str| {
+        let mut out = String::new();
+        let mut rest = s;
+        while let Some(i) = rest.find(" ± ") {
+            out.push_str(&rest[..i]);
+            let tail = &rest[i..];
+            rest = &tail[tail.find(" %").expect("a percentage") + 2..];
+        }
+        out + rest
+    };
+    assert!(stdout.contains(" ± "), "{stdout}");
+    let from_bsdf = String::from_utf8_lossy(&b.get_output().stdout).into_owned();
+    assert!(!from_bsdf.contains(" ± "), "{from_bsdf}");
+    assert_eq!(from_bsdf, without_u(&stdout));
     let plots = d.path().join("plots");
     Command::cargo_bin("gonio")
         .unwrap()

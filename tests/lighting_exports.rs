@@ -34,7 +34,12 @@ fn key(a: f64, b: f64, c: f64) -> (u64, u64, u64) {
 fn read_tsv(path: &Path) -> Tsv {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("ti\tphr\ttr\tq"));
+    // The default method's table has a fifth column, u; the values are the first four.
+    let header = lines.next();
+    assert!(
+        matches!(header, Some("ti\tphr\ttr\tq" | "ti\tphr\ttr\tq\tu")),
+        "{header:?}"
+    );
     let mut q = HashMap::new();
     let (mut ti, mut phr, mut tr) = (vec![], vec![], vec![]);
     for l in lines {
@@ -557,6 +562,9 @@ fn dry_run_directory_has_the_dialux_rtable() {
         .unwrap()
         .trim()
         .to_string();
+    // "0.0712 ± 3.1 %": the value, then its uncertainty from the table's column u.
+    let (q0, u) = q0.split_once(" ± ").expect("Q0 with its uncertainty");
+    assert!(u.ends_with('%'), "{u}");
     assert_eq!(rtb.q0, q0);
     assert!(report.contains("rtable.rtb"));
     // Every r equal to rtable.txt's (which has rows tan γ, columns β).

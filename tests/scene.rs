@@ -71,13 +71,17 @@ fn scene_cells_equal_the_full_table() {
     for samples in [fixture(), simulated()] {
         let tab = tabulate(&samples);
         let opts = Options::default();
-        let full = complete(&tab, &opts).unwrap().table;
+        let done = complete(&tab, &opts).unwrap();
+        let (full, full_u) = (done.table, done.u.unwrap());
         for scene in [
             Scene::preset("rtable").unwrap(),
             Scene::preset("rl30m").unwrap(),
             road(),
         ] {
-            let part = complete_for(&tab, &opts, Some(&scene)).unwrap().table;
+            let done = complete_for(&tab, &opts, Some(&scene)).unwrap();
+            let part = done.table;
+            // The scene's cells state the full table's uncertainty, to the bit.
+            assert_same_cells(&full_u, &done.u.unwrap());
             assert!(
                 part.len() * 5 < full.len(),
                 "{}: {} cells",

@@ -87,13 +87,13 @@ impl RegionScore {
         quantile(&self.errors, q)
     }
 
-    fn cell(&self, region: &str) -> String {
+    /// "median / p95", or "median / worst" for a region of one point per draw.
+    fn cell(&self) -> String {
         let top = if self.errors.len() <= DRAWS as usize {
             1.0
         } else {
             0.95
         };
-        let _ = region;
         format!(
             "{:.1} / {:.1} %",
             100.0 * quantile(&self.errors, 0.5),
@@ -205,8 +205,7 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
                     secs * 1e3,
                     scores
                         .iter()
-                        .zip(regions)
-                        .map(|(s, r)| s.cell(r.name))
+                        .map(RegionScore::cell)
                         .collect::<Vec<_>>()
                         .join(" | "),
                     cov.join(" / ")
@@ -302,7 +301,7 @@ fn dense(names: &[&str], regions: &[Region]) {
         };
         println!(
             "| {name} | {ms:.0} | {} | {:.1} % | {} / {} |",
-            retro.cell("retro"),
+            retro.cell(),
             100.0 * rl.errors[0],
             cov(&retro),
             cov(&rl)

@@ -73,22 +73,37 @@ fn bench(c: &mut Criterion) {
     c.bench_function("parse raw file", |b| {
         b.iter(|| read_raw(&raw, Layout::Paper).unwrap())
     });
-    // What `gonio complete --grid 1 -o t.bsdf` does after the completion: ρ(θi) and the
-    // file's text (8 significant digits, θi blocks in parallel).
-    let one = complete(
+    // What `gonio complete --grid 1 -o t.bsdf` does after the completion: the summary's
+    // ρ(θi) and uncertainty quantiles, then the file (8 significant digits, θi blocks
+    // formatted in parallel and streamed to a temporary file, fsynced, renamed). The whole
+    // process is measured with hyperfine (docs/method.md, "Output speed").
+    let done = complete(
         &tab,
         &Options {
             method: Method::Hemisphere,
             grid: GridSpec::Uniform(1.0),
         },
     )
-    .unwrap()
-    .table;
+    .unwrap();
+    let (one, u) = (&done.table, done.u.as_ref().unwrap());
     c.bench_function("rho of every θi, uniform 1°", |b| {
         b.iter(|| one.rho_all())
     });
+    c.bench_function("uncertainty summary (quantiles of u), uniform 1°", |b| {
+        b.iter(|| gonio::commands::uncertainty_summary(u))
+    });
     c.bench_function("BSDF text, uniform 1°", |b| {
-        b.iter(|| gonio::formats::bsdf::to_string(&one, "Measured"))
+        b.iter(|| gonio::formats::bsdf::to_string(one, "Measured"))
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let rho = one.rho_all();
+    c.bench_function("BSDF file, uniform 1° (format, write, fsync)", |b| {
+        let p = dir.path().join("t.bsdf");
+        b.iter(|| gonio::formats::bsdf::write_with_tis(&p, one, "Measured", &rho).unwrap())
+    });
+    c.bench_function("TSV file with u, uniform 1° (format, write, fsync)", |b| {
+        let p = dir.path().join("t.tsv");
+        b.iter(|| gonio::formats::tsv::write_with(&p, one, Some(u)).unwrap())
     });
     c.bench_function("one value text ×1000", |b| {
         let vals: Vec<f64> = one.q.iter().take(1000).copied().collect();
@@ -100,7 +115,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     c.bench_function("TSV text, uniform 1°", |b| {
-        b.iter(|| gonio::formats::tsv::to_string(&one))
+        b.iter(|| gonio::formats::tsv::to_string(one))
     });
 }
 

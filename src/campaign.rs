@@ -554,10 +554,13 @@ fn complete_run(
     for w in &done.warnings {
         tracing::warn!("completion: {w}");
     }
-    bsdf::write(&dir.join(files::BSDF), &done.table, "Measured").map_err(io(dir))?;
+    // ρ(θi) once, the TIS of both BSDF files.
+    let rho = done.table.rho_all();
+    bsdf::write_with_tis(&dir.join(files::BSDF), &done.table, "Measured", &rho).map_err(io(dir))?;
     tsv::write_with(&dir.join(files::TSV), &done.table, done.u.as_ref()).map_err(io(dir))?;
     if campaign.completion.zemax {
-        crate::formats::zemax::write(&dir.join(files::ZEMAX), &done.table, "Measured")
+        let zemax = dir.join(files::ZEMAX);
+        crate::formats::zemax::write_with_tis(&zemax, &done.table, "Measured", &rho)
             .map_err(io(dir))?;
     }
     state.completion = Some(CompletionSummary {
@@ -616,7 +619,7 @@ fn write_report(
         if let Some(u) = u {
             r.push_str(&format!(
                 "{} (column u of `{}`).\n\n",
-                complete::uncertainty_summary(u),
+                crate::commands::uncertainty_summary(u),
                 files::TSV
             ));
         }

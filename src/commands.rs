@@ -78,6 +78,32 @@ fn write_with(path: &Path, f: impl FnOnce() -> std::io::Result<()>) -> Result<()
     })
 }
 
+/// Logs at debug level how long a step took (`RUST_LOG=debug`: where the time of a command
+/// goes).
+fn debug_time(what: &str, since: Instant) {
+    tracing::debug!("{what} in {:.1} ms", since.elapsed().as_secs_f64() * 1e3);
+}
+
+/// The text of [`complete::uncertainty_summary`] (a test holds the two equal), its quantiles
+/// found by counting rather than by sorting every cell: the sort took 60 ms of the 1.5
+/// million cells of a 1° table, as long as the completion itself;
+/// [`crate::table::BrdfTable::values_at_ranks`] takes a few.
+pub fn uncertainty_summary(u: &crate::table::BrdfTable) -> String {
+    let Some(last) = u.len().checked_sub(1) else {
+        return complete::uncertainty_summary(u);
+    };
+    // The ranks the sorted version reads: round((n − 1)·f).
+    let rank = |f: f64| (last as f64 * f).round() as usize;
+    let at = u.values_at_ranks(&[rank(0.5), rank(0.95), last]);
+    format!(
+        "standard uncertainty of the cells (of ln q, k = 1): median {:.1} %, 95th percentile \
+         {:.1} %, largest {:.1} %",
+        100.0 * at[0],
+        100.0 * at[1],
+        100.0 * at[2]
+    )
+}
+
 /// Runs `gonio complete`.
 pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError> {
     if job.scene.is_some() && (job.bsdf.is_some() || job.zemax.is_some() || job.tsv.is_none()) {
@@ -87,7 +113,9 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
                 .into(),
         ));
     }
+    let read = Instant::now();
     let samples = raw::read_raw(&job.raw, job.layout)?;
+    debug_time("read the raw file", read);
     let started = Instant::now();
     let tab = tabulate::tabulate(&samples);
     let done = complete::complete_for(&tab, &job.options, job.scene.as_ref())?;
@@ -115,6 +143,7 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             elapsed.as_secs_f64() * 1e3
         ),
     ];
+    let summary = Instant::now();
     if let Some(w) = tab.worst_reciprocity {
         lines.push(format!(
             "largest reciprocity mismatch of the input: {:.1} % between ({}, {}, {}) and ({}, {}, {})",
@@ -135,20 +164,58 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         };
         lines.push(format!("{}{hint}", n.summary()));
     }
-    if let Some(u) = &done.u {
-        lines.push(format!(
-            "{}{}",
-            complete::uncertainty_summary(u),
-            if job.tsv.is_some() {
-                " (the TSV's column u)"
-            } else {
-                " (write it with --table)"
-            }
-        ));
+    // ρ(θi), once: for the summary's line and the TIS of the BSDF and Zemax files.
+    let rho_all = if job.scene.is_none() {
+        t.rho_all()
+    } else {
+        Vec::new()
+    };
+    // The uncertainty's quantiles are counted on a thread of their own while the files are
+    // written (neither needs the other): the counting takes a few ms of CPU, which the
+    // writer's waits on the disk (fsync) leave free. Its line goes where it belongs, after the
+    // noise's.
+    let u_at = lines.len();
+    let (u_line, written) = std::thread::scope(|scope| {
+        let u_line = done.u.as_ref().map(|u| {
+            scope.spawn(move || {
+                format!(
+                    "{}{}",
+                    uncertainty_summary(u),
+                    if job.tsv.is_some() {
+                        " (the TSV's column u)"
+                    } else {
+                        " (write it with --table)"
+                    }
+                )
+            })
+        });
+        let written = write_outputs(job, t, done.u.as_ref(), &rho_all, &mut lines);
+        let u_line = u_line.map(|h| h.join().expect("the uncertainty summary does not panic"));
+        (u_line, written)
+    });
+    written?;
+    if let Some(l) = u_line {
+        lines.insert(u_at, l);
     }
-    // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them all.
+    debug_time("the summary and the files", summary);
+    Ok(CompleteSummary {
+        lines,
+        warnings: done.warnings,
+    })
+}
+
+/// The summary's ρ(θi) line, then the files `gonio complete` writes, each with its `wrote`
+/// line.
+fn write_outputs(
+    job: &CompleteJob,
+    t: &crate::table::BrdfTable,
+    u: Option<&crate::table::BrdfTable>,
+    rho_all: &[f64],
+    lines: &mut Vec<String>,
+) -> Result<(), CommandError> {
+    // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them
+    // all.
     if job.scene.is_none() {
-        let rho_all = t.rho_all();
         let step = t.ti.len().div_ceil(20).max(1);
         let rho: Vec<String> = (0..t.ti.len())
             .filter(|&i| i % step == 0 || i + 1 == t.ti.len())
@@ -161,21 +228,24 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         (b, _, _) => b.clone(),
     };
     if let Some(p) = &bsdf_path {
-        write_with(p, || bsdf::write(p, t, "Measured"))?;
+        let written = Instant::now();
+        write_with(p, || bsdf::write_with_tis(p, t, "Measured", rho_all))?;
+        debug_time(&format!("wrote {}", p.display()), written);
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.tsv {
-        write_with(p, || tsv::write_with(p, t, done.u.as_ref()))?;
+        let written = Instant::now();
+        write_with(p, || tsv::write_with(p, t, u))?;
+        debug_time(&format!("wrote {}", p.display()), written);
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.zemax {
-        write_with(p, || zemax::write(p, t, "Measured"))?;
+        let written = Instant::now();
+        write_with(p, || zemax::write_with_tis(p, t, "Measured", rho_all))?;
+        debug_time(&format!("wrote {}", p.display()), written);
         lines.push(format!("wrote {} (Zemax, specular-centred)", p.display()));
     }
-    Ok(CompleteSummary {
-        lines,
-        warnings: done.warnings,
-    })
+    Ok(())
 }
 
 /// What `gonio plan` is asked to do, as given on the command line.
@@ -382,4 +452,38 @@ pub fn run_campaign(
         };
         crate::campaign::run(cfg, campaign, opts, cancel, progress.as_mut()).await
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The counting gives the sorted version's text, ties, a few cells and one included.
+    #[test]
+    fn uncertainty_summary_is_the_sorted_one() {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for (ni, nj, nk) in [(1, 1, 1), (1, 1, 2), (1, 2, 3), (3, 5, 7), (10, 37, 90)] {
+            let mut u = crate::table::BrdfTable::zeros(
+                (0..ni).map(f64::from).collect(),
+                (0..nj).map(f64::from).collect(),
+                (0..nk).map(f64::from).collect(),
+            );
+            for (n, v) in u.q.iter_mut().enumerate() {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                // Ties every few cells, values around the rounding of one decimal.
+                *v = if n % 4 == 0 {
+                    0.0125
+                } else {
+                    (x >> 11) as f64 / (1u64 << 53) as f64 * 0.3
+                };
+            }
+            assert_eq!(
+                uncertainty_summary(&u),
+                complete::uncertainty_summary(&u),
+                "{ni}×{nj}×{nk}"
+            );
+        }
+    }
 }

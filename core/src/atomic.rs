@@ -8,57 +8,190 @@
 
 use std::io::Write;
 use std::os::unix::fs::PermissionsExt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// How the temporary files of a write begin (hidden; a crash mid-write may leave one).
 pub const TMP_PREFIX: &str = ".gonio-tmp-";
 
 /// Writes `bytes` to `path` atomically.
 pub fn write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    replace(path, bytes, true)
+    let mut f = AtomicFile::create(path)?;
+    f.write_all(bytes)?;
+    f.commit()
 }
 
 /// Writes `bytes` to `path` atomically for readers (temp file + rename) but without fsync:
 /// for frequently rewritten files whose loss in a power cut is harmless (they are rebuilt).
 pub fn write_fast(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    replace(path, bytes, false)
+    let mut f = AtomicFile::create_fast(path)?;
+    f.write_all(bytes)?;
+    f.commit()
 }
 
-fn replace(path: &Path, bytes: &[u8], durable: bool) -> std::io::Result<()> {
-    let resolved;
-    let path = match std::fs::symlink_metadata(path) {
-        Ok(m) if m.file_type().is_symlink() => {
-            resolved = std::fs::canonicalize(path)?;
-            resolved.as_path()
+/// A file written as a stream and replaced atomically: what is written goes to a temporary
+/// file in the target's directory; [`AtomicFile::commit`] fsyncs it, renames it over the
+/// target and fsyncs the directory, as [`write`] does. Dropped without a commit (an error on
+/// the way), the temporary file is removed and the target is untouched.
+///
+/// For outputs too large to build in memory first: the caller writes each part as soon as it
+/// is ready. Writes go straight to the file (no buffer): write large pieces, or wrap it in a
+/// [`std::io::BufWriter`].
+#[derive(Debug)]
+pub struct AtomicFile {
+    inner: Inner,
+    durable: bool,
+    /// Bytes written so far.
+    written: u64,
+    /// Bytes whose writeback has been started ([`AtomicFile::start_writeback`]).
+    started: u64,
+}
+
+/// A durable write starts the disk writing every this many bytes, rather than leaving all of
+/// them to the fsync of [`AtomicFile::commit`].
+const WRITEBACK: u64 = 2 << 20;
+
+#[derive(Debug)]
+enum Inner {
+    /// A temporary file, renamed over `target` (in `dir`) on commit.
+    Temp {
+        tmp: tempfile::NamedTempFile,
+        target: PathBuf,
+        dir: PathBuf,
+    },
+    /// A target that is not a regular file, written in place.
+    InPlace(std::fs::File),
+}
+
+impl AtomicFile {
+    /// Starts a durable atomic write of `path` (fsynced on [`AtomicFile::commit`]).
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        Self::open(path, true)
+    }
+
+    /// Starts an atomic write of `path` that is not fsynced (see [`write_fast`]).
+    pub fn create_fast(path: &Path) -> std::io::Result<Self> {
+        Self::open(path, false)
+    }
+
+    fn open(path: &Path, durable: bool) -> std::io::Result<Self> {
+        let resolved;
+        let path = match std::fs::symlink_metadata(path) {
+            Ok(m) if m.file_type().is_symlink() => {
+                resolved = std::fs::canonicalize(path)?;
+                resolved.as_path()
+            }
+            _ => path,
+        };
+        if let Ok(m) = std::fs::metadata(path) {
+            if !m.is_file() && !m.is_dir() {
+                let f = std::fs::OpenOptions::new().write(true).open(path)?;
+                return Ok(Self {
+                    inner: Inner::InPlace(f),
+                    durable,
+                    written: 0,
+                    started: 0,
+                });
+            }
         }
-        _ => path,
-    };
-    if let Ok(m) = std::fs::metadata(path) {
-        if !m.is_file() && !m.is_dir() {
-            let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
-            f.write_all(bytes)?;
-            return Ok(());
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        // A temporary file is private (0600) by default; the result is a normal output file,
+        // so it gets the mode any new file gets here (0666 less the umask), readable by the
+        // lab's tools.
+        let tmp = tempfile::Builder::new()
+            .prefix(TMP_PREFIX)
+            .permissions(std::fs::Permissions::from_mode(0o666))
+            .tempfile_in(dir)?;
+        Ok(Self {
+            inner: Inner::Temp {
+                tmp,
+                target: path.to_path_buf(),
+                dir: dir.to_path_buf(),
+            },
+            durable,
+            written: 0,
+            started: 0,
+        })
+    }
+
+    /// Ends the write: the file's data fsynced (durable writes), renamed over the target,
+    /// the directory fsynced. A target that is not a regular file is only flushed.
+    pub fn commit(self) -> std::io::Result<()> {
+        match self.inner {
+            Inner::InPlace(mut f) => f.flush(),
+            Inner::Temp { tmp, target, dir } => {
+                if self.durable {
+                    tmp.as_file().sync_all()?;
+                }
+                tmp.persist(&target).map_err(|e| e.error)?;
+                if self.durable {
+                    sync_dir(&dir)?;
+                }
+                Ok(())
+            }
         }
     }
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    // A temporary file is private (0600) by default; the result is a normal output file, so it
-    // gets the mode any new file gets here (0666 less the umask), readable by the lab's tools.
-    let mut tmp = tempfile::Builder::new()
-        .prefix(TMP_PREFIX)
-        .permissions(std::fs::Permissions::from_mode(0o666))
-        .tempfile_in(dir)?;
-    tmp.write_all(bytes)?;
-    if durable {
-        tmp.as_file().sync_all()?;
+
+    /// Asks the kernel to start writing what was written since the last call to the disk
+    /// (`sync_file_range(SYNC_FILE_RANGE_WRITE)`: it returns once the writes are queued),
+    /// so that the fsync of [`AtomicFile::commit`] waits for the last few MB only, not for
+    /// the whole file: the disk writes while the rest of the file is being formatted. A
+    /// hint, on Linux only; the fsync is what makes the file durable.
+    fn start_writeback(&mut self) {
+        #[cfg(target_os = "linux")]
+        if let Inner::Temp { tmp, .. } = &self.inner {
+            use std::os::fd::AsRawFd;
+            let (from, len) = (self.started, self.written - self.started);
+            // SAFETY: a plain system call on a file descriptor this struct owns; it reads
+            // no memory of ours. Its result is ignored: a failure only leaves the writing to
+            // the fsync.
+            unsafe {
+                libc::sync_file_range(
+                    tmp.as_file().as_raw_fd(),
+                    from as libc::off64_t,
+                    len as libc::off64_t,
+                    libc::SYNC_FILE_RANGE_WRITE,
+                );
+            }
+        }
+        self.started = self.written;
     }
-    tmp.persist(path).map_err(|e| e.error)?;
-    if durable {
-        sync_dir(dir)?;
+
+    /// Counts `n` bytes written; starts their writeback every [`WRITEBACK`] bytes of a
+    /// durable write.
+    fn wrote(&mut self, n: usize) {
+        self.written += n as u64;
+        if self.durable && self.written - self.started >= WRITEBACK {
+            self.start_writeback();
+        }
     }
-    Ok(())
+
+    fn file(&mut self) -> &mut std::fs::File {
+        match &mut self.inner {
+            Inner::Temp { tmp, .. } => tmp.as_file_mut(),
+            Inner::InPlace(f) => f,
+        }
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file().write(buf)?;
+        self.wrote(n);
+        Ok(n)
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        self.file().write_all(buf)?;
+        self.wrote(buf.len());
+        Ok(())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file().flush()
+    }
 }
 
 /// Fsyncs a directory so that a rename or a new entry in it survives a crash.
@@ -111,5 +244,28 @@ mod tests {
         super::write(&link, b"new").unwrap();
         assert!(link.symlink_metadata().unwrap().file_type().is_symlink());
         assert_eq!(std::fs::read(&target).unwrap(), b"new");
+    }
+
+    /// A streamed write replaces the target only on commit; dropped half-written, it leaves
+    /// the old file and no temporary file behind.
+    #[test]
+    fn streamed_write_is_all_or_nothing() {
+        use std::io::Write;
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.txt");
+        super::write(&p, b"old").unwrap();
+        let mut f = super::AtomicFile::create(&p).unwrap();
+        f.write_all(b"half of the ").unwrap();
+        drop(f);
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+        let mut f = super::AtomicFile::create(&p).unwrap();
+        f.write_all(b"new ").unwrap();
+        // Not visible before the commit.
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        f.write_all(b"content").unwrap();
+        f.commit().unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"new content");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
     }
 }

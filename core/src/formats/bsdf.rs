@@ -10,9 +10,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use rayon::prelude::*;
-
-use super::{format_err, parse_f64, push_value, read_text, FormatError};
+use super::{format_err, parse_f64, push_line, push_value, read_text, FormatError};
 use crate::table::BrdfTable;
 
 /// The file's explanatory header (comment lines).
@@ -44,6 +42,59 @@ pub fn to_string(t: &BrdfTable, source: &str) -> String {
 
 /// The file's bytes, as [`to_string`] (what [`write`] writes).
 pub fn to_bytes(t: &BrdfTable, source: &str) -> Vec<u8> {
+    to_bytes_with_tis(t, source, &t.rho_all())
+}
+
+/// [`to_bytes`] with the TIS of each θi block given: `tis` is [`BrdfTable::rho_all`], when
+/// the caller has it already.
+///
+/// # Panics
+/// If `tis` does not have one value per θi.
+pub fn to_bytes_with_tis(t: &BrdfTable, source: &str, tis: &[f64]) -> Vec<u8> {
+    let head = head(t, source);
+    let size = head.len() + t.len() * 11 + t.ti.len() * 16 + TAIL.len();
+    super::blocks_to_bytes(
+        head.as_bytes(),
+        t.ti.len(),
+        block_writer(t, tis),
+        TAIL,
+        size,
+    )
+}
+
+/// Writes the file atomically.
+pub fn write(path: &Path, t: &BrdfTable, source: &str) -> std::io::Result<()> {
+    write_with_tis(path, t, source, &t.rho_all())
+}
+
+/// [`write`] with the TIS of each θi block given (see [`to_bytes_with_tis`]). The θi blocks
+/// are formatted in parallel and written as they are done, into a temporary file that is
+/// fsynced and renamed over `path` at the end ([`crate::atomic::AtomicFile`]); the bytes are
+/// those of [`to_bytes_with_tis`].
+///
+/// # Panics
+/// If `tis` does not have one value per θi.
+pub fn write_with_tis(
+    path: &Path,
+    t: &BrdfTable,
+    source: &str,
+    tis: &[f64],
+) -> std::io::Result<()> {
+    let head = head(t, source);
+    super::write_blocks(
+        path,
+        head.as_bytes(),
+        t.ti.len(),
+        block_writer(t, tis),
+        TAIL,
+    )
+}
+
+/// The last line.
+const TAIL: &[u8] = b"DataEnd\n";
+
+/// Everything before the first θi block.
+fn head(t: &BrdfTable, source: &str) -> String {
     let mut s = String::with_capacity(2048);
     s.push_str(HEADER);
     let _ = writeln!(s, "Source {source}");
@@ -53,39 +104,26 @@ pub fn to_bytes(t: &BrdfTable, source: &str) -> Vec<u8> {
     axis_line(&mut s, "ScatterAzimuth", &t.phr);
     axis_line(&mut s, "ScatterRadial", &t.tr);
     s.push_str("Monochrome\nDataBegin\n");
-    // θi blocks formatted in parallel, joined in order.
-    let blocks: Vec<Vec<u8>> = t
-        .rho_all()
-        .into_par_iter()
-        .enumerate()
-        .map(|(i, rho)| {
-            let mut b = Vec::with_capacity(t.phr.len() * t.tr.len() * 12 + 32);
-            b.extend_from_slice(b"TIS ");
-            push_value(&mut b, rho);
-            b.push(b'\n');
-            let block = t.q.index_axis(ndarray::Axis(0), i);
-            for row in block.outer_iter() {
-                for (k, &v) in row.iter().enumerate() {
-                    if k > 0 {
-                        b.push(b' ');
-                    }
-                    push_value(&mut b, v);
-                }
-                b.push(b'\n');
-            }
-            b
-        })
-        .collect();
-    let mut out = Vec::with_capacity(s.len() + blocks.iter().map(Vec::len).sum::<usize>() + 8);
-    out.extend_from_slice(s.as_bytes());
-    blocks.iter().for_each(|b| out.extend_from_slice(b));
-    out.extend_from_slice(b"DataEnd\n");
-    out
+    s
 }
 
-/// Writes the file atomically.
-pub fn write(path: &Path, t: &BrdfTable, source: &str) -> std::io::Result<()> {
-    crate::atomic::write(path, &to_bytes(t, source))
+/// What appends θi block `i` to a buffer: its TIS line, then one line per φr.
+fn block_writer<'a>(t: &'a BrdfTable, tis: &'a [f64]) -> impl Fn(usize, &mut Vec<u8>) + Sync + 'a {
+    assert_eq!(tis.len(), t.ti.len(), "one TIS per θi");
+    move |i, b| {
+        b.reserve(t.phr.len() * t.tr.len() * 12 + 32);
+        b.extend_from_slice(b"TIS ");
+        push_value(b, tis[i]);
+        b.push(b'\n');
+        let block = t.q.index_axis(ndarray::Axis(0), i);
+        for row in block.outer_iter() {
+            match row.as_slice() {
+                // Contiguous rows (every table gonio builds): one line at once.
+                Some(row) => push_line(b, row, b' ', b'\n'),
+                None => push_line(b, &row.to_vec(), b' ', b'\n'),
+            }
+        }
+    }
 }
 
 /// A BSDF file read back: the table and the TIS of each block as written.

@@ -2,7 +2,6 @@
 //! A table with uncertainties has a fifth column `u`, the standard uncertainty of ln q
 //! (k = 1): header `ti\tphr\ttr\tq\tu`. The reader takes either.
 
-use rayon::prelude::*;
 use std::path::Path;
 
 use super::{format_err, parse_f64, push_value, read_text, FormatError};
@@ -10,8 +9,8 @@ use crate::table::BrdfTable;
 use crate::tabulate;
 
 /// The TSV text of a table. The axis values are formatted once (in full), q at
-/// [`super::DIGITS`] significant digits, the θi blocks in parallel, then joined in order (a
-/// 1° table has 1.5 million rows).
+/// [`super::DIGITS`] significant digits, the θi blocks in parallel, in order (a 1° table has
+/// 1.5 million rows).
 pub fn to_string(t: &BrdfTable) -> String {
     String::from_utf8(to_bytes(t)).expect("the writer writes ASCII")
 }
@@ -27,55 +26,90 @@ pub fn to_bytes(t: &BrdfTable) -> Vec<u8> {
 /// # Panics
 /// If `u` is not on `t`'s axes.
 pub fn to_bytes_with(t: &BrdfTable, u: Option<&BrdfTable>) -> Vec<u8> {
-    if let Some(u) = u {
-        assert!(
-            u.ti == t.ti && u.phr == t.phr && u.tr == t.tr,
-            "the uncertainty is on the table's axes"
-        );
-    }
-    let text = |a: &[f64]| a.iter().map(|v| v.to_string()).collect::<Vec<String>>();
-    let (ti, phr, tr) = (text(&t.ti), text(&t.phr), text(&t.tr));
-    let blocks: Vec<Vec<u8>> = (0..t.ti.len())
-        .into_par_iter()
-        .map(|i| {
-            let mut s = Vec::with_capacity(t.phr.len() * t.tr.len() * 24);
-            let block = t.q.index_axis(ndarray::Axis(0), i);
-            let u_block = u.map(|u| u.q.index_axis(ndarray::Axis(0), i));
-            for (a, (p, row)) in phr.iter().zip(block.outer_iter()).enumerate() {
-                for (c, (r, &v)) in tr.iter().zip(row.iter()).enumerate() {
-                    for field in [&ti[i], p, r] {
-                        s.extend_from_slice(field.as_bytes());
-                        s.push(b'\t');
-                    }
-                    push_value(&mut s, v);
-                    if let Some(ub) = &u_block {
-                        s.push(b'\t');
-                        push_value(&mut s, ub[[a, c]]);
-                    }
-                    s.push(b'\n');
-                }
-            }
-            s
-        })
-        .collect();
-    let mut s = Vec::with_capacity(blocks.iter().map(Vec::len).sum::<usize>() + 16);
-    s.extend_from_slice(if u.is_some() {
-        b"ti\tphr\ttr\tq\tu\n".as_slice()
-    } else {
-        b"ti\tphr\ttr\tq\n".as_slice()
-    });
-    blocks.iter().for_each(|b| s.extend_from_slice(b));
-    s
+    let rows = Rows::new(t, u);
+    let size = t.len() * if u.is_some() { 34 } else { 22 } + 16;
+    super::blocks_to_bytes(rows.head(), t.ti.len(), |i, b| rows.block(i, b), b"", size)
 }
 
 /// Writes a table atomically.
 pub fn write(path: &Path, t: &BrdfTable) -> std::io::Result<()> {
-    crate::atomic::write(path, &to_bytes(t))
+    write_with(path, t, None)
 }
 
-/// Writes a table and, if given, its uncertainty column, atomically.
+/// Writes a table and, if given, its uncertainty column, atomically: the θi blocks formatted
+/// in parallel and written as they are done, into a temporary file fsynced and renamed over
+/// `path` at the end. The bytes are those of [`to_bytes_with`].
+///
+/// # Panics
+/// If `u` is not on `t`'s axes.
 pub fn write_with(path: &Path, t: &BrdfTable, u: Option<&BrdfTable>) -> std::io::Result<()> {
-    crate::atomic::write(path, &to_bytes_with(t, u))
+    let rows = Rows::new(t, u);
+    super::write_blocks(path, rows.head(), t.ti.len(), |i, b| rows.block(i, b), b"")
+}
+
+/// The rows of a table, one θi block at a time.
+struct Rows<'a> {
+    t: &'a BrdfTable,
+    u: Option<&'a BrdfTable>,
+    /// The axes' values as written (in full).
+    ti: Vec<String>,
+    phr: Vec<String>,
+    tr: Vec<String>,
+}
+
+impl<'a> Rows<'a> {
+    fn new(t: &'a BrdfTable, u: Option<&'a BrdfTable>) -> Self {
+        if let Some(u) = u {
+            assert!(
+                u.ti == t.ti && u.phr == t.phr && u.tr == t.tr,
+                "the uncertainty is on the table's axes"
+            );
+        }
+        let text = |a: &[f64]| a.iter().map(|v| v.to_string()).collect::<Vec<String>>();
+        Rows {
+            t,
+            u,
+            ti: text(&t.ti),
+            phr: text(&t.phr),
+            tr: text(&t.tr),
+        }
+    }
+
+    fn head(&self) -> &'static [u8] {
+        if self.u.is_some() {
+            b"ti\tphr\ttr\tq\tu\n"
+        } else {
+            b"ti\tphr\ttr\tq\n"
+        }
+    }
+
+    /// Appends the rows of θi block `i`, θr fastest.
+    fn block(&self, i: usize, s: &mut Vec<u8>) {
+        let t = self.t;
+        s.reserve(t.phr.len() * t.tr.len() * if self.u.is_some() { 34 } else { 22 });
+        let block = t.q.index_axis(ndarray::Axis(0), i);
+        let u_block = self.u.map(|u| u.q.index_axis(ndarray::Axis(0), i));
+        // `θi \t φr \t`, the same for a whole row of θr.
+        let mut prefix = Vec::with_capacity(64);
+        for (a, (p, row)) in self.phr.iter().zip(block.outer_iter()).enumerate() {
+            prefix.clear();
+            for field in [&self.ti[i], p] {
+                prefix.extend_from_slice(field.as_bytes());
+                prefix.push(b'\t');
+            }
+            for (c, (r, &v)) in self.tr.iter().zip(row.iter()).enumerate() {
+                s.extend_from_slice(&prefix);
+                s.extend_from_slice(r.as_bytes());
+                s.push(b'\t');
+                push_value(s, v);
+                if let Some(ub) = &u_block {
+                    s.push(b'\t');
+                    push_value(s, ub[[a, c]]);
+                }
+                s.push(b'\n');
+            }
+        }
+    }
 }
 
 /// What to say about a first line that is not the table header: a raw measurement file (a

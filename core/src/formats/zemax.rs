@@ -35,8 +35,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use rayon::prelude::*;
-
 use crate::angles::{angle_between, dot, Vec3};
 use crate::table::BrdfTable;
 
@@ -122,49 +120,92 @@ fn axis_line(s: &mut String, name: &str, axis: &[f64]) {
 
 /// The file's text. `source` is the `Source` keyword's value (the format knows `Measured`).
 pub fn to_string(t: &BrdfTable, source: &str) -> String {
+    String::from_utf8(to_bytes_with_tis(t, source, &t.rho_all())).expect("the writer writes UTF-8")
+}
+
+/// The file's bytes, as [`to_string`], with the TIS of each θi block given: `tis` is
+/// [`BrdfTable::rho_all`], when the caller has it already.
+///
+/// # Panics
+/// If `tis` does not have one value per θi.
+pub fn to_bytes_with_tis(t: &BrdfTable, source: &str, tis: &[f64]) -> Vec<u8> {
     let (azimuth, radial) = scatter_axes(t);
-    let mut s = String::with_capacity(t.ti.len() * azimuth.len() * radial.len() * 12 + 4096);
+    let head = head(t, source, &azimuth, &radial);
+    let size = t.ti.len() * azimuth.len() * radial.len() * 12 + head.len() + 16;
+    let block = block_writer(t, tis, &azimuth, &radial);
+    super::blocks_to_bytes(head.as_bytes(), t.ti.len(), block, TAIL, size)
+}
+
+/// Writes the file atomically.
+pub fn write(path: &Path, t: &BrdfTable, source: &str) -> std::io::Result<()> {
+    write_with_tis(path, t, source, &t.rho_all())
+}
+
+/// [`write`] with the TIS of each θi block given (see [`to_bytes_with_tis`]): the blocks
+/// formatted in parallel and written as they are done, into a temporary file fsynced and
+/// renamed over `path` at the end.
+///
+/// # Panics
+/// If `tis` does not have one value per θi.
+pub fn write_with_tis(
+    path: &Path,
+    t: &BrdfTable,
+    source: &str,
+    tis: &[f64],
+) -> std::io::Result<()> {
+    let (azimuth, radial) = scatter_axes(t);
+    let head = head(t, source, &azimuth, &radial);
+    let block = block_writer(t, tis, &azimuth, &radial);
+    super::write_blocks(path, head.as_bytes(), t.ti.len(), block, TAIL)
+}
+
+/// The last line.
+const TAIL: &[u8] = b"DataEnd\n";
+
+/// Everything before the first incidence block.
+fn head(t: &BrdfTable, source: &str, azimuth: &[f64], radial: &[f64]) -> String {
+    let mut s = String::with_capacity(4096);
     let _ = writeln!(s, "{MARKER}");
     s.push_str(HEADER);
     let _ = writeln!(s, "Source {source}");
     s.push_str("Symmetry PlaneSymmetrical\nSpectralContent Monochrome\nScatterType BRDF\n");
     s.push_str("SampleRotation 1\n0\n");
     axis_line(&mut s, "AngleOfIncidence", &t.ti);
-    axis_line(&mut s, "ScatterAzimuth", &azimuth);
-    axis_line(&mut s, "ScatterRadial", &radial);
+    axis_line(&mut s, "ScatterAzimuth", azimuth);
+    axis_line(&mut s, "ScatterRadial", radial);
     s.push_str("\nMonochrome\nDataBegin\n");
-    let blocks: Vec<String> = t
-        .rho_all()
-        .into_par_iter()
-        .zip(t.ti.par_iter())
-        .map(|(rho, &ti)| {
-            let mut b = String::with_capacity(azimuth.len() * radial.len() * 12 + 32);
-            let _ = writeln!(b, "TIS {rho}");
-            for &a in &azimuth {
-                for (k, &r) in radial.iter().enumerate() {
-                    if k > 0 {
-                        b.push(' ');
-                    }
-                    match to_gonio(ti, a, r) {
-                        Some((phr, tr)) => {
-                            let _ = write!(b, "{}", t.lookup(ti, phr, tr));
-                        }
-                        None => b.push('0'),
-                    }
-                }
-                b.push('\n');
-            }
-            b
-        })
-        .collect();
-    blocks.iter().for_each(|b| s.push_str(b));
-    s.push_str("DataEnd\n");
     s
 }
 
-/// Writes the file atomically.
-pub fn write(path: &Path, t: &BrdfTable, source: &str) -> std::io::Result<()> {
-    crate::atomic::write(path, to_string(t, source).as_bytes())
+/// What appends incidence block `i` to a buffer: its TIS line (in full), then one line per
+/// azimuth of the table's lookups (in full).
+fn block_writer<'a>(
+    t: &'a BrdfTable,
+    tis: &'a [f64],
+    azimuth: &'a [f64],
+    radial: &'a [f64],
+) -> impl Fn(usize, &mut Vec<u8>) + Sync + 'a {
+    use std::io::Write as _;
+    assert_eq!(tis.len(), t.ti.len(), "one TIS per θi");
+    move |i, b| {
+        let ti = t.ti[i];
+        b.reserve(azimuth.len() * radial.len() * 12 + 32);
+        let _ = writeln!(b, "TIS {}", tis[i]);
+        for &a in azimuth {
+            for (k, &r) in radial.iter().enumerate() {
+                if k > 0 {
+                    b.push(b' ');
+                }
+                match to_gonio(ti, a, r) {
+                    Some((phr, tr)) => {
+                        let _ = write!(b, "{}", t.lookup(ti, phr, tr));
+                    }
+                    None => b.push(b'0'),
+                }
+            }
+            b.push(b'\n');
+        }
+    }
 }
 
 /// Whether `text` is a file written by [`write`] (its first line is [`MARKER`]).

@@ -228,14 +228,27 @@ fn rtable_and_plots_of_a_completed_table() {
     let rows: Vec<&str> = text.lines().skip(2).collect();
     assert_eq!(rows.len(), 29);
     assert!(rows.iter().all(|r| r.split('\t').count() == 21));
-    // The BSDF file gives the same numbers as the TSV.
+    // The BSDF file gives the same numbers as the TSV; it holds no uncertainty, so the TSV's
+    // `± u` after an indicator has no counterpart there.
     let b = Command::cargo_bin("gonio")
         .unwrap()
         .arg("rtable")
         .arg(d.path().join("t.bsdf"))
         .assert()
         .success();
-    assert_eq!(String::from_utf8_lossy(&b.get_output().stdout), stdout);
+    let without_u = |s: &str| -> String {
+        s.lines()
+            .map(|l| match l.find(" ± ") {
+                Some(i) => format!("{} |\n", &l[..i]),
+                None => format!("{l}\n"),
+            })
+            .collect()
+    };
+    assert!(stdout.contains(" ± "), "{stdout}");
+    assert_eq!(
+        String::from_utf8_lossy(&b.get_output().stdout),
+        without_u(&stdout)
+    );
     let plots = d.path().join("plots");
     Command::cargo_bin("gonio")
         .unwrap()

@@ -34,7 +34,12 @@ fn key(a: f64, b: f64, c: f64) -> (u64, u64, u64) {
 fn read_tsv(path: &Path) -> Tsv {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("ti\tphr\ttr\tq"));
+    // The default method's table has a fifth column, u; only q is read here.
+    let header = lines.next();
+    assert!(
+        matches!(header, Some("ti\tphr\ttr\tq" | "ti\tphr\ttr\tq\tu")),
+        "{header:?}"
+    );
     let mut q = HashMap::new();
     let (mut ti, mut phr, mut tr) = (vec![], vec![], vec![]);
     for l in lines {
@@ -548,12 +553,14 @@ fn dry_run_directory_has_the_dialux_rtable() {
         (rtb.tan_gamma.clone(), rtb.beta.clone()),
         (tg, beta.clone())
     );
-    // Q0 as the report prints it.
+    // Q0 as the report prints it (before its uncertainty, `± u %`, which the RTB has no
+    // field for).
     let report = std::fs::read_to_string(run.join("report.md")).unwrap();
     let q0 = report
         .lines()
         .find(|l| l.starts_with("| Q0"))
         .and_then(|l| l.rsplit('|').nth(1))
+        .and_then(|v| v.split(" ± ").next())
         .unwrap()
         .trim()
         .to_string();

@@ -85,39 +85,33 @@ fn scale(a: f64, p: i32) -> f64 {
 /// variable length is a call to `memcpy`, and those calls took as long as the rest of the
 /// formatting (profile of `gonio complete --grid 1`). A core formats a million cells in
 /// about 10 ms.
+#[inline]
 pub fn value_text(v: f64, buf: &mut [u8; 32]) -> usize {
     /// Stores the 8 bytes of `word` (little-endian: its low byte first) at `buf[at..]`,
     /// returns `at + len`: the caller keeps the first `len` of them.
+    #[inline(always)]
     fn put8(buf: &mut [u8; 32], at: usize, word: u64, len: usize) -> usize {
         buf[at..at + 8].copy_from_slice(&word.to_le_bytes());
         at + len
     }
-    if v == 0.0 {
-        buf[0] = b'0';
-        return 1;
-    }
-    if !v.is_finite() {
-        return put_slow(buf, 0, v.to_string().as_bytes());
-    }
-    let mut len = 0;
-    if v < 0.0 {
-        buf[0] = b'-';
-        len = 1;
-    }
     let a = v.abs();
+    // 0, NaN, ±∞ and magnitudes far outside any q go the slow way, out of line, so that the
+    // common path is small enough to inline into the loops that write a table.
     if !(1e-280..=1e280).contains(&a) {
-        // Far outside any q: the slow exact route (no power-of-ten table reaches there).
-        let r: f64 = format!("{a:.7e}").parse().unwrap_or(a);
-        return put_slow(buf, len, format!("{r:e}").as_bytes());
+        return value_text_rare(v, buf);
     }
+    // The sign, kept only for a negative value (the next store overwrites it otherwise).
+    buf[0] = b'-';
+    let mut len = usize::from(v < 0.0);
     /// 10^DIGITS.
     const TOP: u64 = 100_000_000;
     // floor(log10 a) is floor(e2·log10 2) or one more, e2 the binary exponent.
     let e2 = ((a.to_bits() >> 52) as i32) - 1023;
     let mut e = (e2 * 78_913) >> 18;
     // Rounded to the nearest integer, ties up (x ≥ 10^6 here, so adding ½ is exact enough;
-    // `f64::round` is a library call on the baseline x86-64 target).
-    let mantissa = |e: i32| (scale(a, DIGITS as i32 - 1 - e) + 0.5) as u64;
+    // `f64::round` is a library call on the baseline x86-64 target). Below 2^63, so the
+    // conversion through i64 is exact (and cheaper than to u64).
+    let mantissa = |e: i32| (scale(a, DIGITS as i32 - 1 - e) + 0.5) as i64 as u64;
     let mut m = mantissa(e);
     // One decade up when the estimate was low or rounding carried to 10^DIGITS.
     if m >= TOP {
@@ -131,11 +125,11 @@ pub fn value_text(v: f64, buf: &mut [u8; 32]) -> usize {
     let ascii = d + 0x3030_3030_3030_3030;
     // The digits from the k-th on (k < 8), in the low bytes.
     let from = |k: usize| ascii >> (8 * k);
-    if (-5..9).contains(&e) {
-        if e < 0 {
-            len = put8(buf, len, u64::from_le_bytes(*b"0.000000"), (1 - e) as usize);
-            len = put8(buf, len, ascii, n);
-        } else if n as i32 <= e + 1 {
+    if (-5..0).contains(&e) {
+        len = put8(buf, len, u64::from_le_bytes(*b"0.000000"), (1 - e) as usize);
+        len = put8(buf, len, ascii, n);
+    } else if (0..9).contains(&e) {
+        if n as i32 <= e + 1 {
             len = put8(buf, len, ascii, n);
             len = put8(buf, len, 0x3030_3030_3030_3030, (e + 1 - n as i32) as usize);
         } else {
@@ -152,9 +146,48 @@ pub fn value_text(v: f64, buf: &mut [u8; 32]) -> usize {
             len = put8(buf, len + 1, from(1), n - 1);
         }
         buf[len] = b'e';
-        len = put_slow(buf, len + 1, e.to_string().as_bytes());
+        len = put_exponent(buf, len + 1, e);
     }
     len
+}
+
+/// [`value_text`] of 0, NaN, ±∞ and magnitudes outside 1e-280…1e280: Rust's own exact
+/// formatting, rounded to [`DIGITS`] digits.
+#[cold]
+#[inline(never)]
+fn value_text_rare(v: f64, buf: &mut [u8; 32]) -> usize {
+    if v == 0.0 {
+        buf[0] = b'0';
+        return 1;
+    }
+    if !v.is_finite() {
+        return put_slow(buf, 0, v.to_string().as_bytes());
+    }
+    let len = usize::from(v < 0.0);
+    buf[0] = b'-';
+    // No power-of-ten table reaches there: format, parse back, write the shortest.
+    let r: f64 = format!("{:.7e}", v.abs()).parse().unwrap_or(v.abs());
+    put_slow(buf, len, format!("{r:e}").as_bytes())
+}
+
+/// Writes the decimal exponent `e` (|e| < 1000) at `buf[at..]` as `e.to_string()` would,
+/// returns the new length.
+fn put_exponent(buf: &mut [u8; 32], mut at: usize, e: i32) -> usize {
+    if e < 0 {
+        buf[at] = b'-';
+        at += 1;
+    }
+    let u = e.unsigned_abs();
+    if u >= 100 {
+        buf[at] = b'0' + (u / 100 % 10) as u8;
+        at += 1;
+    }
+    if u >= 10 {
+        buf[at] = b'0' + (u / 10 % 10) as u8;
+        at += 1;
+    }
+    buf[at] = b'0' + (u % 10) as u8;
+    at + 1
 }
 
 /// The eight decimal digits of `m` < 10⁸ as the bytes of a word (values 0–9, the first
@@ -620,6 +653,14 @@ mod tests {
             (-0.0125, "-0.0125"),
             (0.00001, "0.00001"),
             (123456789.0, "123456790"),
+            (-0.0, "0"),
+            (1.5e-100, "1.5e-100"),
+            (1e100, "1e100"),
+            (-1.23456789e-10, "-1.2345679e-10"),
+            (1e-300, "1e-300"),
+            (-2.5e300, "-2.5e300"),
+            (f64::NAN, "NaN"),
+            (f64::NEG_INFINITY, "-inf"),
         ] {
             let s = format_value(v);
             assert_eq!(s, want, "{v}");

@@ -86,8 +86,8 @@ fn debug_time(what: &str, since: Instant) {
 
 /// The text of [`complete::uncertainty_summary`] (a test holds the two equal), its quantiles
 /// found by counting rather than by sorting every cell: the sort took 60 ms of the 1.5
-/// million cells of a 1° table, as long as the completion itself;
-/// [`crate::table::BrdfTable::values_at_ranks`] takes a few.
+/// million cells of a 1° table, more than the completion itself;
+/// [`crate::table::BrdfTable::values_at_ranks`] takes about 5.
 pub fn uncertainty_summary(u: &crate::table::BrdfTable) -> String {
     let Some(last) = u.len().checked_sub(1) else {
         return complete::uncertainty_summary(u);
@@ -164,40 +164,25 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         };
         lines.push(format!("{}{hint}", n.summary()));
     }
+    if let Some(u) = &done.u {
+        lines.push(format!(
+            "{}{}",
+            uncertainty_summary(u),
+            if job.tsv.is_some() {
+                " (the TSV's column u)"
+            } else {
+                " (write it with --table)"
+            }
+        ));
+    }
     // ρ(θi), once: for the summary's line and the TIS of the BSDF and Zemax files.
     let rho_all = if job.scene.is_none() {
         t.rho_all()
     } else {
         Vec::new()
     };
-    // The uncertainty's quantiles are counted on a thread of their own while the files are
-    // written (neither needs the other): the counting takes a few ms of CPU, which the
-    // writer's waits on the disk (fsync) leave free. Its line goes where it belongs, after the
-    // noise's.
-    let u_at = lines.len();
-    let (u_line, written) = std::thread::scope(|scope| {
-        let u_line = done.u.as_ref().map(|u| {
-            scope.spawn(move || {
-                format!(
-                    "{}{}",
-                    uncertainty_summary(u),
-                    if job.tsv.is_some() {
-                        " (the TSV's column u)"
-                    } else {
-                        " (write it with --table)"
-                    }
-                )
-            })
-        });
-        let written = write_outputs(job, t, done.u.as_ref(), &rho_all, &mut lines);
-        let u_line = u_line.map(|h| h.join().expect("the uncertainty summary does not panic"));
-        (u_line, written)
-    });
-    written?;
-    if let Some(l) = u_line {
-        lines.insert(u_at, l);
-    }
-    debug_time("the summary and the files", summary);
+    debug_time("the summary (uncertainty quantiles, ρ(θi))", summary);
+    write_outputs(job, t, done.u.as_ref(), &rho_all, &mut lines)?;
     Ok(CompleteSummary {
         lines,
         warnings: done.warnings,

@@ -226,8 +226,8 @@ impl Subset {
 /// split into 2¹⁶ equal buckets between the least and the largest key; one pass counts the
 /// values per bucket, which tells the bucket of each rank and its rank inside; a second pass
 /// gathers the values of those buckets, and a selection among them gives the answer. Each
-/// pass runs in parallel and none copies `v`: about 3 ms for the 1.5 million cells of a 1°
-/// table, where sorting them took 60 ms and a selection on a copy about 10.
+/// pass runs in parallel and none copies `v`: about 5 ms for the 1.5 million cells of a 1°
+/// table, where sorting them took 60 ms and a selection on a copy 7–10.
 ///
 /// # Panics
 /// If a rank is not below `v.len()`.

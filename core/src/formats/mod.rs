@@ -85,7 +85,7 @@ fn scale(a: f64, p: i32) -> f64 {
 /// variable length is a call to `memcpy`, and those calls took as long as the rest of the
 /// formatting (profile of `gonio complete --grid 1`). A core formats a million cells in
 /// about 10 ms.
-#[inline]
+#[inline(always)]
 pub fn value_text(v: f64, buf: &mut [u8; 32]) -> usize {
     /// Stores the 8 bytes of `word` (little-endian: its low byte first) at `buf[at..]`,
     /// returns `at + len`: the caller keeps the first `len` of them.

@@ -164,25 +164,36 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         };
         lines.push(format!("{}{hint}", n.summary()));
     }
-    if let Some(u) = &done.u {
-        lines.push(format!(
-            "{}{}",
-            uncertainty_summary(u),
-            if job.tsv.is_some() {
-                " (the TSV's column u)"
-            } else {
-                " (write it with --table)"
-            }
-        ));
-    }
     // ρ(θi), once: for the summary's line and the TIS of the BSDF and Zemax files.
     let rho_all = if job.scene.is_none() {
         t.rho_all()
     } else {
         Vec::new()
     };
-    debug_time("the summary (uncertainty quantiles, ρ(θi))", summary);
-    write_outputs(job, t, done.u.as_ref(), &rho_all, &mut lines)?;
+    // The files first, then the uncertainty's line (it goes after the noise's): the files
+    // they replace are held (atomic::hold) and deleted on threads of their own meanwhile, a
+    // wait on the disk rather than work (12 ms for an 18 MB file here).
+    let u_at = lines.len();
+    std::thread::scope(|scope| {
+        let release = |held: crate::atomic::Held| {
+            scope.spawn(move || drop(held));
+        };
+        write_outputs(job, t, done.u.as_ref(), &rho_all, &mut lines, &release)?;
+        if let Some(u) = &done.u {
+            let line = format!(
+                "{}{}",
+                uncertainty_summary(u),
+                if job.tsv.is_some() {
+                    " (the TSV's column u)"
+                } else {
+                    " (write it with --table)"
+                }
+            );
+            lines.insert(u_at, line);
+        }
+        Ok::<(), CommandError>(())
+    })?;
+    debug_time("the summary and the files", summary);
     Ok(CompleteSummary {
         lines,
         warnings: done.warnings,
@@ -197,7 +208,19 @@ fn write_outputs(
     u: Option<&crate::table::BrdfTable>,
     rho_all: &[f64],
     lines: &mut Vec<String>,
+    release: &dyn Fn(crate::atomic::Held),
 ) -> Result<(), CommandError> {
+    // Each file: the one it replaces held, written, the held one handed to `release`.
+    let write = |p: &Path, f: &dyn Fn() -> std::io::Result<()>| {
+        let written = Instant::now();
+        let held = crate::atomic::hold(p);
+        write_with(p, f)?;
+        if let Some(h) = held {
+            release(h);
+        }
+        debug_time(&format!("wrote {}", p.display()), written);
+        Ok::<(), CommandError>(())
+    };
     // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them
     // all.
     if job.scene.is_none() {
@@ -213,21 +236,15 @@ fn write_outputs(
         (b, _, _) => b.clone(),
     };
     if let Some(p) = &bsdf_path {
-        let written = Instant::now();
-        write_with(p, || bsdf::write_with_tis(p, t, "Measured", rho_all))?;
-        debug_time(&format!("wrote {}", p.display()), written);
+        write(p, &|| bsdf::write_with_tis(p, t, "Measured", rho_all))?;
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.tsv {
-        let written = Instant::now();
-        write_with(p, || tsv::write_with(p, t, u))?;
-        debug_time(&format!("wrote {}", p.display()), written);
+        write(p, &|| tsv::write_with(p, t, u))?;
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.zemax {
-        let written = Instant::now();
-        write_with(p, || zemax::write_with_tis(p, t, "Measured", rho_all))?;
-        debug_time(&format!("wrote {}", p.display()), written);
+        write(p, &|| zemax::write_with_tis(p, t, "Measured", rho_all))?;
         lines.push(format!("wrote {} (Zemax, specular-centred)", p.display()));
     }
     Ok(())

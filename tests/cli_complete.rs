@@ -44,6 +44,20 @@ fn completes_the_fixture_into_bsdf_and_tsv() {
     );
     // No temporary files left behind by the atomic writes.
     assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 2);
+    // Written again over themselves (the old files held, then deleted behind the new ones):
+    // the same bytes, still nothing else in the directory.
+    let before = (std::fs::read(&bsdf).unwrap(), std::fs::read(&tsv).unwrap());
+    gonio()
+        .args(["complete", "--method", "paper", "--grid", "measured"])
+        .arg(fixture_raw())
+        .arg("-o")
+        .arg(&bsdf)
+        .arg("--table")
+        .arg(&tsv)
+        .assert()
+        .success();
+    assert!(before == (std::fs::read(&bsdf).unwrap(), std::fs::read(&tsv).unwrap()));
+    assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 2);
 }
 
 #[test]

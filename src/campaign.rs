@@ -619,7 +619,7 @@ fn write_report(
         if let Some(u) = u {
             r.push_str(&format!(
                 "{} (column u of `{}`).\n\n",
-                crate::commands::uncertainty_summary(u),
+                complete::uncertainty_summary(u),
                 files::TSV
             ));
         }

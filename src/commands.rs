@@ -78,6 +78,12 @@ fn write_with(path: &Path, f: impl FnOnce() -> std::io::Result<()>) -> Result<()
     })
 }
 
+/// Logs at debug level how long a step took (`RUST_LOG=debug`: where the time of a command
+/// goes).
+fn debug_time(what: &str, since: Instant) {
+    tracing::debug!("{what} in {:.1} ms", since.elapsed().as_secs_f64() * 1e3);
+}
+
 /// Runs `gonio complete`.
 pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError> {
     if job.scene.is_some() && (job.bsdf.is_some() || job.zemax.is_some() || job.tsv.is_none()) {
@@ -87,7 +93,9 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
                 .into(),
         ));
     }
+    let read = Instant::now();
     let samples = raw::read_raw(&job.raw, job.layout)?;
+    debug_time("read the raw file", read);
     let started = Instant::now();
     let tab = tabulate::tabulate(&samples);
     let done = complete::complete_for(&tab, &job.options, job.scene.as_ref())?;
@@ -115,6 +123,7 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             elapsed.as_secs_f64() * 1e3
         ),
     ];
+    let summary = Instant::now();
     if let Some(w) = tab.worst_reciprocity {
         lines.push(format!(
             "largest reciprocity mismatch of the input: {:.1} % between ({}, {}, {}) and ({}, {}, {})",
@@ -135,20 +144,66 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         };
         lines.push(format!("{}{hint}", n.summary()));
     }
-    if let Some(u) = &done.u {
-        lines.push(format!(
-            "{}{}",
-            complete::uncertainty_summary(u),
-            if job.tsv.is_some() {
-                " (the TSV's column u)"
-            } else {
-                " (write it with --table)"
-            }
-        ));
-    }
-    // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them all.
+    // ρ(θi), once: for the summary's line and the TIS of the BSDF and Zemax files.
+    let rho_all = if job.scene.is_none() {
+        t.rho_all()
+    } else {
+        Vec::new()
+    };
+    // The files first, then the uncertainty's line (it goes after the noise's): the files
+    // they replace are held (atomic::hold) and deleted on threads of their own meanwhile, a
+    // wait on the disk rather than work (12 ms for an 18 MB file here).
+    let u_at = lines.len();
+    std::thread::scope(|scope| {
+        let release = |held: crate::atomic::Held| {
+            scope.spawn(move || drop(held));
+        };
+        write_outputs(job, t, done.u.as_ref(), &rho_all, &mut lines, &release)?;
+        if let Some(u) = &done.u {
+            let line = format!(
+                "{}{}",
+                complete::uncertainty_summary(u),
+                if job.tsv.is_some() {
+                    " (the TSV's column u)"
+                } else {
+                    " (write it with --table)"
+                }
+            );
+            lines.insert(u_at, line);
+        }
+        Ok::<(), CommandError>(())
+    })?;
+    debug_time("the summary and the files", summary);
+    Ok(CompleteSummary {
+        lines,
+        warnings: done.warnings,
+    })
+}
+
+/// The summary's ρ(θi) line, then the files `gonio complete` writes, each with its `wrote`
+/// line.
+fn write_outputs(
+    job: &CompleteJob,
+    t: &crate::table::BrdfTable,
+    u: Option<&crate::table::BrdfTable>,
+    rho_all: &[f64],
+    lines: &mut Vec<String>,
+    release: &dyn Fn(crate::atomic::Held),
+) -> Result<(), CommandError> {
+    // Each file: the one it replaces held, written, the held one handed to `release`.
+    let write = |p: &Path, f: &dyn Fn() -> std::io::Result<()>| {
+        let written = Instant::now();
+        let held = crate::atomic::hold(p);
+        write_with(p, f)?;
+        if let Some(h) = held {
+            release(h);
+        }
+        debug_time(&format!("wrote {}", p.display()), written);
+        Ok::<(), CommandError>(())
+    };
+    // At most about 20 values on the line (every k-th θi, and the last); the BSDF has them
+    // all.
     if job.scene.is_none() {
-        let rho_all = t.rho_all();
         let step = t.ti.len().div_ceil(20).max(1);
         let rho: Vec<String> = (0..t.ti.len())
             .filter(|&i| i % step == 0 || i + 1 == t.ti.len())
@@ -161,21 +216,18 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         (b, _, _) => b.clone(),
     };
     if let Some(p) = &bsdf_path {
-        write_with(p, || bsdf::write(p, t, "Measured"))?;
+        write(p, &|| bsdf::write_with_tis(p, t, "Measured", rho_all))?;
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.tsv {
-        write_with(p, || tsv::write_with(p, t, done.u.as_ref()))?;
+        write(p, &|| tsv::write_with(p, t, u))?;
         lines.push(format!("wrote {}", p.display()));
     }
     if let Some(p) = &job.zemax {
-        write_with(p, || zemax::write(p, t, "Measured"))?;
+        write(p, &|| zemax::write_with_tis(p, t, "Measured", rho_all))?;
         lines.push(format!("wrote {} (Zemax, specular-centred)", p.display()));
     }
-    Ok(CompleteSummary {
-        lines,
-        warnings: done.warnings,
-    })
+    Ok(())
 }
 
 /// What `gonio plan` is asked to do, as given on the command line.

@@ -553,7 +553,8 @@ fn dry_run_directory_has_the_dialux_rtable() {
         (rtb.tan_gamma.clone(), rtb.beta.clone()),
         (tg, beta.clone())
     );
-    // Q0 as the report prints it.
+    // Q0 as the report prints it (before its uncertainty, `± u %`, which the RTB has no
+    // field for).
     let report = std::fs::read_to_string(run.join("report.md")).unwrap();
     let q0 = report
         .lines()

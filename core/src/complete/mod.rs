@@ -302,18 +302,19 @@ pub fn complete_for(
 /// One sentence on a table's per-cell uncertainty u (ln q): its median, 95th percentile and
 /// largest value, as `gonio complete` and the run report give it.
 pub fn uncertainty_summary(u: &BrdfTable) -> String {
-    let mut v: Vec<f64> = u.q.iter().copied().collect();
-    if v.is_empty() {
+    let Some(last) = u.len().checked_sub(1) else {
         return "no cells, no uncertainty".to_string();
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |f: f64| 100.0 * v[((v.len() - 1) as f64 * f).round() as usize];
+    };
+    // Ranks round((n − 1)·f) of the sorted cells, found without sorting them (a 1° table has
+    // 1.5 million: sorting took 60 ms, `values_at_ranks` about 5).
+    let rank = |f: f64| (last as f64 * f).round() as usize;
+    let at = u.values_at_ranks(&[rank(0.5), rank(0.95), last]);
     format!(
         "standard uncertainty of the cells (of ln q, k = 1): median {:.1} %, 95th percentile \
          {:.1} %, largest {:.1} %",
-        at(0.5),
-        at(0.95),
-        at(1.0)
+        100.0 * at[0],
+        100.0 * at[1],
+        100.0 * at[2]
     )
 }
 

@@ -55,6 +55,10 @@ use uncertainty::LobeDoubt;
 
 /// Slices with fewer nodes are not gridded.
 const MIN_SLICE_NODES: usize = 30;
+/// The spread of the indistinguishable lobes is computed where the lobe exceeds this share of
+/// the smooth part (farther out, where it is a percent of the value or less, they cannot move
+/// ln q by much: the cost was a logarithm per lobe and cell over the whole table).
+const ALT_SHARE: f64 = 0.01;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
 
@@ -436,13 +440,13 @@ pub fn complete_subset(
                     lobe_q.resize(lobe_ln.len(), 0.0);
                     vexp::exp_into(&lobe_ln, &mut lobe_q);
                     let t_bar = 0.5 * (ti_t[i] + tr_t[k]);
-                    // The lobes the data cannot tell apart, where the lobe is more than a
-                    // thousandth of the value: how far each moves ln q from the table's.
+                    // The lobes the data cannot tell apart, where the lobe is more than
+                    // ALT_SHARE of the smooth part: how far they move ln q from the table's.
                     alt_at.clear();
                     alt_ln.clear();
                     if !alternatives.is_empty() {
                         for (n, (&je, v)) in lobe_at.iter().zip(&lobe_q).enumerate() {
-                            if *v > 1e-3 * smooth[je] {
+                            if *v > ALT_SHARE * smooth[je] {
                                 alt_at.push(n);
                                 for a in &alternatives {
                                     alt_ln.push(a.ln_value_at(ti_t[i], tr_t[k], lobe_alpha[n]));
@@ -454,11 +458,15 @@ pub fn complete_subset(
                     }
                     let mut spread = vec![0.0; lobe_at.len()];
                     for (&n, alts) in alt_at.iter().zip(alt_q.chunks(alternatives.len().max(1))) {
+                        // ln((S + La) / (S + L)) is monotone in La: its extremes are at the
+                        // least and the largest La (two logarithms, not one per lobe).
                         let (s, v) = (smooth[lobe_at[n]], lobe_q[n]);
-                        spread[n] = alts
+                        let (lo, hi) = alts
                             .iter()
-                            .map(|&a| ((a - v) / (s + v)).ln_1p().abs())
-                            .fold(0.0, f64::max);
+                            .fold((v, v), |(lo, hi), &a| (lo.min(a), hi.max(a)));
+                        spread[n] = ((hi - v) / (s + v))
+                            .ln_1p()
+                            .max(-((lo - v) / (s + v)).ln_1p());
                     }
                     for (n, (&je, v)) in lobe_at.iter().zip(&lobe_q).enumerate() {
                         if let Some(d) = &doubt {

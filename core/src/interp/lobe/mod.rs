@@ -612,6 +612,7 @@ fn fits_for(
             per_ring[b].push([sums[0][b], gg]);
         }
     }
+    let penalty = PEAK_PENALTY * (HOLE / w).powf(shape);
     let mut fits = Vec::with_capacity(slopes.len());
     for ((b, &slope), per_ring) in slopes.iter().enumerate().zip(per_ring) {
         let (sgy, sgg) = (sgy[b], sgg[b]);
@@ -620,6 +621,7 @@ fn fits_for(
         }
         fits.push(Candidate {
             res: base - sgy * sgy / sgg,
+            penalty,
             sums: [sgy, sgg],
             per_ring,
             lobe: RetroLobe {
@@ -638,6 +640,9 @@ fn fits_for(
 struct Candidate {
     /// Total weighted residual.
     res: f64,
+    /// The peak-height penalty of its (shape, width): computed once, read per ring in the
+    /// cross-validation.
+    penalty: f64,
     /// Σ g·py and Σ g⊥² over every ring.
     sums: [f64; 2],
     /// The same per ring.
@@ -648,7 +653,7 @@ struct Candidate {
 impl Candidate {
     /// The selection score: residual in noise units plus the peak-height penalty.
     fn score(&self, res: f64, sigma2: f64) -> f64 {
-        res / sigma2 + PEAK_PENALTY * (HOLE / self.lobe.width).powf(self.lobe.shape)
+        res / sigma2 + self.penalty
     }
 }
 

@@ -13,23 +13,28 @@
 //!    slope is continued but not known: u = [`SLOPE`] · |slope| · Δt + [`REACH`] · Δt, Δt the
 //!    distance in the grazing variable t = −ln(cos θi + 0.01) from the last slice — the
 //!    both-grazing corner of a plan that stops at θi = 80° gets a large u, not a confident
-//!    number. The partners averaged by reciprocity average their u (their errors are not
+//!    number. Reciprocal partners are combined weighted by the inverse of their variance
+//!    (`reciprocity::symmetrize`), and their u by the same weights (their errors are not
 //!    independent).
 //! 3. **The lobe.** Where the lobe is a share f = L / (S + L) of the value, its error is f times:
 //!    the misfit at the holes' rims (the rings' residual within 6° of retro, noise taken out),
 //!    plus [`SHAPE`] per unit of ln L the lobe rises inside the smallest retro angle any ring
 //!    saw (the peak is extrapolated from its flanks: a wrong shape errs in proportion to that
 //!    rise), plus [`GROWTH`] per unit of t̄ past the last ring's θi (the growth toward grazing
-//!    is extrapolated too: RL 30 m at θi = 88.76° from rings up to 80°).
+//!    is extrapolated too: RL 30 m at θi = 88.76° from rings up to 80°); and, in quadrature,
+//!    the largest change of ln q among the lobes whose residual the data cannot tell from the
+//!    best's (`lobe::LobeFit::alternatives`), where the lobe is over 1 % of the smooth part.
 //!
 //! The factors are calibrated, never fitted per table: on the tuning surfaces of the
-//! simulator zoo (`gonio_sim::models::Model::TUNING`), so that the held-out points of each
-//! region fall within ±u about 68 % of the time; `cargo bench --bench accuracy` reports the
-//! coverage on the held-out surfaces, which were not used.
+//! simulator zoo (`gonio_sim::models::Model::TUNING`), so that the true values at the
+//! harness's test angles of each region fall within ±u 58–76 % of the time (68 % is ideal);
+//! `cargo bench --bench accuracy` reports the coverage on the held-out surfaces, which were not
+//! used (there it is 57–74 % in the interior and at grazing, 33–67 % in the retro hole and at
+//! RL 30 m: see docs/accuracy.md).
 //!
 //! Limits: u is a local, per-cell figure: the errors of neighbouring cells are correlated
 //! (they share nodes and the lobe), so an integral of the table (Q0, Qd) is no better known
-//! than its cells are (see `road::Indicators::with_uncertainty`). A feature the data never
+//! than its cells are (see `road::Indicators::uncertainty_of`). A feature the data never
 //! sampled at all (a second, narrower lobe inside the hole) is outside the model; its u is
 //! the model's, not the truth's.
 

@@ -401,6 +401,7 @@ pub fn complete_subset(
             let mut lobe_rise = Vec::new();
             let (mut lobe_alpha, mut alt_at, mut alt_ln, mut alt_q) =
                 (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let mut spread = Vec::new();
             // Per θr, the pair's row (in the block's copy) is contiguous in φr; the block (≤ one
             // θi of the table) stays in cache for the strided writes.
             for (ko, &k) in k_out.iter().enumerate() {
@@ -456,7 +457,8 @@ pub fn complete_subset(
                         alt_q.resize(alt_ln.len(), 0.0);
                         vexp::exp_into(&alt_ln, &mut alt_q);
                     }
-                    let mut spread = vec![0.0; lobe_at.len()];
+                    spread.clear();
+                    spread.resize(lobe_at.len(), 0.0);
                     for (&n, alts) in alt_at.iter().zip(alt_q.chunks(alternatives.len().max(1))) {
                         // ln((S + La) / (S + L)) is monotone in La: its extremes are at the
                         // least and the largest La (two logarithms, not one per lobe).
@@ -469,10 +471,11 @@ pub fn complete_subset(
                             .max(-((lo - v) / (s + v)).ln_1p());
                     }
                     for (n, (&je, v)) in lobe_at.iter().zip(&lobe_q).enumerate() {
-                        if let Some(d) = &doubt {
-                            let share = v / (smooth[je] + v);
-                            u_lobe[je] = d.at(share, lobe_rise[n], t_bar).hypot(spread[n]);
-                        }
+                        let share = v / (smooth[je] + v);
+                        let fit = doubt
+                            .as_ref()
+                            .map_or(0.0, |d| d.at(share, lobe_rise[n], t_bar));
+                        u_lobe[je] = fit.hypot(spread[n]);
                         smooth[je] += v;
                     }
                 }

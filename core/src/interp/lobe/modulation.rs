@@ -9,24 +9,28 @@
 //! squares with the ring's smooth background projected out as in the joint fit. Each ring's
 //! choice minimises
 //!
-//!   residual / σ² + (ln f / τ_w)² + (ln g / τ_g)²
+//!   residual / σ² + (ln f / τ_w)² + (ln g / τ_g)² + the joint fit's peak-height penalty
 //!
-//! (σ² the joint fit's noise unit): a ring that sees its lobe clearly follows its data, one
+//! (σ² the joint fit's noise unit, τ_w = 0.25, τ_g = 0.5): a ring that sees its lobe clearly follows its data, one
 //! that cannot tell width from strength (it sees the lobe at one rim distance) stays near the
 //! joint law. The per-ring (ln f, ln g) are then smoothed across θi (weights ¼, ½, ¼ between
 //! neighbours in t) and stored as knots in the grazing variable t = −ln(cos θ + 0.01); between
 //! knots they are linear in t̄ = (t(θi) + t(θr))/2, beyond the first and last they are held.
 //! Being a function of t̄ and α only, the modulated lobe stays exactly reciprocal.
 //!
-//! Limits: f is searched over 0.5…2 and g over 0.1…10 (a ring may all but lose its lobe,
-//! which is how "no lobe at this incidence" shows); the growth past the last ring is the joint
-//! fit's b, not this modulation's.
+//! The modulation is kept only if it predicts the rings better than the joint law when each
+//! ring's factors are interpolated from the other rings (leave one ring out); on the tuning
+//! surfaces of a paper plan it mostly is not (docs/method.md).
+//!
+//! Limits: f is searched over e^±0.75 (0.47…2.1) and g over 0.1…10 (a ring may all but lose
+//! its lobe, which is how "no lobe at this incidence" shows); the growth past the last ring is
+//! the joint fit's b, not this modulation's.
 
 use super::{power, RetroLobe, Ring, HOLE, PEAK_PENALTY};
 
 /// Knots kept at most (rings are merged by t beyond it).
 pub const MAX_KNOTS: usize = 24;
-/// Width factors tried, log-spaced over [1/2, 2].
+/// Width factors tried, log-spaced over e^±(3 τ_w).
 const N_FACTORS: usize = 17;
 /// Prior scale of ln f and ln g.
 const TAU_WIDTH: f64 = 0.25;

@@ -288,6 +288,41 @@ mod tests {
     use super::*;
 
     #[test]
+    fn indicator_uncertainties_follow_the_cells() {
+        // A table whose every cell is known to ±u: the integrals and RL (read as fully
+        // correlated) are known to u, S1 (two independent lookups) to u·√2.
+        let axis = |n: usize, to: f64| (0..n).map(|i| to * i as f64 / (n - 1) as f64).collect();
+        let t = BrdfTable::from_vec(axis(19, 90.0), axis(19, 180.0), axis(19, 90.0), {
+            let mut v = Vec::new();
+            for i in 0..19 {
+                for j in 0..19 {
+                    for k in 0..19 {
+                        v.push(0.05 + 0.001 * (i + j + k) as f64);
+                    }
+                }
+            }
+            v
+        });
+        let mut u = t.clone();
+        u.q.fill(0.1);
+        let got = Indicators::uncertainty_of(&t, &u);
+        for (name, v) in [("Q0", got.q0), ("Qd", got.qd), ("RL", got.rl)] {
+            assert!((v - 0.1).abs() < 1e-12, "{name}: {v}");
+        }
+        assert!((got.s1 - 0.1 * 2f64.sqrt()).abs() < 1e-12, "S1: {}", got.s1);
+        // Uncertain only near grazing incidence: RL (θi = 88.76°) is, Q0 barely.
+        for (i, &ti) in u.ti.clone().iter().enumerate() {
+            u.q.index_axis_mut(ndarray::Axis(0), i)
+                .fill(if ti >= 85.0 { 0.5 } else { 0.01 });
+        }
+        let got = Indicators::uncertainty_of(&t, &u);
+        assert!(got.rl > 0.4 && got.q0 < 0.1, "{got:?}");
+        let md = Indicators::of_table(&t).to_markdown_with(Some(&got));
+        assert!(md.contains(" ± "), "{md}");
+        assert!(!Indicators::of_table(&t).to_markdown().contains(" ± "));
+    }
+
+    #[test]
     fn lambertian_surface() {
         let rho = 0.3;
         let q = |_: f64, _: f64, _: f64| rho / std::f64::consts::PI;

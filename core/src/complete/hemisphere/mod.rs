@@ -127,9 +127,10 @@ pub fn complete_subset(
         .iter()
         .flat_map(|f| f.alternatives.iter().map(|l| l.capped(samples)))
         .collect();
-    let doubt = lobe
+    let doubt = fitted
         .as_ref()
-        .and_then(|l| lobe::rim_fit(&slices, l))
+        .zip(lobe.as_ref())
+        .and_then(|(f, l)| f.rim_fit(l))
         .map(|r| LobeDoubt::new(&r, noise));
     let u_noise = uncertainty::NOISE_SHARE * noise;
     // Slices too sparse to carry a surface of their own (typically the reciprocal images of a

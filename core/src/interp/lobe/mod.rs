@@ -200,10 +200,12 @@ fn invert3(a: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     Some(r)
 }
 
-/// One ring, weighted for relative errors (√w = 1/q): per row the background columns, √w,
-/// ln α and t̄; the background columns' inverse normal matrix; the data with the background
-/// projected out.
+/// One ring, weighted for relative errors (√w = 1/q): its slice's θi; per row the background
+/// columns, √w, ln α and t̄; the background columns' inverse normal matrix; the data with the
+/// background projected out.
+#[derive(Debug)]
 struct Ring {
+    ti: f64,
     rows: Vec<([f64; 3], f64, f64, f64)>,
     m: [[f64; 3]; 3],
     py: Vec<f64>,
@@ -264,11 +266,11 @@ fn ring(ti: f64, nodes: &[Sample]) -> Option<Ring> {
         .zip(&q)
         .map(|((x, sw, _, _), qi)| qi * sw - (0..3).map(|i| x[i] * beta[i]).sum::<f64>())
         .collect();
-    Some(Ring { rows, m, py })
+    Some(Ring { ti, rows, m, py })
 }
 
 /// The fitted lobe and the lobes the data cannot tell from it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 pub struct LobeFit {
     /// The lobe the table holds.
     pub lobe: RetroLobe,
@@ -278,6 +280,8 @@ pub struct LobeFit {
     /// modulation. Their spread at a cell is the part of its uncertainty the rings cannot
     /// decide (what the peak inside the hole does).
     pub alternatives: Vec<RetroLobe>,
+    /// The rings it was fitted to, for [`LobeFit::rim_fit`].
+    rings: Vec<Ring>,
 }
 
 /// Residual difference (in noise χ² units) within which two lobes are taken as
@@ -381,7 +385,11 @@ pub fn fit(slices: &[(f64, &[Sample])]) -> Option<LobeFit> {
             l
         })
         .collect();
-    Some(LobeFit { lobe, alternatives })
+    Some(LobeFit {
+        lobe,
+        alternatives,
+        rings,
+    })
 }
 
 /// How well a fitted lobe explains the data closest to the hole, and how far its law is
@@ -404,22 +412,22 @@ pub struct RimFit {
 /// Ring nodes within this retro angle (degrees) tell the rim misfit.
 pub const RIM_ALPHA: f64 = 6.0;
 
-/// The misfit of `lobe` at the rims of the holes of `slices` (the rings [`fit`] used): per
-/// ring, the weighted least-squares residual of the data once the lobe and the ring's best
-/// smooth background are taken out, relative to q. `None` without rings.
-pub fn rim_fit(slices: &[(f64, &[Sample])], lobe: &RetroLobe) -> Option<RimFit> {
-    let rings: Vec<(f64, Ring)> = slices
-        .iter()
-        .filter_map(|(ti, n)| ring(*ti, n).map(|r| (*ti, r)))
-        .collect();
-    if rings.is_empty() {
-        return None;
+impl LobeFit {
+    /// The misfit of `lobe` (this fit's lobe, capped or not) at the rims of the holes, on the
+    /// rings the fit used: per ring, the weighted least-squares residual of the data once the
+    /// lobe and the ring's best smooth background are taken out, relative to q.
+    pub fn rim_fit(&self, lobe: &RetroLobe) -> Option<RimFit> {
+        rim_fit(&self.rings, lobe)
     }
+}
+
+/// [`LobeFit::rim_fit`] on `rings`; `None` when no ring node lies within [`RIM_ALPHA`].
+fn rim_fit(rings: &[Ring], lobe: &RetroLobe) -> Option<RimFit> {
     let (mut sum, mut nodes) = (0.0, 0usize);
     let mut alpha_min = f64::INFINITY;
     let mut t_top = f64::NEG_INFINITY;
-    for (ti, r) in &rings {
-        t_top = t_top.max(grazing_t(*ti));
+    for r in rings {
+        t_top = t_top.max(grazing_t(r.ti));
         // g = √w · L per row, then its part the background cannot take up.
         let g: Vec<f64> = r
             .rows

@@ -28,7 +28,7 @@ use gonio::angles::retro_angle;
 use gonio::complete::{complete, GridSpec, Method, Options};
 use gonio::instrument::protocol::Limits;
 use gonio::plan;
-use gonio::raw::{PlanPoint, Sample};
+use gonio::raw::PlanPoint;
 use gonio::table::BrdfTable;
 use gonio::tabulate::tabulate;
 use gonio_sim::models::Model;
@@ -36,15 +36,6 @@ use gonio_sim::models::Model;
 /// Noise draws per plan (seeds 1 …).
 const DRAWS: u64 = 5;
 const NOISE: f64 = 0.02;
-
-fn measure(points: &[PlanPoint], m: &Model, noise: f64, seed: u64) -> Vec<Sample> {
-    let at: Vec<(f64, f64, f64)> = points.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
-    points
-        .iter()
-        .zip(m.measure(&at, noise, seed))
-        .map(|(p, q)| p.measured(q))
-        .collect()
-}
 
 /// Errors and coverage of one region over several completions.
 struct RegionScore {
@@ -121,7 +112,7 @@ fn completions(
     let mut secs = 0.0;
     let done = (1..=DRAWS)
         .map(|seed| {
-            let tab = tabulate(&measure(points, model, NOISE, seed));
+            let tab = tabulate(&common::measure(points, model, NOISE, seed));
             let t = Instant::now();
             let c = complete(&tab, &opts).unwrap();
             secs += t.elapsed().as_secs_f64();
@@ -287,7 +278,7 @@ fn dense(names: &[&str], regions: &[Region]) {
     println!("|---|---|---|---|---|");
     for name in names {
         let model = Model::preset(name).unwrap();
-        let tab = tabulate(&measure(&points, &model, NOISE, 1));
+        let tab = tabulate(&common::measure(&points, &model, NOISE, 1));
         let t = Instant::now();
         let c = complete(&tab, &Options::default()).unwrap();
         let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -343,7 +334,7 @@ fn timing(regions: &[Region]) {
     let paper = plan::paper_grid(&Limits::LAB);
     for material in ["asphalt", "marking", "marking-cusp"] {
         let model = Model::preset(material).unwrap();
-        let tab = tabulate(&measure(&paper, &model, NOISE, 1));
+        let tab = tabulate(&common::measure(&paper, &model, NOISE, 1));
         for (mname, method, gname, grid) in &cases {
             let opts = Options {
                 method: *method,

@@ -16,7 +16,7 @@ use gonio::complete::{complete, Method, Options};
 use gonio::instrument::profile::MotionProfile;
 use gonio::instrument::protocol::Limits;
 use gonio::plan;
-use gonio::raw::{PlanPoint, Sample};
+use gonio::raw::PlanPoint;
 use gonio::tabulate::tabulate;
 use gonio_sim::models::Model;
 use rand::SeedableRng;
@@ -24,15 +24,6 @@ use rand_chacha::ChaCha8Rng;
 
 /// Independent noise draws per plan (seeds 1 …).
 const NOISE_DRAWS: u64 = 5;
-
-fn measure(points: &[PlanPoint], m: &Model, noise: f64, seed: u64) -> Vec<Sample> {
-    let at: Vec<(f64, f64, f64)> = points.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
-    points
-        .iter()
-        .zip(m.measure(&at, noise, seed))
-        .map(|(p, q)| p.measured(q))
-        .collect()
-}
 
 /// Instrument time of ordered, nested-loop and random orders against the lower bound.
 fn ordering_table(motors: &MotionProfile) {
@@ -122,9 +113,12 @@ fn main() {
                 };
                 let tables: Vec<_> = (1..=NOISE_DRAWS)
                     .map(|seed| {
-                        complete(&tabulate(&measure(&ordered, &model, noise, seed)), &opts)
-                            .unwrap()
-                            .table
+                        complete(
+                            &tabulate(&common::measure(&ordered, &model, noise, seed)),
+                            &opts,
+                        )
+                        .unwrap()
+                        .table
                     })
                     .collect();
                 println!(

@@ -2,10 +2,22 @@
 //! read from a completed table by trilinear interpolation, as lighting software reads it.
 
 use gonio::angles::retro_angle;
+use gonio::raw::{PlanPoint, Sample};
 use gonio::table::BrdfTable;
 use gonio_sim::models::Model;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// The plan's points "measured" on `m`: its values with multiplicative noise of relative
+/// standard deviation `noise`, drawn from `seed` ([`Model::measure`]).
+pub fn measure(points: &[PlanPoint], m: &Model, noise: f64, seed: u64) -> Vec<Sample> {
+    let at: Vec<(f64, f64, f64)> = points.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
+    points
+        .iter()
+        .zip(m.measure(&at, noise, seed))
+        .map(|(p, q)| p.measured(q))
+        .collect()
+}
 
 /// A set of held-out angles.
 pub struct Region {

@@ -2,7 +2,8 @@
 //! plan against adaptive plans of 25, 40, 60 and 100 % of its point count, each "measured" with
 //! the simulator's model and noise (2 %, seeded; `GONIO_NOISE=0.005` for another level),
 //! completed with the default method and grid, scored on the held-out regions of the accuracy
-//! harness. `cargo bench --bench planner`.
+//! harness. `cargo bench --bench planner`. First the closed-loop campaigns (benches/active:
+//! `strategy = "active"` against the one-shot plan of the same hours, on the held-out zoo).
 //!
 //! Every plan is measured with `NOISE_DRAWS` independent noise draws and the errors pooled: a
 //! single draw moves the retro-hole and RL 30 m errors of the markings by several times (the
@@ -11,6 +12,9 @@
 
 #[path = "common/mod.rs"]
 mod common;
+
+#[path = "active/mod.rs"]
+mod active;
 
 use gonio::complete::{complete, Method, Options};
 use gonio::instrument::profile::MotionProfile;
@@ -82,6 +86,14 @@ fn main() {
         Err(_) => 0.02,
     };
     println!("noise {:.1} %, {NOISE_DRAWS} draws per plan", 100.0 * noise);
+    // GONIO_PART=active: only the closed-loop tables; =plans: only the fixed plans'.
+    let part = std::env::var("GONIO_PART").unwrap_or_default();
+    if part != "plans" {
+        active::tables(noise);
+    }
+    if part == "active" {
+        return;
+    }
     // The default method on every budget; then `--method smoothed` (noise averaged, the table
     // no longer through the measurements) on the budgets the target compares.
     let runs: [(&str, Method, &[usize]); 2] = [

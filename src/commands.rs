@@ -299,6 +299,7 @@ pub fn plan_file(job: &PlanJob) -> Result<PlanOutput, CommandError> {
             let name = match job.strategy {
                 Strategy::Paper => "paper",
                 Strategy::Adaptive => "adaptive",
+                Strategy::Active => "active: the seed only (its rounds are chosen while it runs)",
             };
             let ordered = plan::make(job.strategy, &limits, budget, &motors, integration);
             (ordered, name.to_string(), Vec::new())

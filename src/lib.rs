@@ -8,6 +8,7 @@
 //! - [`instrument`]: the driver: protocol, framed link, serial port, motion profile, retries
 //!   and reconnects.
 //! - [`plan`]: measurement plans, their order and instrument time.
+//! - [`active`]: closed-loop acquisition: the next round's points from the table's uncertainty.
 //! - [`config`]: campaign configuration (TOML), validated; [`setting`]: a bad setting.
 //! - [`embedded_sim`]: the simulated instrument behind `port = "sim"`, on a PTY.
 //! - [`campaign`]: one acquisition run: plan, journals, completion, report.
@@ -27,6 +28,7 @@ pub use gonio_core::{
     ParseNameError,
 };
 
+pub mod active;
 pub mod campaign;
 pub mod commands;
 pub mod config;

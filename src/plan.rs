@@ -43,7 +43,7 @@ pub fn paper_grid(limits: &Limits) -> Vec<PlanPoint> {
 /// The direction at angle `alpha` (degrees) from the unit vector `c`, rotated by `psi` around it,
 /// as (φr, θr) folded into φr ∈ [0, 180] (the mirror image across the lighting plane is the
 /// same point of an isotropic sample).
-fn around(c: [f64; 3], alpha: f64, psi: f64) -> Option<(f64, f64)> {
+pub(crate) fn around(c: [f64; 3], alpha: f64, psi: f64) -> Option<(f64, f64)> {
     // An orthonormal frame (c, u, v): v normal to c and the surface normal (or y if c is the
     // normal itself), u completing it.
     use crate::angles::{cross, dot, normalize};
@@ -66,14 +66,8 @@ fn around(c: [f64; 3], alpha: f64, psi: f64) -> Option<(f64, f64)> {
     Some((phr, tr))
 }
 
-/// A plan of about `budget` reachable points, denser where the completion needs data: on the
-/// rim of the retroreflection cone (several distances and azimuths around it, so the lobe's
-/// shape can be told), around the specular direction, toward grazing (θi up to the limit, θr
-/// up to 89°), near the road-marking 30 m geometry, and a coarse background elsewhere.
-/// Reciprocity is used: of a point and its mirror (θi ↔ θr) on the plan's θi levels, only one is
-/// kept. With a budget below the full candidate set, each kind of point is thinned evenly,
-/// the background least.
-pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
+/// The θi levels of [`adaptive`]: every 10° to 70°, then every 5° to the limit, and the limit.
+pub fn adaptive_levels(limits: &Limits) -> Vec<f64> {
     let mut levels: Vec<f64> = [
         0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 75.0, 80.0, 85.0,
     ]
@@ -83,6 +77,18 @@ pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
     if limits.ti_max > 0.0 && !levels.contains(&limits.ti_max) {
         levels.push(limits.ti_max);
     }
+    levels
+}
+
+/// A plan of about `budget` reachable points, denser where the completion needs data: on the
+/// rim of the retroreflection cone (several distances and azimuths around it, so the lobe's
+/// shape can be told), around the specular direction, toward grazing (θi up to the limit, θr
+/// up to 89°), near the road-marking 30 m geometry, and a coarse background elsewhere.
+/// Reciprocity is used: of a point and its mirror (θi ↔ θr) on the plan's θi levels, only one is
+/// kept. With a budget below the full candidate set, each kind of point is thinned evenly,
+/// the background least.
+pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
+    let levels = adaptive_levels(limits);
     // (priority, point): 3 rim and RL, 2 specular, 1 background.
     let mut cand: Vec<(u8, PlanPoint)> = Vec::new();
     for &ti in &levels {
@@ -178,6 +184,10 @@ pub enum Strategy {
     /// [`adaptive`].
     #[default]
     Adaptive,
+    /// Closed loop ([`crate::active`]): a seed plan (the adaptive plan of a share of the
+    /// hours), then rounds chosen from the completed table's uncertainty during the run.
+    /// Needs an hour budget; as a plan alone it is the seed.
+    Active,
 }
 
 impl std::fmt::Display for Strategy {
@@ -185,6 +195,7 @@ impl std::fmt::Display for Strategy {
         f.write_str(match self {
             Strategy::Paper => "paper",
             Strategy::Adaptive => "adaptive",
+            Strategy::Active => "active",
         })
     }
 }
@@ -202,10 +213,11 @@ impl std::str::FromStr for Strategy {
         match s {
             "paper" => Ok(Strategy::Paper),
             "adaptive" => Ok(Strategy::Adaptive),
+            "active" => Ok(Strategy::Active),
             _ => Err(ParseNameError {
                 what: "strategy",
                 value: s.to_string(),
-                expected: "one of: paper, adaptive",
+                expected: "one of: paper, adaptive, active",
             }),
         }
     }
@@ -249,6 +261,9 @@ pub enum RequestError {
     /// A budget of no point.
     #[error("budget: must be at least 1 point")]
     ZeroBudget,
+    /// The active strategy without an hour budget.
+    #[error("strategy active: needs hours (the instrument time the rounds may spend), not a point budget")]
+    ActiveNeedsHours,
     /// Hours not a usable number.
     #[error("hours: must be a positive number of hours (at most 10000), got {0}")]
     Hours(f64),
@@ -284,6 +299,9 @@ impl Request {
             (_, Some(h)) => Budget::Hours(h),
             (None, None) => Budget::Full,
         };
+        if self.strategy == Strategy::Active && !matches!(budget, Budget::Hours(_)) {
+            return Err(RequestError::ActiveNeedsHours);
+        }
         let l = &self.limits;
         let degrees = |v: f64| v > 0.0 && v <= 90.0;
         if !(degrees(l.ti_max) && degrees(l.tr_max) && (0.0..45.0).contains(&l.retro_min)) {
@@ -294,7 +312,12 @@ impl Request {
             return Err(RequestError::Integration(t));
         }
         if let Budget::Hours(hours) = budget {
-            let least = smallest_plan_secs(self.strategy, l, motors, t);
+            // An active run's seed takes a share of the hours.
+            let share = match self.strategy {
+                Strategy::Active => crate::active::SEED_SHARE,
+                _ => 1.0,
+            };
+            let least = smallest_plan_secs(self.strategy, l, motors, t) / share;
             if hours * 3600.0 < least {
                 return Err(RequestError::TooShort { hours, least });
             }
@@ -327,9 +350,17 @@ pub fn make(
     motors: &MotionProfile,
     integration: f64,
 ) -> Vec<PlanPoint> {
+    if strategy == Strategy::Active {
+        // The seed of a closed-loop run; its later rounds are chosen while it runs.
+        let seed = match budget {
+            Budget::Hours(h) => Budget::Hours(h * crate::active::SEED_SHARE),
+            other => other,
+        };
+        return make(Strategy::Adaptive, limits, seed, motors, integration);
+    }
     let by_points = |n: usize| -> Vec<PlanPoint> {
         let points = match strategy {
-            Strategy::Adaptive => adaptive(limits, n),
+            Strategy::Adaptive | Strategy::Active => adaptive(limits, n),
             Strategy::Paper => {
                 let g = paper_grid(limits);
                 let keep = n.min(g.len());
@@ -339,7 +370,7 @@ pub fn make(
         order(&points, motors, integration)
     };
     let most = match strategy {
-        Strategy::Adaptive => adaptive(limits, usize::MAX).len(),
+        Strategy::Adaptive | Strategy::Active => adaptive(limits, usize::MAX).len(),
         Strategy::Paper => paper_grid(limits).len(),
     };
     match budget {

@@ -1,0 +1,306 @@
+//! The closed-loop (`strategy = "active"`) part of the planner harness: active campaigns run
+//! in-process (the same `gonio::active` rounds a run makes, the instrument replaced by the
+//! model and its seeded noise, instrument time from the motion profile), against the one-shot
+//! adaptive plan of the same hours and the paper's plan.
+//!
+//! `GONIO_SET=held-out|tuning` (default held-out) picks the surfaces; five noise draws pooled.
+
+use std::time::Instant;
+
+use super::common::{self, Region};
+use gonio::active::{self, Context, Stop, Targets, Uncertainties};
+use gonio::complete::{complete, Options};
+use gonio::instrument::profile::MotionProfile;
+use gonio::instrument::protocol::Limits;
+use gonio::plan;
+use gonio::raw::{PlanPoint, Sample};
+use gonio::table::BrdfTable;
+use gonio::tabulate::tabulate;
+use gonio_sim::models::Model;
+
+const DRAWS: u64 = 5;
+
+/// One simulated active campaign.
+pub struct Outcome {
+    pub table: BrdfTable,
+    pub u: BrdfTable,
+    pub points: usize,
+    pub hours: f64,
+    pub rounds: usize,
+    pub stop: Stop,
+    /// The targeted uncertainties after the last round.
+    pub last: Uncertainties,
+    /// Worst ratio of a round's compute (assessment and choice) to the instrument time it
+    /// scheduled.
+    pub compute_share: f64,
+}
+
+/// Runs an active campaign of `hours` on `model` (noise `noise`, draw `seed`).
+pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) -> Outcome {
+    let limits = Limits::LAB;
+    let motors = MotionProfile::default();
+    let ctx = Context {
+        limits: &limits,
+        motors: &motors,
+        integration: 1.0,
+    };
+    let share: f64 = std::env::var("TMP_SEED").map_or(active::SEED_SHARE, |v| v.parse().unwrap());
+    let mut batch = plan::make(
+        plan::Strategy::Adaptive,
+        &limits,
+        plan::Budget::Hours(hours * share),
+        &motors,
+        1.0,
+    );
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut planned: Vec<PlanPoint> = Vec::new();
+    let mut spent = 0.0;
+    let mut rounds = 0;
+    let mut compute_share: f64 = 0.0;
+    let (stop, last) = loop {
+        rounds += 1;
+        spent += plan::instrument_time(&batch, &motors, 1.0);
+        samples.extend(common::measure(
+            &batch,
+            model,
+            noise,
+            seed * 1000 + rounds as u64,
+        ));
+        planned.extend(&batch);
+        let t = Instant::now();
+        let a = active::assess(&samples).unwrap();
+        match active::decide(&ctx, targets, hours, spent, &a, &planned) {
+            Ok(next) => {
+                let secs = t.elapsed().as_secs_f64();
+                compute_share =
+                    compute_share.max(secs / plan::instrument_time(&next, &motors, 1.0));
+                batch = next;
+            }
+            Err(stop) => break (stop, a.u),
+        }
+    };
+    let done = complete(&tabulate(&samples), &Options::default()).unwrap();
+    Outcome {
+        table: done.table,
+        u: done.u.unwrap(),
+        points: samples.len(),
+        hours: spent / 3600.0,
+        rounds,
+        stop,
+        last,
+        compute_share,
+    }
+}
+
+fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Relative errors of `tables` at a region's points, pooled.
+fn errors(tables: &[&BrdfTable], model: &Model, r: &Region) -> Vec<f64> {
+    tables
+        .iter()
+        .flat_map(|t| {
+            r.points.iter().map(|&(a, b, c)| {
+                let truth = model.q(a, b, c);
+                (t.lookup(a, b, c) - truth).abs() / truth
+            })
+        })
+        .collect()
+}
+
+/// The headline figure of a region: median, grazing p95 (as docs/accuracy.md).
+fn headline(r: &Region, e: &[f64]) -> f64 {
+    quantile(e, if r.name == "grazing" { 0.95 } else { 0.5 })
+}
+
+/// Prints the active-campaign tables.
+pub fn tables(noise: f64) {
+    let regions = common::regions(2);
+    let set = std::env::var("GONIO_SET").unwrap_or_else(|_| "held-out".into());
+    let names: &[&str] = if set == "tuning" {
+        Model::TUNING
+    } else {
+        Model::HELD_OUT
+    };
+    let hours = 1.0;
+    let motors = MotionProfile::default();
+    let one_shot = plan::make(
+        plan::Strategy::Adaptive,
+        &Limits::LAB,
+        plan::Budget::Hours(hours),
+        &motors,
+        1.0,
+    );
+    let paper = plan::order(&plan::paper_grid(&Limits::LAB), &motors, 1.0);
+    println!(
+        "\n### Active campaigns, {set} surfaces, {hours} h, {} % noise, {DRAWS} draws pooled\n",
+        100.0 * noise
+    );
+    println!(
+        "| surface | plan | points | hours | rounds | {} |",
+        common::heads(&regions, DRAWS as usize).join(" | ")
+    );
+    println!("|---|---|---|---|---|{}", "---|".repeat(regions.len()));
+    let labels = ["paper plan", "adaptive 1 h", "active 1 h"];
+    let mut worst = vec![vec![0.0f64; regions.len()]; labels.len()];
+    let mut compute_share: f64 = 0.0;
+    for name in names {
+        let model = Model::preset(name).unwrap();
+        let fixed = |points: &[PlanPoint]| -> Vec<BrdfTable> {
+            (1..=DRAWS)
+                .map(|seed| {
+                    complete(
+                        &tabulate(&common::measure(points, &model, noise, seed)),
+                        &Options::default(),
+                    )
+                    .unwrap()
+                    .table
+                })
+                .collect()
+        };
+        let runs: Vec<Outcome> = (1..=DRAWS)
+            .map(|seed| run(&model, noise, seed, hours, &Targets::default()))
+            .collect();
+        compute_share = runs
+            .iter()
+            .map(|o| o.compute_share)
+            .fold(compute_share, f64::max);
+        let rows: [(Vec<BrdfTable>, usize, f64, String); 3] = [
+            (
+                fixed(&paper),
+                paper.len(),
+                plan::instrument_time(&paper, &motors, 1.0) / 3600.0,
+                "1".into(),
+            ),
+            (
+                fixed(&one_shot),
+                one_shot.len(),
+                plan::instrument_time(&one_shot, &motors, 1.0) / 3600.0,
+                "1".into(),
+            ),
+            (
+                runs.iter().map(|o| o.table.clone()).collect(),
+                runs.iter().map(|o| o.points).sum::<usize>() / runs.len(),
+                runs.iter().map(|o| o.hours).sum::<f64>() / runs.len() as f64,
+                format!(
+                    "{}–{}",
+                    runs.iter().map(|o| o.rounds).min().unwrap(),
+                    runs.iter().map(|o| o.rounds).max().unwrap()
+                ),
+            ),
+        ];
+        for (l, (tables, points, h, rounds)) in rows.iter().enumerate() {
+            let refs: Vec<&BrdfTable> = tables.iter().collect();
+            let cells: Vec<String> = regions
+                .iter()
+                .enumerate()
+                .map(|(r, region)| {
+                    let e = errors(&refs, &model, region);
+                    worst[l][r] = worst[l][r].max(headline(region, &e));
+                    let top = if region.points.len() == 1 { 1.0 } else { 0.95 };
+                    format!(
+                        "{:.1} / {:.1} %",
+                        100.0 * quantile(&e, 0.5),
+                        100.0 * quantile(&e, top)
+                    )
+                })
+                .collect();
+            println!(
+                "| {name} | {} | {points} | {h:.2} | {rounds} | {} |",
+                labels[l],
+                cells.join(" | ")
+            );
+        }
+    }
+    println!("\nWorst surface (grazing: p95; others: median):\n");
+    println!(
+        "| plan | {} |",
+        regions
+            .iter()
+            .map(|r| r.name)
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    println!("|---|{}", "---|".repeat(regions.len()));
+    for (l, label) in labels.iter().enumerate() {
+        println!(
+            "| {label} | {} |",
+            worst[l]
+                .iter()
+                .map(|v| format!("{:.1} %", 100.0 * v))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+    }
+    println!(
+        "\nWorst round: compute {:.3} % of the instrument time it scheduled.",
+        100.0 * compute_share
+    );
+    if std::env::var("GONIO_TARGETED").map_or(true, |v| v != "0") {
+        targeted(names, noise, &regions);
+    }
+}
+
+/// With a stopping target: when each run stops, and whether its stated uncertainty of the
+/// targeted quantities covers their true error.
+fn targeted(names: &[&str], noise: f64, regions: &[Region]) {
+    let targets = Targets {
+        rl30m: Some(0.05),
+        ..Default::default()
+    };
+    let hours = 1.0;
+    println!("\n### Target RL 30 m ≤ 5 % within {hours} h ({DRAWS} draws)\n");
+    println!("| surface | hours used (each draw) | rounds | stop | stated u RL (last round) | true RL error | covered |");
+    println!("|---|---|---|---|---|---|---|");
+    let rl_region = &regions[2];
+    let (mut inside, mut total) = (0, 0);
+    for name in names {
+        let model = Model::preset(name).unwrap();
+        let runs: Vec<Outcome> = (1..=DRAWS)
+            .map(|seed| run(&model, noise, seed, hours, &targets))
+            .collect();
+        let (a, b, c) = rl_region.points[0];
+        let truth = model.q(a, b, c);
+        let mut covered = 0;
+        let mut errs = Vec::new();
+        for o in &runs {
+            let got = o.table.lookup(a, b, c);
+            let u = o.u.lookup(a, b, c);
+            errs.push((got - truth).abs() / truth);
+            if (got.ln() - truth.ln()).abs() <= u {
+                covered += 1;
+            }
+        }
+        inside += covered;
+        total += runs.len();
+        let stops: Vec<String> = runs.iter().map(|o| format!("{:?}", o.stop)).collect();
+        println!(
+            "| {name} | {} | {} | {} | {} | {} | {covered}/{} |",
+            runs.iter()
+                .map(|o| format!("{:.2}", o.hours))
+                .collect::<Vec<_>>()
+                .join(", "),
+            runs.iter()
+                .map(|o| o.rounds.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            stops.join(", "),
+            runs.iter()
+                .map(|o| format!("{:.1} %", 100.0 * o.last.rl30m))
+                .collect::<Vec<_>>()
+                .join(", "),
+            errs.iter()
+                .map(|e| format!("{:.1} %", 100.0 * e))
+                .collect::<Vec<_>>()
+                .join(", "),
+            runs.len()
+        );
+    }
+    println!(
+        "\nPooled coverage of RL 30 m by its ±u: {inside}/{total} ({:.0} %).",
+        100.0 * inside as f64 / total.max(1) as f64
+    );
+}

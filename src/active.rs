@@ -49,6 +49,11 @@ pub const ROUND_SHARE: f64 = 0.35;
 /// A round shorter than this (s of instrument time) is not worth its completion: the run
 /// stops when less is left.
 pub const MIN_ROUND_SECS: f64 = 120.0;
+/// The relative reduction of an open target's uncertainty over two rounds below which a run
+/// with targets counts as stalled ([`Stop::Stalled`]).
+pub const STALL_GAIN: f64 = 0.03;
+/// Rounds at most, whatever the budget (a bound on the loop, reached only by budgets of days).
+pub const MAX_ROUNDS: usize = 60;
 /// The target assumed for a quantity when no target is given (relative, k = 1): it only
 /// weighs the quantities against each other; without targets the run spends its budget.
 const DEFAULT_TARGET: f64 = 0.05;
@@ -99,7 +104,18 @@ impl Quantity {
         Quantity::Table,
     ];
 
-    /// The name configs and reports use.
+    /// Its name in reports and plots.
+    pub fn label(self) -> &'static str {
+        match self {
+            Quantity::Rl30m => "RL 30 m",
+            Quantity::Q0 => "Q0",
+            Quantity::S1 => "S1",
+            Quantity::Retro => "retro hole",
+            Quantity::Table => "table",
+        }
+    }
+
+    /// The name configs use.
     pub fn name(self) -> &'static str {
         match self {
             Quantity::Rl30m => "rl30m",
@@ -117,14 +133,19 @@ impl Quantity {
 #[serde(deny_unknown_fields)]
 pub struct Targets {
     /// RL 30 m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rl30m: Option<f64>,
     /// Q0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub q0: Option<f64>,
     /// S1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub s1: Option<f64>,
     /// The retroreflection hole.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub retro: Option<f64>,
     /// The whole table.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub table: Option<f64>,
 }
 
@@ -148,7 +169,7 @@ impl Targets {
     /// The first target that is not a usable fraction, as (key, value).
     pub fn invalid(&self) -> Option<(&'static str, f64)> {
         Quantity::ALL.iter().find_map(|&q| match self.of(q) {
-            Some(v) if !(v.is_finite() && v > 0.0 && v < 10.0) => Some((q.name(), v)),
+            Some(v) if !(v.is_finite() && v > 0.0 && v <= 1.0) => Some((q.name(), v)),
             _ => None,
         })
     }
@@ -603,6 +624,12 @@ pub enum Stop {
     BudgetSpent,
     /// No reachable point is left that would reduce an open uncertainty.
     NothingLeft,
+    /// [`MAX_ROUNDS`] rounds done.
+    RoundLimit,
+    /// No open target improved by [`STALL_GAIN`] over the last two rounds: what is left of
+    /// their uncertainty is not the kind more points reduce (e.g. the retro peak inside the
+    /// unreachable cone), and the rest of the budget would buy nothing.
+    Stalled,
 }
 
 impl std::fmt::Display for Stop {
@@ -611,22 +638,38 @@ impl std::fmt::Display for Stop {
             Stop::TargetsMet => "every target met",
             Stop::BudgetSpent => "the instrument-time budget is spent",
             Stop::NothingLeft => "no reachable point left that would help",
+            Stop::RoundLimit => "the most rounds a run may have",
+            Stop::Stalled => "the open targets stopped improving with more points (the data cannot decide them better)",
         })
     }
 }
 
 /// After a round: stop, or the next batch. `spent` is the instrument time used so far (s) of
-/// `hours`; `settled` every point measured, failed or skipped so far.
+/// `hours`; `earlier` the targeted uncertainties after each earlier round; `settled` every
+/// point measured, failed or skipped so far.
 pub fn decide(
     ctx: &Context,
     targets: &Targets,
-    hours: f64,
-    spent: f64,
+    (hours, spent): (f64, f64),
+    earlier: &[Uncertainties],
     a: &Assessment,
     settled: &[PlanPoint],
 ) -> Result<Vec<PlanPoint>, Stop> {
     if targets.met(&a.u) {
         return Err(Stop::TargetsMet);
+    }
+    if earlier.len() + 1 >= MAX_ROUNDS {
+        return Err(Stop::RoundLimit);
+    }
+    if targets.any() && earlier.len() >= 2 {
+        let before = &earlier[earlier.len() - 2];
+        let improving = targets.open(&a.u).iter().any(|&(q, _)| {
+            let (was, now) = (before.get(q), a.u.get(q));
+            !(was.is_finite() && now.is_finite()) || was - now > STALL_GAIN * was
+        });
+        if !improving {
+            return Err(Stop::Stalled);
+        }
     }
     let secs = round_secs(hours * 3600.0 - spent).ok_or(Stop::BudgetSpent)?;
     let open = targets.open(&a.u);
@@ -643,6 +686,89 @@ pub fn decide(
         Err(Stop::NothingLeft)
     } else {
         Ok(batch)
+    }
+}
+
+/// An active run's rounds, in `state.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActiveState {
+    /// The instrument-time budget (h).
+    pub hours: f64,
+    /// The stopping targets.
+    #[serde(default)]
+    pub targets: Targets,
+    /// The round being measured (1 = the seed).
+    pub round: usize,
+    /// Instrument time the rounds' plans take by the motion profile (s): the budget's
+    /// measure when the instrument does not report its time, or reports less.
+    pub planned_secs: f64,
+    /// What each finished round left.
+    pub rounds: Vec<RoundRecord>,
+    /// Why the run stopped measuring, once it has.
+    pub stop: Option<Stop>,
+}
+
+impl ActiveState {
+    /// Instrument time spent (s), of `reported` by the instrument: the larger of it and the
+    /// plans' own time, so that an instrument reporting no time still ends the run.
+    pub fn spent(&self, reported: f64) -> f64 {
+        reported.max(self.planned_secs)
+    }
+
+    /// The latest targeted uncertainties, once a round is done.
+    pub fn latest(&self) -> Option<&RoundRecord> {
+        self.rounds.last()
+    }
+
+    /// One line for `gonio status` and logs: round, stop and the targeted uncertainties.
+    pub fn summary(&self) -> String {
+        let mut s = format!("round {}", self.round);
+        if let Some(stop) = self.stop {
+            s.push_str(&format!(" (stopped: {stop})"));
+        }
+        if let Some(r) = self.latest() {
+            s.push_str(&format!(
+                ", after round {}: {}",
+                r.round,
+                r.u.describe(&self.targets)
+            ));
+        }
+        s
+    }
+}
+
+/// What a finished round left.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RoundRecord {
+    /// Its number (1 = the seed).
+    pub round: usize,
+    /// Points its plan had.
+    pub points: usize,
+    /// Points measured in the run so far.
+    pub measured: usize,
+    /// Instrument time spent in the run so far (s).
+    pub instrument_secs: f64,
+    /// Compute time of its assessment and of the next round's choice (s).
+    pub compute_secs: f64,
+    /// The targeted uncertainties after it.
+    pub u: Uncertainties,
+}
+
+impl Uncertainties {
+    /// "RL 30 m ± 6.1 % (target 5 %), Q0 ± 1.2 %, …".
+    pub fn describe(&self, targets: &Targets) -> String {
+        Quantity::ALL
+            .iter()
+            .map(|&q| {
+                let label = q.label();
+                let t = targets
+                    .of(q)
+                    .map(|t| format!(" (target {:.1} %)", 100.0 * t))
+                    .unwrap_or_default();
+                format!("{label} ± {:.1} %{t}", 100.0 * self.get(q))
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 

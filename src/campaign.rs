@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use tokio_util::sync::CancellationToken;
 
+use crate::active::{self, ActiveState};
 use crate::complete::{self, Options};
 use crate::config::{Campaign, Config};
 use crate::embedded_sim::EmbeddedSim;
@@ -18,6 +19,7 @@ use crate::instrument::driver::{
 };
 use crate::instrument::protocol::{Identity, Limits};
 use crate::journal::{self, Journal, NoValue};
+use crate::plan::Strategy;
 use crate::progress::Progress;
 use crate::raw::{self, PlanPoint, Sample};
 use crate::rundir::{self, files, CompletionSummary, RunState, Status};
@@ -171,7 +173,7 @@ pub async fn run(
         Some(dir) if !opts.fresh || opts.resume => Some(rundir::lock(dir)?),
         _ => None,
     };
-    let (dir, mut state, plan, _lock) = match (unfinished, opts.resume) {
+    let (dir, mut state, mut plan, _lock) = match (unfinished, opts.resume) {
         (Some(dir), true) => resume_dir(dir, locked.expect("locked above"))?,
         (None, true) => return Err(RunError::NothingToResume(campaign.name.clone())),
         (Some(dir), false) if !opts.fresh => {
@@ -188,14 +190,31 @@ pub async fn run(
             )
         })?,
     };
+    if let (Some(planner), Some(_)) = (&campaign.planner, &state.active) {
+        let motors = cfg.instrument_of(campaign).1.profile;
+        plan.extend(later_rounds(
+            &dir,
+            &mut state,
+            &motors,
+            planner.integration,
+        )?);
+    }
     let session = Instant::now();
     let wall_before = state.wall_secs;
+    let rounds = match (&campaign.planner, &state.active) {
+        (Some(planner), Some(_)) => Some(ActiveLoop {
+            planner: planner.clone(),
+            motors: cfg.instrument_of(campaign).1.profile,
+            planned: plan.clone(),
+        }),
+        _ => None,
+    };
     let result = acquire(
         cfg,
         campaign,
         &dir,
         &mut state,
-        &plan,
+        (&plan, rounds),
         &cancel,
         progress,
         session,
@@ -247,6 +266,15 @@ fn finish(campaign: &Campaign, dir: PathBuf, mut state: RunState) -> Result<RunO
     // Plots are a convenience: a failure is logged, the run stays completed.
     if let Err(e) = crate::plot::write_all(&dir.join(files::PLOTS), &table, &samples) {
         tracing::warn!("plots not written: {e}");
+    }
+    if let Some(a) = state.active.as_ref().filter(|a| !a.rounds.is_empty()) {
+        let path = dir.join(files::PLOTS).join(files::ROUNDS_PLOT);
+        let written = crate::plot::rounds_png(&a.rounds)
+            .map_err(|e| e.to_string())
+            .and_then(|png| crate::atomic::write_fast(&path, &png).map_err(|e| e.to_string()));
+        if let Err(e) = written {
+            tracing::warn!("{}: not written: {e}", path.display());
+        }
     }
     Ok(RunOutcome { dir, state })
 }
@@ -305,7 +333,21 @@ fn new_dir(
             "points without value: θi φr θr status reason",
         )
         .map_err(std::io::Error::other)?;
-        let state = RunState::new(&campaign.name, &campaign.sample, id, plan.len(), now);
+        let mut state = RunState::new(&campaign.name, &campaign.sample, id, plan.len(), now);
+        if let Some(p) = campaign
+            .planner
+            .as_ref()
+            .filter(|p| p.strategy == Strategy::Active)
+        {
+            state.active = Some(ActiveState {
+                hours: p.hours.expect("validated: active needs hours"),
+                targets: p.target.unwrap_or_default(),
+                round: 1,
+                planned_secs: crate::plan::instrument_time(&plan, profile, p.integration),
+                rounds: Vec::new(),
+                stop: None,
+            });
+        }
         rundir::write_state(dir, &state, true)?;
         Ok(state)
     })
@@ -325,13 +367,42 @@ fn resume_dir(dir: PathBuf, lock: rundir::RunLock) -> Result<OpenRun, RunError> 
     Ok((dir, state, plan, lock))
 }
 
+/// The plans of an active run's rounds after the seed (none for a new run). A round whose
+/// plan was written just before the process died, before the state said so, is taken up too:
+/// its plan is on disk, fsynced, and nothing of it is measured twice.
+fn later_rounds(
+    dir: &Path,
+    state: &mut RunState,
+    motors: &crate::instrument::profile::MotionProfile,
+    integration: f64,
+) -> Result<Vec<PlanPoint>, RunError> {
+    let Some(a) = &mut state.active else {
+        return Ok(Vec::new());
+    };
+    let mut plans = Vec::new();
+    for n in 2.. {
+        let path = dir.join(files::round_plan(n));
+        if !path.exists() {
+            break;
+        }
+        let round = raw::read_plan(&path)?;
+        if n > a.round {
+            a.round = n;
+            a.planned_secs += crate::plan::instrument_time(&round, motors, integration);
+            state.planned += round.len();
+        }
+        plans.extend(round);
+    }
+    Ok(plans)
+}
+
 #[allow(clippy::too_many_arguments)]
 async fn acquire(
     cfg: &Config,
     campaign: &Campaign,
     dir: &Path,
     state: &mut RunState,
-    plan: &[PlanPoint],
+    (plan, mut rounds): (&[PlanPoint], Option<ActiveLoop>),
     cancel: &CancellationToken,
     progress: &mut dyn Progress,
     session: Instant,
@@ -372,7 +443,8 @@ async fn acquire(
         .copied()
         .collect();
     progress.begin(plan.len() as u64, (plan.len() - todo.len()) as u64);
-    if todo.is_empty() {
+    let rounds_over = state.active.as_ref().is_none_or(|a| a.stop.is_some());
+    if todo.is_empty() && rounds_over {
         progress.end();
         return Ok(());
     }
@@ -386,6 +458,8 @@ async fn acquire(
         progress,
         started: session,
         wall_before,
+        connected: false,
+        rounds: rounds.as_mut(),
     };
     let result = if inst_cfg.is_sim() {
         let sim = EmbeddedSim::start(&inst_cfg.simulator.clone().unwrap_or_default())
@@ -423,6 +497,10 @@ struct Session<'a> {
     progress: &'a mut dyn Progress,
     started: Instant,
     wall_before: f64,
+    /// Whether the instrument was connected and identified in this session.
+    connected: bool,
+    /// An active run's round loop.
+    rounds: Option<&'a mut ActiveLoop>,
 }
 
 impl Session<'_> {
@@ -434,9 +512,37 @@ impl Session<'_> {
         todo: &[PlanPoint],
     ) -> Result<(), RunError> {
         let before = self.state.recovery;
-        let result = self.measure_points(&mut inst, todo, before).await;
+        let result = self.measure_rounds(&mut inst, todo, before).await;
         self.state.recovery = before + inst.recovery;
         result
+    }
+
+    /// `todo`, then (for an active run) round after round until the loop stops.
+    async fn measure_rounds<C: Connector>(
+        &mut self,
+        inst: &mut Instrument<C>,
+        todo: &[PlanPoint],
+        recovery_before: RecoveryCounts,
+    ) -> Result<(), RunError> {
+        let mut todo = todo.to_vec();
+        loop {
+            if !todo.is_empty() {
+                self.measure_points(inst, &todo, recovery_before).await?;
+            }
+            let Some(rounds) = self.rounds.as_deref_mut() else {
+                return Ok(());
+            };
+            let (dir, state) = (self.dir, &mut *self.state);
+            match blocking(|| rounds.next_round(dir, state))? {
+                Some(batch) => {
+                    let s = &*self.state;
+                    self.progress
+                        .begin(s.planned as u64, (s.done + s.failed + s.skipped) as u64);
+                    todo = batch;
+                }
+                None => return Ok(()),
+            }
+        }
     }
 
     async fn measure_points<C: Connector>(
@@ -446,13 +552,16 @@ impl Session<'_> {
         recovery_before: RecoveryCounts,
     ) -> Result<(), RunError> {
         let (dir, state) = (self.dir, &mut *self.state);
-        let identity: Identity = inst.connect().await?;
-        if let Some(was) = &state.instrument {
-            if *was != identity {
-                tracing::warn!("this run was started on {was}; continuing on {identity}");
+        if !self.connected {
+            let identity: Identity = inst.connect().await?;
+            if let Some(was) = &state.instrument {
+                if *was != identity {
+                    tracing::warn!("this run was started on {was}; continuing on {identity}");
+                }
             }
+            state.instrument = Some(identity);
+            self.connected = true;
         }
-        state.instrument = Some(identity);
         let limits: Limits = inst.limits().await?;
         let t0 = inst.instrument_time().await?.unwrap_or(0.0);
         let secs_before = state.instrument_secs;
@@ -517,6 +626,111 @@ impl Session<'_> {
     }
 }
 
+/// An active run's round loop: after each round, complete what the journal holds, record the
+/// targeted uncertainties, and plan the next round or stop ([`crate::active`]).
+struct ActiveLoop {
+    planner: crate::config::PlannerConfig,
+    motors: crate::instrument::profile::MotionProfile,
+    /// Every round's plan so far (measured, failed and skipped points alike).
+    planned: Vec<PlanPoint>,
+}
+
+impl ActiveLoop {
+    /// After the current round: records it in the state and returns the next round's plan
+    /// (written to its file and fsynced first), or `None` once the run stops measuring.
+    fn next_round(
+        &mut self,
+        dir: &Path,
+        state: &mut RunState,
+    ) -> Result<Option<Vec<PlanPoint>>, RunError> {
+        let started = Instant::now();
+        let Some(a) = state.active.as_ref() else {
+            return Ok(None);
+        };
+        if a.stop.is_some() {
+            return Ok(None);
+        }
+        let samples = raw::read_raw(&dir.join(files::RAW), raw::Layout::Paper)
+            .map_err(|e| RunError::Completion(e.to_string()))?;
+        let assessed = active::assess(&samples).map_err(|e| RunError::Completion(e.to_string()))?;
+        let limits = self.planner.limits();
+        let ctx = active::Context {
+            limits: &limits,
+            motors: &self.motors,
+            integration: self.planner.integration,
+        };
+        let spent = a.spent(state.instrument_secs);
+        let earlier: Vec<active::Uncertainties> = a
+            .rounds
+            .iter()
+            .filter(|r| r.round < a.round)
+            .map(|r| r.u)
+            .collect();
+        let decision = active::decide(
+            &ctx,
+            &a.targets,
+            (a.hours, spent),
+            &earlier,
+            &assessed,
+            &self.planned,
+        );
+        let (done, planned) = (state.done, state.planned);
+        let a = state.active.as_mut().expect("checked above");
+        let round_points = planned - a.rounds.iter().map(|r| r.points).sum::<usize>();
+        if a.rounds.last().is_none_or(|r| r.round < a.round) {
+            a.rounds.push(active::RoundRecord {
+                round: a.round,
+                points: round_points,
+                measured: done,
+                instrument_secs: spent,
+                compute_secs: started.elapsed().as_secs_f64(),
+                u: assessed.u,
+            });
+        }
+        tracing::info!(
+            "round {} done ({} measured, {:.2} h of {} h): {}",
+            a.round,
+            done,
+            spent / 3600.0,
+            a.hours,
+            assessed.u.describe(&a.targets)
+        );
+        let next = match decision {
+            Ok(batch) => {
+                let n = a.round + 1;
+                let text = crate::plan::to_text(
+                    &batch,
+                    &format!(
+                        "round {n} of campaign {} ({} points, chosen by the active planner)",
+                        state.campaign,
+                        batch.len()
+                    ),
+                );
+                crate::atomic::write(&dir.join(files::round_plan(n)), text.as_bytes())
+                    .map_err(io(dir))?;
+                a.round = n;
+                a.planned_secs +=
+                    crate::plan::instrument_time(&batch, &self.motors, self.planner.integration);
+                state.planned += batch.len();
+                self.planned.extend(&batch);
+                tracing::info!(
+                    "round {n}: {} points, {:.0} s of instrument time",
+                    batch.len(),
+                    crate::plan::instrument_time(&batch, &self.motors, self.planner.integration)
+                );
+                Some(batch)
+            }
+            Err(stop) => {
+                tracing::info!("active run stops measuring: {stop}");
+                a.stop = Some(stop);
+                None
+            }
+        };
+        rundir::write_state(dir, state, true).map_err(io(dir))?;
+        Ok(next)
+    }
+}
+
 /// Why an outcome is a failed measurement (measured once more, then journaled as failed).
 fn failure(outcome: &PointOutcome) -> Option<String> {
     match outcome {
@@ -573,6 +787,60 @@ fn complete_run(
     Ok((done.table, done.u, samples))
 }
 
+/// The report's section on an active run's rounds.
+fn active_report(a: &ActiveState) -> String {
+    use crate::active::Quantity;
+    let mut r = format!("\n## Rounds (active planner, {} h budget)\n\n", a.hours);
+    if let Some(stop) = a.stop {
+        r.push_str(&format!(
+            "Stopped measuring after round {}: {stop}.\n\n",
+            a.round
+        ));
+    }
+    let targets: Vec<String> = Quantity::ALL
+        .iter()
+        .filter_map(|&q| {
+            a.targets
+                .of(q)
+                .map(|t| format!("{} ≤ {:.1} %", q.label(), 100.0 * t))
+        })
+        .collect();
+    if targets.is_empty() {
+        r.push_str("No stopping target: the run spends its budget.\n\n");
+    } else {
+        r.push_str(&format!("Targets: {}.\n\n", targets.join(", ")));
+    }
+    r.push_str(&format!(
+        "Relative standard uncertainties (k = 1) after each round, from the default completion \
+         of what was measured by then (plotted in `{}/{}`):\n\n",
+        files::PLOTS,
+        files::ROUNDS_PLOT
+    ));
+    r.push_str("| round | points | measured | instrument time (h) | compute (s) |");
+    for q in Quantity::ALL {
+        r.push_str(&format!(" {} |", q.label()));
+    }
+    r.push_str(&format!(
+        "\n|---|---|---|---|---|{}\n",
+        "---|".repeat(Quantity::ALL.len())
+    ));
+    for x in &a.rounds {
+        r.push_str(&format!(
+            "| {} | {} | {} | {:.2} | {:.2} |",
+            x.round,
+            x.points,
+            x.measured,
+            x.instrument_secs / 3600.0,
+            x.compute_secs
+        ));
+        for q in Quantity::ALL {
+            r.push_str(&format!(" {:.1} % |", 100.0 * x.u.get(q)));
+        }
+        r.push('\n');
+    }
+    r
+}
+
 fn write_report(
     dir: &Path,
     s: &RunState,
@@ -603,6 +871,9 @@ fn write_report(
         "- recovered: {} retries, {} reconnections, {} re-homings\n",
         s.recovery.retries, s.recovery.reconnects, s.recovery.rehomes
     ));
+    if let Some(a) = &s.active {
+        r.push_str(&active_report(a));
+    }
     if let Some(c) = &s.completion {
         r.push_str(&format!(
             "\n## Completion\n\nmethod `{}`, {} cells ({}×{}×{}) in {:.1} ms\n\n",
@@ -711,6 +982,8 @@ mod tests {
             progress: &mut progress,
             started: Instant::now(),
             wall_before: 0.0,
+            connected: false,
+            rounds: None,
         };
         session.measure_all(inst, &todo).await.unwrap();
         assert_eq!((state.done, state.skipped, state.failed), (2, 1, 0));

@@ -178,6 +178,10 @@ pub struct PlannerConfig {
     /// Integration time per point (s), for the hour budget.
     #[serde(default = "default_integration")]
     pub integration: f64,
+    /// `strategy = "active"` only: stop once these relative standard uncertainties are met
+    /// (`target = { rl30m = 0.05, retro = 0.05 }`); without it the run spends its hours.
+    #[serde(default)]
+    pub target: Option<crate::active::Targets>,
 }
 
 fn default_limits() -> [f64; 3] {
@@ -399,6 +403,22 @@ impl Config {
                         .request()
                         .check(&cfg.instruments[inst].profile)
                         .map_err(|e| at(format!("{key}.planner"), e.to_string()))?;
+                    if let Some(t) = &planner.target {
+                        if planner.strategy != crate::plan::Strategy::Active {
+                            return Err(at(
+                                format!("{key}.planner.target"),
+                                "only with strategy = \"active\"".into(),
+                            ));
+                        }
+                        if let Some((name, v)) = t.invalid() {
+                            return Err(at(
+                                format!("{key}.planner.target.{name}"),
+                                format!(
+                                    "a relative uncertainty in (0, 1], e.g. 0.05 for 5 %, got {v}"
+                                ),
+                            ));
+                        }
+                    }
                 }
                 (Some(_), Some(_)) => {
                     return Err(at(

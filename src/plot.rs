@@ -495,6 +495,61 @@ pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
     })
 }
 
+/// An active run's targeted uncertainties (relative, k = 1, log scale) against the instrument
+/// time spent, one line per quantity, one point per round (PNG bytes).
+pub fn rounds_png(rounds: &[crate::active::RoundRecord]) -> Result<Vec<u8>, PlotError> {
+    use crate::active::Quantity;
+    let x_top = rounds
+        .iter()
+        .map(|r| r.instrument_secs / 3600.0)
+        .fold(0.0, f64::max)
+        .max(1e-3)
+        * 1.05;
+    let values = rounds
+        .iter()
+        .flat_map(|r| Quantity::ALL.map(|q| 100.0 * r.u.get(q)))
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let yr = log_range(values);
+    let (ylo, yhi) = (yr.start.log10(), yr.end.log10());
+    render("rounds", CHART_SIZE, |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption("Targeted uncertainties after each round", (FAMILY, 20))
+            .margin(14)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f64..x_top, LogAxis::new(ylo, yhi))?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(238, 238, 238))
+            .x_desc("instrument time (h)")
+            .y_desc("relative standard uncertainty (%), log scale")
+            .y_label_formatter(&|t| tick_label(*t))
+            .label_style((FAMILY, 12))
+            .draw()?;
+        let mut all = Vec::new();
+        for (n, q) in Quantity::ALL.into_iter().enumerate() {
+            let colour = LINE_COLOURS[n % LINE_COLOURS.len()];
+            let pts: Vec<(f64, f64)> = rounds
+                .iter()
+                .map(|r| (r.instrument_secs / 3600.0, 100.0 * r.u.get(q)))
+                .filter(|p| p.1.is_finite() && p.1 > 0.0)
+                .map(|(x, v)| (x, v.log10()))
+                .collect();
+            all.extend(
+                pts.iter()
+                    .map(|&(x, y)| (x / x_top, (y - ylo) / (yhi - ylo).max(1e-12))),
+            );
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
+            chart
+                .draw_series(LineSeries::new(pts, colour))?
+                .label(q.label())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour));
+        }
+        draw_legend(&mut chart, legend_corner(&all, 0.25, 0.3))?;
+        Ok(())
+    })
+}
+
 /// The lighting angles worth a slice plot: the raw data's own θi, or every 10° without raw.
 fn slice_angles(table: &BrdfTable, raw: &[Sample]) -> Vec<f64> {
     let mut v: Vec<f64> = if raw.is_empty() {

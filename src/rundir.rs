@@ -1,6 +1,7 @@
 //! A run's directory, `<output>/<campaign>/<run-id>/`, and its machine-readable state file.
 //!
-//! Files: `plan.txt` (the plan as run), `raw.txt` and `failed.txt` (the journals), `state.json`
+//! Files: `plan.txt` (the plan as run; an active run's later rounds in `plan-round-N.txt`),
+//! `raw.txt` and `failed.txt` (the journals), `state.json`
 //! (this module), then `table.bsdf`, `table.tsv`, `rtable.txt`, `report.md` and `plots/` once
 //! completed.
 
@@ -102,6 +103,9 @@ pub struct RunState {
     pub message: Option<String>,
     /// The completion, once done.
     pub completion: Option<CompletionSummary>,
+    /// An active (closed-loop) run's rounds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active: Option<crate::active::ActiveState>,
 }
 
 impl RunState {
@@ -132,6 +136,7 @@ impl RunState {
             finished: None,
             message: None,
             completion: None,
+            active: None,
         }
     }
 }
@@ -160,8 +165,20 @@ pub mod files {
     pub const ZEMAX: &str = "table-zemax.bsdf";
     /// PNG plots (directory).
     pub const PLOTS: &str = "plots";
+    /// An active run's uncertainties against time, in [`PLOTS`].
+    pub const ROUNDS_PLOT: &str = "rounds.png";
     /// Held (flock) by the process working on the run; holds its pid.
     pub const LOCK: &str = "run.lock";
+
+    /// The plan of round `n` of an active run: `plan.txt` for the seed (round 1), then
+    /// `plan-round-2.txt`, … (each written, fsynced, before its first point is measured).
+    pub fn round_plan(n: usize) -> String {
+        if n <= 1 {
+            PLAN.to_string()
+        } else {
+            format!("plan-round-{n}.txt")
+        }
+    }
 }
 
 /// Reads a run's state.

@@ -57,6 +57,7 @@ pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) 
     let mut spent = 0.0;
     let mut rounds = 0;
     let mut compute_share: f64 = 0.0;
+    let mut history: Vec<Uncertainties> = Vec::new();
     let (stop, last) = loop {
         rounds += 1;
         spent += plan::instrument_time(&batch, &motors, 1.0);
@@ -69,7 +70,9 @@ pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) 
         planned.extend(&batch);
         let t = Instant::now();
         let a = active::assess(&samples).unwrap();
-        match active::decide(&ctx, targets, hours, spent, &a, &planned) {
+        let decision = active::decide(&ctx, targets, (hours, spent), &history, &a, &planned);
+        history.push(a.u);
+        match decision {
             Ok(next) => {
                 let secs = t.elapsed().as_secs_f64();
                 compute_share =

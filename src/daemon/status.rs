@@ -89,6 +89,9 @@ pub fn status(cfg: &Config, last: usize) -> String {
                             show(s.updated)
                         ),
                     });
+                    if let Some(a) = &s.active {
+                        line.push_str(&format!("\n      active: {}", a.summary()));
+                    }
                     if let Some(m) = &s.message {
                         line.push_str(&format!("\n      {m}"));
                     }

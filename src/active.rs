@@ -42,8 +42,11 @@ use crate::road::OBSERVER_TR;
 use crate::table::BrdfTable;
 use crate::tabulate;
 
-/// Share of the budget the seed plan (the adaptive plan) takes.
-pub const SEED_SHARE: f64 = 0.4;
+/// Share of the budget the seed plan (the adaptive plan) takes. Chosen on the tuning zoo
+/// (planner harness, 1 h): 0.4 left the interior and grazing thinner than the one-shot plan
+/// of the same hours (interior median up to 1.4 %, grazing p95 up to 21 %); 0.65 kept them
+/// near it (1.2 %, 14.5 %) with the rounds' gain in RL 30 m and the retro hole.
+pub const SEED_SHARE: f64 = 0.65;
 /// Share of the remaining budget a round schedules.
 pub const ROUND_SHARE: f64 = 0.35;
 /// A round shorter than this (s of instrument time) is not worth its completion: the run
@@ -69,6 +72,8 @@ const GAP_SLOPE: f64 = 0.003;
 /// extension's data come from the top levels), and over how many degrees below the top.
 const EXTENSION_WEIGHT: f64 = 0.5;
 const EXTENSION_REACH: f64 = 5.0;
+/// Candidates keep this far (degrees) outside the instrument's retro limit.
+const RIM_MARGIN: f64 = 0.05;
 /// Gaps are counted up to this angle (degrees).
 const GAP_CAP: f64 = 30.0;
 
@@ -389,7 +394,10 @@ fn candidates(
         } else {
             p
         };
-        if !limits.reachable(p.ti, p.phr, p.tr) {
+        // Not on the rim itself: a device may round the retro angle the other way.
+        if !limits.reachable(p.ti, p.phr, p.tr)
+            || retro_angle(p.ti, p.phr, p.tr) < limits.retro_min + RIM_MARGIN
+        {
             continue;
         }
         let k = tabulate::key(p.ti, p.phr, p.tr);
@@ -512,6 +520,7 @@ pub fn next_batch(
             }
         })
         .collect();
+    cands.sort_by(|a, b| a.p.ti.total_cmp(&b.p.ti));
     let m = ctx.motors;
     let step = m.move_time([0.0, 0.0, 0.0], [0.0, 5.0, 5.0]);
     let level_move = m.move_time([0.0, 0.0, 0.0], [5.0, 0.0, 0.0]);
@@ -551,13 +560,13 @@ pub fn next_batch(
         }
         chosen.push(p);
         // Diminishing returns near the pick: its own u² falls to u²σ²/(u²+σ²); a neighbour's
-        // by the same share, weighted by a Gaussian of the distance.
+        // by the same share, weighted by a Gaussian of the distance. Candidates are sorted by
+        // θi: only those within 3 reaches of the pick's are visited.
         let share = u2 / (u2 + sigma2);
-        for c in cands.iter_mut() {
+        let lo = cands.partition_point(|c| c.p.ti < p.ti - 3.0 * REACH);
+        let hi = cands.partition_point(|c| c.p.ti <= p.ti + 3.0 * REACH);
+        for c in &mut cands[lo..hi] {
             let dti = c.p.ti - p.ti;
-            if dti.abs() > 3.0 * REACH {
-                continue;
-            }
             let da = angle(c.dir, dir);
             if dti == 0.0 {
                 c.gap = c.gap.min(da);

@@ -44,14 +44,7 @@ pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) 
         motors: &motors,
         integration: 1.0,
     };
-    let share: f64 = std::env::var("TMP_SEED").map_or(active::SEED_SHARE, |v| v.parse().unwrap());
-    let mut batch = plan::make(
-        plan::Strategy::Adaptive,
-        &limits,
-        plan::Budget::Hours(hours * share),
-        &motors,
-        1.0,
-    );
+    let mut batch = active::seed(&limits, hours, &motors, 1.0);
     let mut samples: Vec<Sample> = Vec::new();
     let mut planned: Vec<PlanPoint> = Vec::new();
     let mut spent = 0.0;

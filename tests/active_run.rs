@@ -344,3 +344,16 @@ fn bad_active_settings_are_refused_naming_the_key() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+/// The shipped closed-loop dry run (README) loads: an active planner with targets.
+#[test]
+fn the_shipped_active_config_is_valid() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cfg = gonio::config::Config::load(&repo.join("config/dry-run-active.toml")).unwrap();
+    let planner = cfg.campaigns[0].planner.as_ref().unwrap();
+    assert_eq!(planner.strategy, gonio::plan::Strategy::Active);
+    assert!(planner.hours.is_some());
+    assert!(planner.target.is_some_and(|t| t.any()));
+    let readme = std::fs::read_to_string(repo.join("README.md")).unwrap();
+    assert!(readme.contains("config/dry-run-active.toml"));
+}

@@ -240,63 +240,92 @@ pub fn tables(noise: f64) {
     }
 }
 
-/// With a stopping target: when each run stops, and whether its stated uncertainty of the
-/// targeted quantities covers their true error.
+/// With stopping targets (RL 30 m and the retro hole to 5 %): when each run stops, how its
+/// targeted quantities compare with the one-shot adaptive plan of the hours it used, and
+/// whether its stated uncertainty covers their true error.
 fn targeted(names: &[&str], noise: f64, regions: &[Region]) {
     let targets = Targets {
         rl30m: Some(0.05),
+        retro: Some(0.05),
         ..Default::default()
     };
     let hours = 1.0;
-    println!("\n### Target RL 30 m ≤ 5 % within {hours} h ({DRAWS} draws)\n");
-    println!("| surface | hours used (each draw) | rounds | stop | stated u RL (last round) | true RL error | covered |");
+    let motors = MotionProfile::default();
+    println!(
+        "\n### Targets RL 30 m and retro hole ≤ 5 % within {hours} h ({DRAWS} draws pooled)\n"
+    );
+    println!("| surface | hours used | stops | stated u RL / retro (last round) | RL error: active / one-shot of the same hours | retro median: active / one-shot | covered: RL / retro points |");
     println!("|---|---|---|---|---|---|---|");
-    let rl_region = &regions[2];
-    let (mut inside, mut total) = (0, 0);
+    let (rl_region, retro_region) = (&regions[2], &regions[0]);
+    let (mut rl_in, mut rl_n, mut re_in, mut re_n) = (0, 0, 0, 0);
     for name in names {
         let model = Model::preset(name).unwrap();
         let runs: Vec<Outcome> = (1..=DRAWS)
             .map(|seed| run(&model, noise, seed, hours, &targets))
             .collect();
-        let (a, b, c) = rl_region.points[0];
-        let truth = model.q(a, b, c);
-        let mut covered = 0;
-        let mut errs = Vec::new();
-        for o in &runs {
-            let got = o.table.lookup(a, b, c);
-            let u = o.u.lookup(a, b, c);
-            errs.push((got - truth).abs() / truth);
-            if (got.ln() - truth.ln()).abs() <= u {
-                covered += 1;
+        let one_shots: Vec<BrdfTable> = runs
+            .iter()
+            .zip(1..)
+            .map(|(o, seed)| {
+                let p = plan::make(
+                    plan::Strategy::Adaptive,
+                    &Limits::LAB,
+                    plan::Budget::Hours(o.hours),
+                    &motors,
+                    1.0,
+                );
+                complete(
+                    &tabulate(&common::measure(&p, &model, noise, seed)),
+                    &Options::default(),
+                )
+                .unwrap()
+                .table
+            })
+            .collect();
+        let covered = |t: &BrdfTable, u: &BrdfTable, r: &Region| {
+            let mut inside = 0;
+            for &(a, b, c) in &r.points {
+                let (got, truth) = (t.lookup(a, b, c), model.q(a, b, c));
+                if (got.ln() - truth.ln()).abs() <= u.lookup(a, b, c) {
+                    inside += 1;
+                }
             }
+            (inside, r.points.len())
+        };
+        let (mut ri, mut rn, mut ei, mut en) = (0, 0, 0, 0);
+        for o in &runs {
+            let (i, n) = covered(&o.table, &o.u, rl_region);
+            (ri, rn) = (ri + i, rn + n);
+            let (i, n) = covered(&o.table, &o.u, retro_region);
+            (ei, en) = (ei + i, en + n);
         }
-        inside += covered;
-        total += runs.len();
-        let stops: Vec<String> = runs.iter().map(|o| format!("{:?}", o.stop)).collect();
+        (rl_in, rl_n, re_in, re_n) = (rl_in + ri, rl_n + rn, re_in + ei, re_n + en);
+        let act: Vec<&BrdfTable> = runs.iter().map(|o| &o.table).collect();
+        let one: Vec<&BrdfTable> = one_shots.iter().collect();
+        let med = |t: &[&BrdfTable], r: &Region| quantile(&errors(t, &model, r), 0.5);
+        let mut stops: Vec<String> = runs.iter().map(|o| format!("{:?}", o.stop)).collect();
+        stops.dedup();
         println!(
-            "| {name} | {} | {} | {} | {} | {} | {covered}/{} |",
+            "| {name} | {} | {} | {} | {:.1} / {:.1} % | {:.1} / {:.1} % | {ri}/{rn}, {:.0} % |",
             runs.iter()
                 .map(|o| format!("{:.2}", o.hours))
                 .collect::<Vec<_>>()
                 .join(", "),
-            runs.iter()
-                .map(|o| o.rounds.to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
             stops.join(", "),
             runs.iter()
-                .map(|o| format!("{:.1} %", 100.0 * o.last.rl30m))
+                .map(|o| format!("{:.0}/{:.0} %", 100.0 * o.last.rl30m, 100.0 * o.last.retro))
                 .collect::<Vec<_>>()
                 .join(", "),
-            errs.iter()
-                .map(|e| format!("{:.1} %", 100.0 * e))
-                .collect::<Vec<_>>()
-                .join(", "),
-            runs.len()
+            100.0 * med(&act, rl_region),
+            100.0 * med(&one, rl_region),
+            100.0 * med(&act, retro_region),
+            100.0 * med(&one, retro_region),
+            100.0 * ei as f64 / en.max(1) as f64
         );
     }
     println!(
-        "\nPooled coverage of RL 30 m by its ±u: {inside}/{total} ({:.0} %).",
-        100.0 * inside as f64 / total.max(1) as f64
+        "\nPooled coverage of ±u: RL 30 m {rl_in}/{rl_n} ({:.0} %), retro hole {:.0} % of {re_n} points.",
+        100.0 * rl_in as f64 / rl_n.max(1) as f64,
+        100.0 * re_in as f64 / re_n.max(1) as f64
     );
 }

@@ -85,7 +85,9 @@ pub fn adaptive_levels(limits: &Limits) -> Vec<f64> {
 /// shape can be told), around the specular direction, toward grazing (θi up to the limit, θr
 /// up to 89°), near the road-marking 30 m geometry, and a coarse background elsewhere.
 /// Reciprocity is used: of a point and its mirror (θi ↔ θr) on the plan's θi levels, only one is
-/// kept. With a budget below the full candidate set, each kind of point is thinned evenly,
+/// kept; at θi = 0 or θr = 0 three azimuths (the azimuth means nothing there: the plan used to
+/// spend 166 of the 40 % plan's 1495 points on thirteen repeats of each direction at θi = 0,
+/// now 55). With a budget below the full candidate set, each kind of point is thinned evenly,
 /// the background least.
 pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
     let levels = adaptive_levels(limits);
@@ -130,11 +132,19 @@ pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
     let round = |v: f64| (v * 100.0).round() / 100.0;
     let mut groups: [Vec<PlanPoint>; 3] = Default::default();
     for (prio, p) in cand {
-        let p = PlanPoint {
+        let mut p = PlanPoint {
             ti: round(p.ti),
             phr: round(p.phr).min(180.0),
             tr: round(p.tr).min(limits.tr_max),
         };
+        // With the light or the detector along the normal the azimuth means nothing: every φr
+        // is the same geometry (the completion averages them at θi = 0). Three azimuths are
+        // kept, folded onto 0, 90 and 180: the paper's method interpolates each θi in
+        // (φr, θr) and needs the slice spread in two dimensions (with φr = 0 alone its θi = 0
+        // slice is collinear and its table blows up).
+        if p.ti == 0.0 || p.tr == 0.0 {
+            p.phr = (p.phr / 90.0).round() * 90.0;
+        }
         if !limits.reachable(p.ti, p.phr, p.tr) {
             continue;
         }
@@ -621,6 +631,21 @@ mod tests {
 
     /// One check for the command line and the config: each bad setting is named, a good
     /// request gives its budget.
+    /// With the light (θi = 0) or the detector (θr = 0) along the normal every azimuth is
+    /// the same geometry: the adaptive plan keeps three of them (0, 90, 180), not thirteen.
+    #[test]
+    fn the_adaptive_plan_does_not_repeat_azimuths_along_the_normal() {
+        let plan = adaptive(&Limits::LAB, 1495);
+        let along_normal: Vec<&PlanPoint> =
+            plan.iter().filter(|p| p.ti == 0.0 || p.tr == 0.0).collect();
+        assert!(!along_normal.is_empty());
+        for p in &along_normal {
+            assert!([0.0, 90.0, 180.0].contains(&p.phr), "{p:?}");
+        }
+        let at_normal = plan.iter().filter(|p| p.ti == 0.0).count();
+        assert!(at_normal < 70, "{at_normal} points at θi = 0 (was 166)");
+    }
+
     #[test]
     fn requests_are_checked_once_for_both_sides() {
         let m = MotionProfile::default();

@@ -10,7 +10,10 @@
 //! Method of the choice (a greedy design, not an optimal one):
 //! - **Candidates**: on the seed plan's θi levels (the completion works per θi slice: a new
 //!   level with a few points would be a poor slice of its own, which measurably worsened the
-//!   interior), a reachable lattice (φr every 5° plus 2°, θr every 2.5° plus 89°), rings around the retroreflection direction (2.6…8° from it) and the specular one,
+//!   interior), a reachable lattice (φr every 5° plus 2°, θr on those levels and the adaptive
+//!   plan's θr: a point's reciprocal mirror lands in the slice θi = θr, and lattice θr every
+//!   2.5° seeded sparse slices at 87.5°, 82.5° … that sent the extension to θi = 90 astray,
+//!   grazing p95 up to 21 % on the tuning zoo, 3.8–9.4 % without), rings around the retroreflection direction (2.6…8° from it) and the specular one,
 //!   minus everything already measured, failed or skipped, in either orientation: of a point
 //!   and its reciprocal mirror (θi ↔ θr) only one is ever offered. At θi = 0 the azimuth means
 //!   nothing (the completion averages it), so only φr = 0 is offered there.
@@ -341,8 +344,12 @@ fn candidates(
 ) -> Vec<PlanPoint> {
     let mut phr: Vec<f64> = vec![2.0];
     phr.extend((0..=36).map(|i| 5.0 * i as f64));
-    let mut tr: Vec<f64> = (0..=35).map(|i| 2.5 * i as f64).collect();
-    tr.push(89.0);
+    // θr on the levels and the adaptive plan's own θr: a point's reciprocal mirror lands in
+    // the slice θi = its θr, and a θr no other point has would seed a sparse slice there.
+    let mut tr: Vec<f64> = levels.to_vec();
+    tr.extend([65.0, 84.0, 87.0, 89.0]);
+    tr.sort_by(f64::total_cmp);
+    tr.dedup();
     let mut raw = Vec::new();
     for &ti in levels {
         for &p in &phr {

@@ -10,29 +10,39 @@
 //! Method of the choice (a greedy design, not an optimal one):
 //! - **Candidates**: on the seed plan's θi levels (the completion works per θi slice: a new
 //!   level with a few points would be a poor slice of its own, which measurably worsened the
-//!   interior), a reachable lattice (φr every 5° plus 2°, θr on those levels and the adaptive
-//!   plan's θr: a point's reciprocal mirror lands in the slice θi = θr, and lattice θr every
-//!   2.5° seeded sparse slices at 87.5°, 82.5° … that sent the extension to θi = 90 astray,
-//!   grazing p95 up to 21 % on the tuning zoo, 3.8–9.4 % without), rings around the retroreflection direction (2.6…8° from it) and the specular one,
-//!   minus everything already measured, failed or skipped, in either orientation: of a point
-//!   and its reciprocal mirror (θi ↔ θr) only one is ever offered. At θi = 0 the azimuth means
-//!   nothing (the completion averages it), so only φr = 0 is offered there.
+//!   interior), a reachable lattice (φr every 5° plus 2°; θr on those levels and the adaptive
+//!   plan's θr, since a point's reciprocal mirror lands in the slice θi = θr: θr every 2.5°
+//!   seeded sparse slices at 87.5°, 82.5° … that sent the extension to θi = 90 astray, grazing
+//!   p95 up to 21 % on the tuning zoo, 3.8–9.4 % without), rings around the retroreflection
+//!   direction (2.6…8° from it) and the specular one, minus everything already measured,
+//!   failed or skipped, in either orientation: of a point and its reciprocal mirror (θi ↔ θr)
+//!   only one is ever offered. At θi = 0 the azimuth means nothing (the completion averages
+//!   it), so only φr = 0 is offered there.
 //! - **Value of a point** for quantity Q: the reduction of the local variance a measurement of
-//!   noise σ brings, u⁴ / (u² + σ²) (u the table's u at the point, σ the noise read from the
-//!   reciprocal pairs), times the point's relevance to Q (a kernel around the cells Q reads:
-//!   the retro rim for the retro hole, the grazing corner near φr = 0 for RL 30 m, the
-//!   observer's row θr = 89° for Q0 …, normalised to unit mass over the candidates so that a
-//!   quantity reading few cells weighs as much as the whole table), times (U_Q / target_Q)²,
+//!   noise σ brings, u⁴ / (u² + σ²), times the point's relevance to Q, times (U_Q / target_Q)²,
 //!   summed over the open quantities, divided by the point's time (integration, a detector
-//!   step, and a θi move when the batch has no point at its θi yet).
+//!   step, and a θi move when the batch has no point at its θi yet). u² is the table's u² at
+//!   the point, plus two terms the completion's u lacks: the gap to the nearest measured point
+//!   of the same θi (0.3 % per degree) and, near the top θi level, a share of the u² at θi =
+//!   90 along the same (φr, θr) (the extension's data come from there). σ is the noise read
+//!   from the reciprocal pairs. The relevance is a kernel around the cells Q reads (the retro
+//!   rim for the retro hole, the grazing corner near φr = 0 for RL 30 m, the observer's row
+//!   θr = 89° for Q0 …), normalised to unit mass over the candidates so that a quantity
+//!   reading few cells weighs as much as the whole table.
 //! - **Greedy with diminishing returns**: after each pick, the u² of candidates near it
 //!   (within ~4° in θi and in viewing direction) shrinks as the pick's own does, so the batch
-//!   spreads instead of piling on one spot.
+//!   spreads instead of piling on one spot. The batch is then ordered for motor time
+//!   ([`plan::order`]) and trimmed to the round's time.
+//! - **Rounds**: the seed takes [`SEED_SHARE`] of the hours, each round [`ROUND_SHARE`] of
+//!   what is left. The run stops when every target is met, when less than [`MIN_ROUND_SECS`]
+//!   is left, or (with targets) when no open target improved by [`STALL_GAIN`] over two rounds.
 //!
 //! Limits: the relevance kernels are fixed guesses of where information about a quantity
-//! comes from, not derived from the completion's sensitivities; a region the completion
-//! already states as noise-limited (u ≈ σ) is worth little here, so repeats are not planned
-//! (the default completion interpolates measured values; `--method smoothed` averages noise).
+//! comes from, not derived from the completion's sensitivities; the targeted uncertainties are
+//! the completion's own u (docs/method.md, step 8), so a run stops on its calibration, which
+//! holds for RL 30 m on the held-out zoo and is optimistic in the retro hole of markings whose
+//! lobe the completion's profiles do not fit (docs/accuracy.md); a region the completion
+//! already states as noise-limited (u ≈ σ) is worth little here, so repeats are not planned.
 
 use serde::{Deserialize, Serialize};
 
@@ -58,7 +68,8 @@ pub const MIN_ROUND_SECS: f64 = 120.0;
 /// The relative reduction of an open target's uncertainty over two rounds below which a run
 /// with targets counts as stalled ([`Stop::Stalled`]).
 pub const STALL_GAIN: f64 = 0.03;
-/// Rounds at most, whatever the budget (a bound on the loop, reached only by budgets of days).
+/// Rounds at most, whatever the budget: a bound on the loop (the share rule gives ~8 rounds for
+/// 1 h, ~29 for the largest budget a config accepts, 10 000 h).
 pub const MAX_ROUNDS: usize = 60;
 /// The target assumed for a quantity when no target is given (relative, k = 1): it only
 /// weighs the quantities against each other; without targets the run spends its budget.
@@ -79,13 +90,6 @@ const EXTENSION_REACH: f64 = 5.0;
 const RIM_MARGIN: f64 = 0.05;
 /// Gaps are counted up to this angle (degrees).
 const GAP_CAP: f64 = 30.0;
-
-impl Candidate {
-    /// The u² a measurement here would reduce: the table's, plus the slice-gap term.
-    fn u2(&self) -> f64 {
-        self.u2 + (GAP_SLOPE * self.gap).powi(2)
-    }
-}
 
 /// A quantity whose uncertainty a campaign can target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -333,6 +337,13 @@ struct Candidate {
     gap: f64,
     /// Σ over open quantities of weight × normalised relevance.
     relevance: f64,
+}
+
+impl Candidate {
+    /// The u² a measurement here would reduce: the table's, plus the slice-gap term.
+    fn u2(&self) -> f64 {
+        self.u2 + (GAP_SLOPE * self.gap).powi(2)
+    }
 }
 
 /// The candidate lattice (see the module's doc), reachable, one orientation of each

@@ -695,6 +695,11 @@ impl ActiveLoop {
             a.hours,
             assessed.u.describe(&a.targets)
         );
+        // The record is durable before the next round's plan exists: a crash between the two
+        // leaves either no next plan (the choice is made again, the same from the same
+        // journal) or a next plan the resume takes up, never a round without its record.
+        rundir::write_state(dir, state, true).map_err(io(dir))?;
+        let a = state.active.as_mut().expect("checked above");
         let next = match decision {
             Ok(batch) => {
                 let n = a.round + 1;

@@ -139,9 +139,8 @@ pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
         };
         // With the light or the detector along the normal the azimuth means nothing: every φr
         // is the same geometry (the completion averages them at θi = 0). Three azimuths are
-        // kept, folded onto 0, 90 and 180: the paper's method interpolates each θi in
-        // (φr, θr) and needs the slice spread in two dimensions (with φr = 0 alone its θi = 0
-        // slice is collinear and its table blows up).
+        // kept, folded onto 0, 90 and 180, rather than one, so that such a slice still spans
+        // two dimensions for the per-θi interpolants of (φr, θr).
         if p.ti == 0.0 || p.tr == 0.0 {
             p.phr = (p.phr / 90.0).round() * 90.0;
         }

@@ -260,16 +260,16 @@ fn kill_9_within_a_round_then_resume_continues_that_round() {
     );
 }
 
-/// A device written from docs/protocol.md alone (tests/support), which answers `SYST:TIME?`
-/// with 0 forever and doubles its `*OPC?` replies: the budget is counted from the plans' own
-/// time, so the run still ends, and no doubled reply is journaled as a value.
+/// A device written from docs/protocol.md alone (tests/support), not the simulator, which
+/// answers `SYST:TIME?` with 0 forever: the budget is counted from the plans' own time, so
+/// the run still ends, and every journaled value is the device's. (Its misbehaviours —
+/// doubled replies, floods, silence — are tests/driver_misbehaving.rs's; doubled replies
+/// under a loaded machine make points unattributable, by design, which would fail a run
+/// this long at random.)
 #[test]
 fn an_active_run_ends_on_a_device_that_reports_no_time() {
     let rt = tokio::runtime::Runtime::new().unwrap();
-    let dev = support::ScriptedDevice::new(support::Script {
-        opc_twice: true,
-        ..Default::default()
-    });
+    let dev = support::ScriptedDevice::new(support::Script::default());
     let (_slave, path) = rt.block_on(async {
         let (master, slave, path) = gonio_sim::pty::open_pty().unwrap();
         dev.spawn_on(master);

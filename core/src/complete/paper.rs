@@ -4,26 +4,66 @@
 //! (too few nodes, collinear nodes, a cell outside every weight radius) the slice falls back to
 //! inverse-distance weighting, with a warning.
 
+use std::sync::Arc;
+
 use rayon::prelude::*;
 
-use crate::interp::shepard::{inverse_distance, CubicShepard, ShepardError};
+use crate::interp::shepard::{
+    inverse_distance, CubicShepard, Params, ShepardError, ShepardGeometry,
+};
 use crate::interp::spline::extrapolation_weights;
 use crate::raw::Sample;
 use crate::table::{Axes, BrdfTable};
 use crate::tabulate;
 
-/// One θi slice of the data gridded on `(phr, tr)` by the paper's cubic Shepard.
+/// One θi slice's nodes on the (φr, θr) plane: positions and values.
+struct SliceNodes {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    f: Vec<f64>,
+}
+
+impl SliceNodes {
+    fn new(nodes: &[Sample]) -> SliceNodes {
+        SliceNodes {
+            x: nodes.iter().map(|s| s.phr).collect(),
+            y: nodes.iter().map(|s| s.tr).collect(),
+            f: nodes.iter().map(|s| s.q).collect(),
+        }
+    }
+
+    /// Whether `other` holds its nodes at the same positions, to the bit: then one
+    /// [`ShepardGeometry`] serves both (Scilab's parameters depend on the node count alone).
+    fn same_positions(&self, other: &SliceNodes) -> bool {
+        let bits = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits())
+        };
+        bits(&self.x, &other.x) && bits(&self.y, &other.y)
+    }
+
+    /// The full (every node fitted, any failure failing it) geometry `cshep2d` builds.
+    fn geometry(&self) -> Result<Arc<ShepardGeometry>, ShepardError> {
+        ShepardGeometry::new(&self.x, &self.y, Params::scilab(self.x.len()))
+    }
+}
+
+/// One θi slice of the data gridded on `(phr, tr)` by the paper's cubic Shepard, on the
+/// geometry of its node positions (its own or a slice's with the same positions: the values
+/// are the same to the bit, see [`CubicShepard::from_geometry`]).
 fn paper_slice(
     ti: f64,
-    nodes: &[Sample],
+    nodes: &SliceNodes,
+    geometry: &Result<Arc<ShepardGeometry>, ShepardError>,
     phr: &[f64],
     tr: &[f64],
     warnings: &mut Vec<String>,
 ) -> Vec<f64> {
-    let x: Vec<f64> = nodes.iter().map(|s| s.phr).collect();
-    let y: Vec<f64> = nodes.iter().map(|s| s.tr).collect();
-    let f: Vec<f64> = nodes.iter().map(|s| s.q).collect();
-    let shepard = match CubicShepard::new(&x, &y, &f) {
+    let SliceNodes { x, y, f } = nodes;
+    let built = match geometry {
+        Ok(g) => CubicShepard::from_geometry(g, f),
+        Err(e) => Err(*e),
+    };
+    let shepard = match built {
         Ok(s) => Some(s),
         Err(e) => {
             let why = match e {
@@ -47,9 +87,9 @@ fn paper_slice(
                 Some(Some(v)) => v,
                 Some(None) => {
                     outside += 1;
-                    inverse_distance(&x, &y, &f, p, t)
+                    inverse_distance(x, y, f, p, t)
                 }
-                None => inverse_distance(&x, &y, &f, p, t),
+                None => inverse_distance(x, y, f, p, t),
             };
             out.push(v);
         }
@@ -68,12 +108,32 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
     let Axes { ti, phr, tr } = axes;
     // Slices of the data by θi (samples are sorted by θi).
     let slices = tabulate::slices(samples);
+    let nodes: Vec<SliceNodes> = slices.iter().map(|(_, n)| SliceNodes::new(n)).collect();
+    // Slices whose nodes lie at the same positions (the reciprocal slices of a grid plan,
+    // θi = 5, 15, … 89 on the paper's) share one geometry: its neighbour searches and
+    // factorisations are made once, and each slice pays one solve per node. Grouped with the
+    // first slice like them.
+    let mut group = vec![0usize; nodes.len()];
+    let mut leaders: Vec<usize> = Vec::new();
+    for (i, n) in nodes.iter().enumerate() {
+        match leaders.iter().position(|&l| nodes[l].same_positions(n)) {
+            Some(g) => group[i] = g,
+            None => {
+                group[i] = leaders.len();
+                leaders.push(i);
+            }
+        }
+    }
+    let geometries: Vec<Result<Arc<ShepardGeometry>, ShepardError>> =
+        leaders.par_iter().map(|&l| nodes[l].geometry()).collect();
     // Slices are independent: one per task, warnings gathered in slice order.
     let (gridded, slice_warnings): (Vec<Vec<f64>>, Vec<Vec<String>>) = slices
         .par_iter()
-        .map(|(t, nodes)| {
+        .zip(&nodes)
+        .zip(&group)
+        .map(|(((t, _), n), &g)| {
             let mut w = Vec::new();
-            (paper_slice(*t, nodes, &phr, &tr, &mut w), w)
+            (paper_slice(*t, n, &geometries[g], &phr, &tr, &mut w), w)
         })
         .unzip();
     warnings.extend(slice_warnings.into_iter().flatten());

@@ -182,7 +182,7 @@ impl CubicShepard {
 
     /// Builds the interpolant. `x`, `y`, `f` have equal lengths.
     pub fn with_params(x: &[f64], y: &[f64], f: &[f64], p: Params) -> Result<Self, ShepardError> {
-        Self::from_geometry(&Arc::new(ShepardGeometry::build(x, y, p, None, false)?), f)
+        Self::from_geometry(&ShepardGeometry::new(x, y, p)?, f)
     }
 
     /// Builds the interpolant for evaluation at `points` only: the weight radius of every node
@@ -293,6 +293,12 @@ impl CubicShepard {
 }
 
 impl ShepardGeometry {
+    /// The geometry of [`CubicShepard::with_params`]: every node fitted, and a node whose
+    /// cubic cannot be fitted fails the build.
+    pub fn new(x: &[f64], y: &[f64], p: Params) -> Result<Arc<Self>, ShepardError> {
+        Ok(Arc::new(Self::build(x, y, p, None, false)?))
+    }
+
     /// The geometry of [`CubicShepard::for_points`]: built for evaluation at `points` only,
     /// a node whose cubic cannot be fitted getting a constant nodal function.
     pub fn for_points(

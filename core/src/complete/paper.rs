@@ -4,6 +4,7 @@
 //! (too few nodes, collinear nodes, a cell outside every weight radius) the slice falls back to
 //! inverse-distance weighting, with a warning.
 
+use std::collections::HashSet;
 use std::sync::Arc;
 
 use rayon::prelude::*;
@@ -41,9 +42,25 @@ impl SliceNodes {
         bits(&self.x, &other.x) && bits(&self.y, &other.y)
     }
 
+    /// How many positions one of `self` and `other` holds and the other does not.
+    fn differing(&self, other: &SliceNodes) -> usize {
+        let at = |n: &SliceNodes| -> HashSet<(u64, u64)> {
+            n.x.iter()
+                .zip(&n.y)
+                .map(|(a, b)| (a.to_bits(), b.to_bits()))
+                .collect()
+        };
+        at(self).symmetric_difference(&at(other)).count()
+    }
+
+    /// Scilab's parameters for this slice.
+    fn params(&self) -> Params {
+        Params::scilab(self.x.len())
+    }
+
     /// The full (every node fitted, any failure failing it) geometry `cshep2d` builds.
     fn geometry(&self) -> Result<Arc<ShepardGeometry>, ShepardError> {
-        ShepardGeometry::new(&self.x, &self.y, Params::scilab(self.x.len()))
+        ShepardGeometry::new(&self.x, &self.y, self.params())
     }
 }
 
@@ -113,28 +130,70 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
     // θi = 5, 15, … 89 on the paper's) share one geometry: its neighbour searches and
     // factorisations are made once, and each slice pays one solve per node. Grouped with the
     // first slice like them.
-    let mut group = vec![0usize; nodes.len()];
-    let mut leaders: Vec<usize> = Vec::new();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
     for (i, n) in nodes.iter().enumerate() {
-        match leaders.iter().position(|&l| nodes[l].same_positions(n)) {
-            Some(g) => group[i] = g,
-            None => {
-                group[i] = leaders.len();
-                leaders.push(i);
-            }
+        match groups.iter_mut().find(|g| nodes[g[0]].same_positions(n)) {
+            Some(g) => g.push(i),
+            None => groups.push(vec![i]),
         }
     }
-    let geometries: Vec<Result<Arc<ShepardGeometry>, ShepardError>> =
-        leaders.par_iter().map(|&l| nodes[l].geometry()).collect();
-    // Slices are independent: one per task, warnings gathered in slice order.
-    let (gridded, slice_warnings): (Vec<Vec<f64>>, Vec<Vec<String>>) = slices
+    // Geometries that differ by a few nodes (the measured slices, each with its own retro
+    // hole) take over each other's nodal fits away from the differences: families of groups,
+    // the first (the largest) built afresh and the others from it.
+    let mut families: Vec<Vec<usize>> = Vec::new();
+    let mut by_size: Vec<usize> = (0..groups.len()).collect();
+    by_size.sort_by_key(|&g| std::cmp::Reverse(nodes[groups[g][0]].x.len()));
+    for g in by_size {
+        let n = &nodes[groups[g][0]];
+        let closest = families
+            .iter_mut()
+            .map(|f| (nodes[groups[f[0]][0]].differing(n), f))
+            .filter(|(d, _)| *d <= n.x.len() / 4)
+            .min_by_key(|(d, _)| *d);
+        match closest {
+            Some((_, f)) => f.push(g),
+            None => families.push(vec![g]),
+        }
+    }
+    // One task per family, then per group, then per slice (rayon balances the nesting);
+    // warnings gathered in slice order.
+    let grid = |g: usize, geometry: &Result<Arc<ShepardGeometry>, ShepardError>| {
+        groups[g]
+            .par_iter()
+            .map(|&s| {
+                let mut w = Vec::new();
+                let v = paper_slice(slices[s].0, &nodes[s], geometry, &phr, &tr, &mut w);
+                (s, v, w)
+            })
+            .collect::<Vec<_>>()
+    };
+    let done: Vec<Vec<Vec<(usize, Vec<f64>, Vec<String>)>>> = families
         .par_iter()
-        .zip(&nodes)
-        .zip(&group)
-        .map(|(((t, _), n), &g)| {
-            let mut w = Vec::new();
-            (paper_slice(*t, n, &geometries[g], &phr, &tr, &mut w), w)
+        .map(|family| {
+            let base = nodes[groups[family[0]][0]].geometry();
+            family
+                .par_iter()
+                .map(|&g| {
+                    if g == family[0] {
+                        return grid(g, &base);
+                    }
+                    let n = &nodes[groups[g][0]];
+                    let own = match &base {
+                        Ok(b) => ShepardGeometry::new_like(&n.x, &n.y, n.params(), b),
+                        Err(_) => n.geometry(),
+                    };
+                    grid(g, &own)
+                })
+                .collect()
         })
+        .collect();
+    let mut by_slice: Vec<Option<(Vec<f64>, Vec<String>)>> = vec![None; slices.len()];
+    for (s, v, w) in done.into_iter().flatten().flatten() {
+        by_slice[s] = Some((v, w));
+    }
+    let (gridded, slice_warnings): (Vec<Vec<f64>>, Vec<Vec<String>>) = by_slice
+        .into_iter()
+        .map(|d| d.expect("every slice is in a group"))
         .unzip();
     warnings.extend(slice_warnings.into_iter().flatten());
     let knots: Vec<f64> = slices.iter().map(|s| s.0).collect();

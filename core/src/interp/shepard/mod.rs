@@ -23,10 +23,12 @@ use std::sync::Arc;
 
 mod cells;
 mod fit;
+mod reuse;
 
 pub(crate) use cells::Cells;
 use cells::PointBuckets;
 use fit::{plan_node, select, solve};
+use reuse::Reuse;
 
 /// Shepard's original method, inverse-distance weighting with power 2 over all nodes: exact at
 /// the nodes, bounded by their smallest and largest values, defined for any node set. The
@@ -157,6 +159,9 @@ struct NodeFit {
     /// The weighted regression (in `Fits::regressions`), or `None` for a constant
     /// nodal function.
     cubic: Option<usize>,
+    /// How far the neighbour search that planned the fit reached: the squared distance of
+    /// its last neighbour, rounded to f32 as `Cells::nearest` ranks them (see [`Reuse`]).
+    reach: f32,
 }
 
 /// The normal equations of one nodal fit, factored: the right-hand side is all that a node's
@@ -173,6 +178,11 @@ struct Regression {
 
 /// Entries of a stored Cholesky factor: R of the 9×9 normal matrix, row-major.
 const FACTOR: usize = 81;
+
+/// [`NodeFit::reach`] of a fit planned on the neighbour list `order`.
+fn reach(order: &[(f64, usize)]) -> f32 {
+    order.last().map_or(f32::INFINITY, |&(d2, _)| d2 as f32)
+}
 
 impl CubicShepard {
     /// Builds the interpolant with Scilab's parameters.
@@ -296,7 +306,21 @@ impl ShepardGeometry {
     /// The geometry of [`CubicShepard::with_params`]: every node fitted, and a node whose
     /// cubic cannot be fitted fails the build.
     pub fn new(x: &[f64], y: &[f64], p: Params) -> Result<Arc<Self>, ShepardError> {
-        Ok(Arc::new(Self::build(x, y, p, None, false)?))
+        Ok(Arc::new(Self::build(x, y, p, None, false, None)?))
+    }
+
+    /// The geometry [`new`](Self::new) builds, to the bit, taking from `like` (another
+    /// geometry built by `new`) every nodal fit that provably comes out the same: that of a
+    /// node at the same position whose neighbour search cannot have seen any node the two sets
+    /// do not share (see [`Reuse`]). Slices of a grid plan that differ by the few nodes of
+    /// their retro holes then plan only the fits around those holes.
+    pub fn new_like(
+        x: &[f64],
+        y: &[f64],
+        p: Params,
+        like: &ShepardGeometry,
+    ) -> Result<Arc<Self>, ShepardError> {
+        Ok(Arc::new(Self::build(x, y, p, None, false, Some(like))?))
     }
 
     /// The geometry of [`CubicShepard::for_points`]: built for evaluation at `points` only,
@@ -307,7 +331,7 @@ impl ShepardGeometry {
         p: Params,
         points: &[(f64, f64)],
     ) -> Result<Arc<Self>, ShepardError> {
-        Ok(Arc::new(Self::build(x, y, p, Some(points), true)?))
+        Ok(Arc::new(Self::build(x, y, p, Some(points), true, None)?))
     }
 
     fn build(
@@ -316,6 +340,7 @@ impl ShepardGeometry {
         p: Params,
         points: Option<&[(f64, f64)]>,
         tolerant: bool,
+        like: Option<&ShepardGeometry>,
     ) -> Result<Self, ShepardError> {
         let n = x.len();
         assert!(y.len() == n, "x, y lengths differ");
@@ -412,7 +437,12 @@ impl ShepardGeometry {
                 needed
             }
         };
+        let reuse = like.and_then(|base| Reuse::new(base, x, y, p));
         for k in (0..n).filter(|&k| needed[k]) {
+            if let Some(rwk) = reuse.as_ref().and_then(|r| r.copy_fit(k, x[k], y[k], &mut fits)) {
+                rw[k] = rwk;
+                continue;
+            }
             let have = match searched[k].take() {
                 Some(list) => {
                     order = list;
@@ -430,6 +460,7 @@ impl ShepardGeometry {
                         NodeFit {
                             near,
                             cubic: Some(i),
+                            reach: reach(&order),
                         },
                     )
                 }
@@ -438,7 +469,8 @@ impl ShepardGeometry {
                     cells.nearest(x, y, k, lmax, &mut keys, &mut order);
                     let sel = select(&order, p, lmax)?.expect("all LMAX neighbours given");
                     let near = fits.push_near(&order, p.nc);
-                    (sel.rws.sqrt(), NodeFit { near, cubic: None })
+                    let reach = reach(&order);
+                    (sel.rws.sqrt(), NodeFit { near, cubic: None, reach })
                 }
                 Err(e) => return Err(e),
             };

@@ -4,7 +4,6 @@
 //! (too few nodes, collinear nodes, a cell outside every weight radius) the slice falls back to
 //! inverse-distance weighting, with a warning.
 
-use std::collections::HashSet;
 use std::sync::Arc;
 
 use rayon::prelude::*;
@@ -42,15 +41,27 @@ impl SliceNodes {
         bits(&self.x, &other.x) && bits(&self.y, &other.y)
     }
 
-    /// How many positions one of `self` and `other` holds and the other does not.
+    /// How many positions one of `self` and `other` holds and the other does not, counted
+    /// by merging the nodes in their (φr, θr) order (tabulation sorts them so; out of order
+    /// the count is only an estimate, which changes which geometry a slice takes fits from,
+    /// never its values).
     fn differing(&self, other: &SliceNodes) -> usize {
-        let at = |n: &SliceNodes| -> HashSet<(u64, u64)> {
-            n.x.iter()
-                .zip(&n.y)
-                .map(|(a, b)| (a.to_bits(), b.to_bits()))
-                .collect()
-        };
-        at(self).symmetric_difference(&at(other)).count()
+        let at = |n: &SliceNodes, i: usize| (n.x[i], n.y[i]);
+        let cmp = |a: (f64, f64), b: (f64, f64)| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1));
+        let (na, nb) = (self.x.len(), other.x.len());
+        let (mut i, mut j, mut shared) = (0, 0, 0);
+        while i < na && j < nb {
+            match cmp(at(self, i), at(other, j)) {
+                std::cmp::Ordering::Less => i += 1,
+                std::cmp::Ordering::Greater => j += 1,
+                std::cmp::Ordering::Equal => {
+                    shared += 1;
+                    i += 1;
+                    j += 1;
+                }
+            }
+        }
+        na + nb - 2 * shared
     }
 
     /// Scilab's parameters for this slice.

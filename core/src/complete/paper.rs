@@ -69,9 +69,15 @@ impl SliceNodes {
         Params::scilab(self.x.len())
     }
 
-    /// The full (every node fitted, any failure failing it) geometry `cshep2d` builds.
-    fn geometry(&self) -> Result<Arc<ShepardGeometry>, ShepardError> {
-        ShepardGeometry::new(&self.x, &self.y, self.params())
+    /// The geometry `cshep2d` builds (every node fitted, any failure failing it), for
+    /// evaluation at `points`; nodal fits taken from `like` where they provably come out the
+    /// same.
+    fn geometry(
+        &self,
+        like: Option<&ShepardGeometry>,
+        points: &[(f64, f64)],
+    ) -> Result<Arc<ShepardGeometry>, ShepardError> {
+        ShepardGeometry::new_at(&self.x, &self.y, self.params(), like, points)
     }
 }
 
@@ -166,6 +172,10 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
             None => families.push(vec![g]),
         }
     }
+    let points: Vec<(f64, f64)> = phr
+        .iter()
+        .flat_map(|&p| tr.iter().map(move |&t| (p, t)))
+        .collect();
     // One task per family, then per group, then per slice (rayon balances the nesting);
     // warnings gathered in slice order.
     let grid = |g: usize, geometry: &Result<Arc<ShepardGeometry>, ShepardError>| {
@@ -181,7 +191,7 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
     let done: Vec<Vec<Vec<(usize, Vec<f64>, Vec<String>)>>> = families
         .par_iter()
         .map(|family| {
-            let base = nodes[groups[family[0]][0]].geometry();
+            let base = nodes[groups[family[0]][0]].geometry(None, &points);
             family
                 .par_iter()
                 .map(|&g| {
@@ -189,10 +199,7 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
                         return grid(g, &base);
                     }
                     let n = &nodes[groups[g][0]];
-                    let own = match &base {
-                        Ok(b) => ShepardGeometry::new_like(&n.x, &n.y, n.params(), b),
-                        Err(_) => n.geometry(),
-                    };
+                    let own = n.geometry(base.as_deref().ok(), &points);
                     grid(g, &own)
                 })
                 .collect()

@@ -323,9 +323,29 @@ impl Cells {
 
     /// For every cell, the nodes whose weight disk (radius `rw`) meets it, as CSR lists: an
     /// evaluation then scans only the list of the cell holding the point, instead of every
-    /// node within the largest radius of all (Renka's CS2VAL search).
-    pub(super) fn cover(&self, x: &[f64], y: &[f64], rw: &[f64]) -> (Vec<usize>, Vec<u32>) {
+    /// node within the largest radius of all (Renka's CS2VAL search). With `only`, just the
+    /// cells it marks get their lists (the others' are empty): a node's scan is cut to the
+    /// box of the marked cells.
+    pub(super) fn cover(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        rw: &[f64],
+        only: Option<&[bool]>,
+    ) -> (Vec<usize>, Vec<u32>) {
         let ncell = self.nx * self.ny;
+        // The box of the marked cells, [i0, i1, j0, j1] (empty: i0 > i1).
+        let [bi0, bi1, bj0, bj1] = match only {
+            None => [0, self.nx - 1, 0, self.ny - 1],
+            Some(on) => (0..ncell).filter(|&c| on[c]).fold(
+                [usize::MAX, 0, usize::MAX, 0],
+                |[i0, i1, j0, j1], c| {
+                    let (i, j) = (c % self.nx, c / self.nx);
+                    [i0.min(i), i1.max(i), j0.min(j), j1.max(j)]
+                },
+            ),
+        };
+        let marked = |c: usize| only.is_none_or(|on| on[c]);
         // Border cells extend to infinity outward, since lookups clamp to them.
         let edge = |c: usize, n: usize, lo: f64, h: f64| {
             let a = if c == 0 {
@@ -357,14 +377,14 @@ impl Cells {
                 if r <= 0.0 {
                     continue;
                 }
-                for j in self.cy(y[k] - r)..=self.cy(y[k] + r) {
+                for j in self.cy(y[k] - r).max(bj0)..=self.cy(y[k] + r).min(bj1) {
                     let (ylo, yhi) = edge(j, self.ny, self.y0, self.dy);
                     let ddy = (ylo - y[k]).max(0.0).max(y[k] - yhi);
-                    for i in self.cx(x[k] - r)..=self.cx(x[k] + r) {
+                    for i in self.cx(x[k] - r).max(bi0)..=self.cx(x[k] + r).min(bi1) {
                         let (xlo, xhi) = edge(i, self.nx, self.x0, self.dx);
                         let ddx = (xlo - x[k]).max(0.0).max(x[k] - xhi);
-                        if ddx * ddx + ddy * ddy < r * r {
-                            let c = j * self.nx + i;
+                        let c = j * self.nx + i;
+                        if marked(c) && ddx * ddx + ddy * ddy < r * r {
                             if pass == 0 {
                                 start[c + 1] += 1;
                             } else {

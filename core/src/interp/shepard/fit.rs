@@ -77,6 +77,8 @@ pub(super) struct Selection {
     pub(super) neq: usize,
     pub(super) sfs: f64,
     pub(super) rs: f64,
+    /// How many entries of the neighbour list it read.
+    pub(super) read: usize,
 }
 
 /// Pass 1 for one node from its sorted neighbours `near`; `None` when `near` is shorter than
@@ -133,6 +135,7 @@ pub(super) fn select(
         neq,
         sfs,
         rs,
+        read: lnp,
     }))
 }
 
@@ -160,6 +163,7 @@ pub(super) fn plan_node(
         mut neq,
         sfs,
         mut rs,
+        mut read,
     }) = select(near, p, lmax)?
     else {
         return Ok(None);
@@ -219,15 +223,19 @@ pub(super) fn plan_node(
                 return Ok(None);
             }
             rs = near[neq].0;
+            read = read.max(neq + 1);
             if !tied(rs, rsold) {
                 rc = rs.sqrt();
                 break;
             }
         }
     }
+    // The rows read the first `neq` entries, within what the selection read.
+    read = read.max(neq);
     fits.regressions.push(Regression {
         weights: start..weights.len(),
         scale,
+        read,
     });
     for row in &chol[..9] {
         fits.factors.extend_from_slice(&row[..9]);

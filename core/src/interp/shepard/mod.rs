@@ -174,14 +174,18 @@ struct Regression {
     weights: std::ops::Range<usize>,
     /// Column scales of the linear, quadratic and cubic terms.
     scale: (f64, f64, f64),
+    /// How many entries of its neighbour list planning it read: the fit depends on those
+    /// alone (see [`Reuse`]).
+    read: usize,
 }
 
 /// Entries of a stored Cholesky factor: R of the 9×9 normal matrix, row-major.
 const FACTOR: usize = 81;
 
-/// [`NodeFit::reach`] of a fit planned on the neighbour list `order`.
-fn reach(order: &[(f64, usize)]) -> f32 {
-    order.last().map_or(f32::INFINITY, |&(d2, _)| d2 as f32)
+/// [`NodeFit::reach`] of a fit whose planning read the first `read` entries of the
+/// neighbour list `order`.
+fn reach(order: &[(f64, usize)], read: usize) -> f32 {
+    order[..read].last().map_or(f32::INFINITY, |&(d2, _)| d2 as f32)
 }
 
 impl CubicShepard {
@@ -306,21 +310,33 @@ impl ShepardGeometry {
     /// The geometry of [`CubicShepard::with_params`]: every node fitted, and a node whose
     /// cubic cannot be fitted fails the build.
     pub fn new(x: &[f64], y: &[f64], p: Params) -> Result<Arc<Self>, ShepardError> {
-        Ok(Arc::new(Self::build(x, y, p, None, false, None)?))
+        Ok(Arc::new(Self::build(x, y, p, None, false, None, None)?))
     }
 
-    /// The geometry [`new`](Self::new) builds, to the bit, taking from `like` (another
-    /// geometry built by `new`) every nodal fit that provably comes out the same: that of a
-    /// node at the same position whose neighbour search cannot have seen any node the two sets
-    /// do not share (see [`Reuse`]). Slices of a grid plan that differ by the few nodes of
-    /// their retro holes then plan only the fits around those holes.
-    pub fn new_like(
+    /// The geometry [`new`](Self::new) builds (every node fitted, the same errors), for
+    /// evaluation at `points` only: the lists of which weight disks meet which cell are made
+    /// for the cells of the points that are not nodes alone. Elsewhere evaluation returns
+    /// garbage. With `like` (another geometry built by `new` or this), every nodal fit that
+    /// provably comes out the same is taken from it: that of a node at the same position whose
+    /// neighbour search cannot have seen any node the two sets do not share (see [`Reuse`]).
+    /// Slices of a grid plan that differ by the few nodes of their retro holes then plan only
+    /// the fits around those holes.
+    pub fn new_at(
         x: &[f64],
         y: &[f64],
         p: Params,
-        like: &ShepardGeometry,
+        like: Option<&ShepardGeometry>,
+        points: &[(f64, f64)],
     ) -> Result<Arc<Self>, ShepardError> {
-        Ok(Arc::new(Self::build(x, y, p, None, false, Some(like))?))
+        Ok(Arc::new(Self::build(
+            x,
+            y,
+            p,
+            None,
+            false,
+            like,
+            Some(points),
+        )?))
     }
 
     /// The geometry of [`CubicShepard::for_points`]: built for evaluation at `points` only,
@@ -331,7 +347,7 @@ impl ShepardGeometry {
         p: Params,
         points: &[(f64, f64)],
     ) -> Result<Arc<Self>, ShepardError> {
-        Ok(Arc::new(Self::build(x, y, p, Some(points), true, None)?))
+        Ok(Arc::new(Self::build(x, y, p, Some(points), true, None, None)?))
     }
 
     fn build(
@@ -341,6 +357,7 @@ impl ShepardGeometry {
         points: Option<&[(f64, f64)]>,
         tolerant: bool,
         like: Option<&ShepardGeometry>,
+        eval_at: Option<&[(f64, f64)]>,
     ) -> Result<Self, ShepardError> {
         let n = x.len();
         assert!(y.len() == n, "x, y lengths differ");
@@ -416,7 +433,7 @@ impl ShepardGeometry {
                     *rwk = sel.rws.sqrt();
                     searched[k] = Some(order.clone());
                 }
-                let (start, cover) = cells.cover(x, y, &rw);
+                let (start, cover) = cells.cover(x, y, &rw, None);
                 let mut needed = vec![false; n];
                 for &(px, py) in &points {
                     let c = cells.cy(py) * cells.nx + cells.cx(px);
@@ -453,14 +470,14 @@ impl ShepardGeometry {
             let (rwk, fit) = match plan(k, &mut order, &mut keys, &mut fits, have) {
                 Ok(rwk) => {
                     let i = fits.regressions.len() - 1;
-                    let rows = fits.regressions[i].weights.len();
+                    let (rows, read) = (fits.regressions[i].weights.len(), fits.regressions[i].read);
                     let near = fits.push_near(&order, rows.max(p.nc));
                     (
                         rwk,
                         NodeFit {
                             near,
                             cubic: Some(i),
-                            reach: reach(&order),
+                            reach: reach(&order, read),
                         },
                     )
                 }
@@ -469,7 +486,7 @@ impl ShepardGeometry {
                     cells.nearest(x, y, k, lmax, &mut keys, &mut order);
                     let sel = select(&order, p, lmax)?.expect("all LMAX neighbours given");
                     let near = fits.push_near(&order, p.nc);
-                    let reach = reach(&order);
+                    let reach = reach(&order, order.len());
                     (sel.rws.sqrt(), NodeFit { near, cubic: None, reach })
                 }
                 Err(e) => return Err(e),
@@ -480,7 +497,19 @@ impl ShepardGeometry {
         let rmax = rw.iter().copied().fold(0.0, f64::max);
         let (cover_start, cover) = match pre_cover {
             Some(c) => c,
-            None => cells.cover(x, y, &rw),
+            None => {
+                // Only the cells of the points that are not nodes are ever looked up.
+                let only = eval_at.map(|points| {
+                    let mut on = vec![false; cells.nx * cells.ny];
+                    for &(px, py) in points {
+                        if cells.node_at(x, y, px, py).is_none() {
+                            on[cells.cy(py) * cells.nx + cells.cx(px)] = true;
+                        }
+                    }
+                    on
+                });
+                cells.cover(x, y, &rw, only.as_deref())
+            }
         };
         Ok(ShepardGeometry {
             x: x.to_vec(),

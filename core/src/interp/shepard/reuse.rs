@@ -5,7 +5,8 @@
 //! which the plan reads a prefix. Take two node sets `A` (a built geometry) and `B` that differ
 //! by a set `D` of positions held by one of them only (the retro holes of two θi slices), and
 //! whose shared nodes come in the same index order. For a node of `B` at the position of a node
-//! of `A`, let `reach` be the f32 distance² of the last neighbour of `A`'s search. If every
+//! of `A`, let `reach` be the f32 distance² of the last neighbour the planning of `A`'s fit
+//! read (whether it read into the longer LMAX list or not, `B`'s reads the same). If every
 //! position of `D` lies strictly farther (in f32) than `reach`, it ranks after that neighbour
 //! whatever its index, in both sets; the shared nodes keep their ranks among themselves (the
 //! same distances, ties by an index order that is the same); so `B`'s search returns the same
@@ -113,6 +114,7 @@ impl<'a> Reuse<'a> {
         fits.regressions.push(Regression {
             weights: start..fits.weights.len(),
             scale: reg.scale,
+            read: reg.read,
         });
         fits.factors
             .extend_from_slice(&from.factors[i * FACTOR..(i + 1) * FACTOR]);

@@ -185,12 +185,19 @@ pub(super) fn plan_node(
     let start = weights.len();
     let rows = |weights: &Vec<f64>| weights.len() - start;
     let mut chol;
+    // Σ |row_i| w over the rows and the largest w, for `solve_bound`.
+    let (mut alpha, mut wmax) = ([0.0f64; 9], 0.0f64);
     loop {
         while rows(weights) < neq {
             let np = near[rows(weights)].1;
             let (dx, dy) = (x[np] - xk, y[np] - yk);
             let w = row_weight(dx, dy, rc);
-            accumulate(&mut g, &regression_row(dx, dy, 0.0, scale, w));
+            let row = regression_row(dx, dy, 0.0, scale, w);
+            accumulate(&mut g, &row);
+            for (a, r) in alpha.iter_mut().zip(&row) {
+                *a += r.abs() * w;
+            }
+            wmax = wmax.max(w);
             weights.push(w);
         }
         chol = cholesky(&g);
@@ -236,11 +243,77 @@ pub(super) fn plan_node(
         weights: start..weights.len(),
         scale,
         read,
+        bound: solve_bound(&chol, &alpha, wmax, scale),
     });
     for row in &chol[..9] {
         fits.factors.extend_from_slice(&row[..9]);
     }
     Ok(Some(rw))
+}
+
+/// Γ, a bound from positions alone on every magnitude [`solve`] computes, per unit of the
+/// largest |f[np] − f[k]| over the rows: if that largest difference M is finite and Γ·M ≤
+/// [`FINITE_WITHIN`], nothing can overflow, so `solve` returns coefficients (`Some`) whatever
+/// the values — which a build for some evaluation points uses to skip the solves of the nodes
+/// they do not reach, while failing exactly where a full build fails. With row values a_ri
+/// (weight included) and row weights w_r, the right-hand side is Σ_r a_ri·(Δf_r·w_r), at most
+/// α_i·M with α_i = Σ_r |a_ri| w_r (`alpha`; every partial sum and product too); the forward
+/// substitution's numerators are at most N_i = α_i + Σ_m |r_mi| ζ_m and its results
+/// ζ_i = N_i / |r_ii| (times M); the back substitution's likewise from the ζ, and the scaled
+/// coefficients from those. All are non-negative, so their sum bounds each, and a NaN or ∞
+/// among them (a zero pivot) makes it non-finite: ∞, never skipped. Rounding (here and in
+/// `solve`) is a relative (1 + 2⁻⁵³)^K with K ≈ rows + 40, far inside the margins.
+fn solve_bound(r: &[[f64; 10]; 10], alpha: &[f64; 9], wmax: f64, s: (f64, f64, f64)) -> f64 {
+    let inv: [f64; 9] = std::array::from_fn(|i| 1.0 / r[i][i].abs());
+    let mut total = wmax;
+    let mut zeta = [0.0f64; 9];
+    for i in 0..9 {
+        let n = alpha[i] + (0..i).map(|m| r[m][i].abs() * zeta[m]).sum::<f64>();
+        zeta[i] = n * inv[i];
+        total += alpha[i] + n + zeta[i];
+    }
+    let mut gamma = [0.0f64; 9];
+    for row in (0..9).rev() {
+        let n = zeta[row] + (row + 1..9).map(|j| r[row][j].abs() * gamma[j]).sum::<f64>();
+        gamma[row] = n * inv[row];
+        let scale = match row {
+            0..=3 => s.2,
+            4..=6 => s.1,
+            _ => s.0,
+        };
+        total += n + gamma[row] * (1.0 + scale.abs());
+    }
+    if total.is_finite() {
+        total * (1.0 + 1e-9)
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// How large Γ·M may be for [`solve`] to be known finite: far below f64::MAX (1.8e308).
+pub(super) const FINITE_WITHIN: f64 = 1e300;
+
+/// Whether [`solve`] for node `k` with the values `f` is known to return `Some` without
+/// running it (see [`solve_bound`]): a few subtractions instead of the solve.
+pub(super) fn solve_is_finite(
+    k: usize,
+    f: &[f64],
+    near: &[u32],
+    fits: &Fits,
+    regression: usize,
+) -> bool {
+    let reg = &fits.regressions[regression];
+    let fk = f[k];
+    let mut most = 0.0f64;
+    for &np in near.iter().take(reg.weights.len()) {
+        // The difference `solve` forms.
+        let df = (f[np as usize] - fk).abs();
+        if !df.is_finite() {
+            return false;
+        }
+        most = most.max(df);
+    }
+    reg.bound * most <= FINITE_WITHIN
 }
 
 /// The coefficients of node `k`'s cubic for the values `f`, from its planned regression:

@@ -27,7 +27,7 @@ mod reuse;
 
 pub(crate) use cells::Cells;
 use cells::PointBuckets;
-use fit::{plan_node, select, solve};
+use fit::{plan_node, select, solve, solve_is_finite};
 use reuse::Reuse;
 
 /// Shepard's original method, inverse-distance weighting with power 2 over all nodes: exact at
@@ -124,6 +124,11 @@ pub struct ShepardGeometry {
     /// Per cell, the nodes whose weight disk meets it (see [`Cells::cover`]).
     cover_start: Vec<usize>,
     cover: Vec<u32>,
+    /// For a geometry built for some evaluation points with every node fitted
+    /// ([`ShepardGeometry::new_at`]), which nodes' weight disks reach one of them: the
+    /// others' cubics are never evaluated, and their solves are skipped where they are known
+    /// to succeed.
+    reaching: Option<Vec<bool>>,
 }
 
 /// The nodal fits of a geometry, their lists concatenated.
@@ -177,6 +182,8 @@ struct Regression {
     /// How many entries of its neighbour list planning it read: the fit depends on those
     /// alone (see [`Reuse`]).
     read: usize,
+    /// Γ of `fit::solve_bound`: whether a solve can be skipped.
+    bound: f64,
 }
 
 /// Entries of a stored Cholesky factor: R of the 9×9 normal matrix, row-major.
@@ -229,6 +236,11 @@ impl CubicShepard {
         for (k, fit) in g.fits.node.iter().enumerate() {
             let Some(fit) = fit else { continue };
             let near = &g.fits.near[fit.near.clone()];
+            if let (Some(reaching), Some(i)) = (&g.reaching, fit.cubic) {
+                if !reaching[k] && solve_is_finite(k, f, near, &g.fits, i) {
+                    continue;
+                }
+            }
             a[k] = match fit.cubic {
                 Some(i) => match solve(k, &g.x, &g.y, f, near, &g.fits, i) {
                     Some(c) => c,
@@ -434,21 +446,7 @@ impl ShepardGeometry {
                     searched[k] = Some(order.clone());
                 }
                 let (start, cover) = cells.cover(x, y, &rw, None);
-                let mut needed = vec![false; n];
-                for &(px, py) in &points {
-                    let c = cells.cy(py) * cells.nx + cells.cx(px);
-                    for &k in &cover[start[c]..start[c + 1]] {
-                        let k = k as usize;
-                        if needed[k] {
-                            continue;
-                        }
-                        // The test `eval_with` makes, to the bit.
-                        let (dx, dy) = (px - x[k], py - y[k]);
-                        if (dx * dx + dy * dy).sqrt() < rw[k] {
-                            needed[k] = true;
-                        }
-                    }
-                }
+                let needed = reaching(&cells, &start, &cover, x, y, &rw, &points);
                 // A fit gives back the weight radius of pass 1, so these lists stay right.
                 pre_cover = Some((start, cover));
                 needed
@@ -495,20 +493,24 @@ impl ShepardGeometry {
             fits.node[k] = Some(fit);
         }
         let rmax = rw.iter().copied().fold(0.0, f64::max);
-        let (cover_start, cover) = match pre_cover {
-            Some(c) => c,
-            None => {
+        let mut reach = None;
+        let (cover_start, cover) = match (pre_cover, eval_at) {
+            (Some(c), _) => c,
+            (None, None) => cells.cover(x, y, &rw, None),
+            (None, Some(points)) => {
                 // Only the cells of the points that are not nodes are ever looked up.
-                let only = eval_at.map(|points| {
-                    let mut on = vec![false; cells.nx * cells.ny];
-                    for &(px, py) in points {
-                        if cells.node_at(x, y, px, py).is_none() {
-                            on[cells.cy(py) * cells.nx + cells.cx(px)] = true;
-                        }
-                    }
-                    on
-                });
-                cells.cover(x, y, &rw, only.as_deref())
+                let points: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|&&(px, py)| cells.node_at(x, y, px, py).is_none())
+                    .copied()
+                    .collect();
+                let mut on = vec![false; cells.nx * cells.ny];
+                for &(px, py) in &points {
+                    on[cells.cy(py) * cells.nx + cells.cx(px)] = true;
+                }
+                let (start, cover) = cells.cover(x, y, &rw, Some(&on));
+                reach = Some(reaching(&cells, &start, &cover, x, y, &rw, &points));
+                (start, cover)
             }
         };
         Ok(ShepardGeometry {
@@ -522,8 +524,38 @@ impl ShepardGeometry {
             cells,
             cover_start,
             cover,
+            reaching: reach,
         })
     }
+}
+
+/// Which nodes' weight disks (radii `rw`, lists `start`, `cover` of [`Cells::cover`]) hold
+/// one of `points` (none of them a node) strictly inside: the nodes an evaluation at the
+/// points uses, by the test `eval_with` makes, to the bit.
+fn reaching(
+    cells: &Cells,
+    start: &[usize],
+    cover: &[u32],
+    x: &[f64],
+    y: &[f64],
+    rw: &[f64],
+    points: &[(f64, f64)],
+) -> Vec<bool> {
+    let mut needed = vec![false; x.len()];
+    for &(px, py) in points {
+        let c = cells.cy(py) * cells.nx + cells.cx(px);
+        for &k in &cover[start[c]..start[c + 1]] {
+            let k = k as usize;
+            if needed[k] {
+                continue;
+            }
+            let (dx, dy) = (px - x[k], py - y[k]);
+            if (dx * dx + dy * dy).sqrt() < rw[k] {
+                needed[k] = true;
+            }
+        }
+    }
+    needed
 }
 
 #[cfg(test)]

@@ -115,6 +115,7 @@ impl<'a> Reuse<'a> {
             weights: start..fits.weights.len(),
             scale: reg.scale,
             read: reg.read,
+            bound: reg.bound,
         });
         fits.factors
             .extend_from_slice(&from.factors[i * FACTOR..(i + 1) * FACTOR]);

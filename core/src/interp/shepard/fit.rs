@@ -274,7 +274,10 @@ fn solve_bound(r: &[[f64; 10]; 10], alpha: &[f64; 9], wmax: f64, s: (f64, f64, f
     }
     let mut gamma = [0.0f64; 9];
     for row in (0..9).rev() {
-        let n = zeta[row] + (row + 1..9).map(|j| r[row][j].abs() * gamma[j]).sum::<f64>();
+        let n = zeta[row]
+            + (row + 1..9)
+                .map(|j| r[row][j].abs() * gamma[j])
+                .sum::<f64>();
         gamma[row] = n * inv[row];
         let scale = match row {
             0..=3 => s.2,

@@ -192,7 +192,9 @@ const FACTOR: usize = 81;
 /// [`NodeFit::reach`] of a fit whose planning read the first `read` entries of the
 /// neighbour list `order`.
 fn reach(order: &[(f64, usize)], read: usize) -> f32 {
-    order[..read].last().map_or(f32::INFINITY, |&(d2, _)| d2 as f32)
+    order[..read]
+        .last()
+        .map_or(f32::INFINITY, |&(d2, _)| d2 as f32)
 }
 
 impl CubicShepard {
@@ -359,7 +361,15 @@ impl ShepardGeometry {
         p: Params,
         points: &[(f64, f64)],
     ) -> Result<Arc<Self>, ShepardError> {
-        Ok(Arc::new(Self::build(x, y, p, Some(points), true, None, None)?))
+        Ok(Arc::new(Self::build(
+            x,
+            y,
+            p,
+            Some(points),
+            true,
+            None,
+            None,
+        )?))
     }
 
     fn build(
@@ -454,7 +464,10 @@ impl ShepardGeometry {
         };
         let reuse = like.and_then(|base| Reuse::new(base, x, y, p));
         for k in (0..n).filter(|&k| needed[k]) {
-            if let Some(rwk) = reuse.as_ref().and_then(|r| r.copy_fit(k, x[k], y[k], &mut fits)) {
+            if let Some(rwk) = reuse
+                .as_ref()
+                .and_then(|r| r.copy_fit(k, x[k], y[k], &mut fits))
+            {
                 rw[k] = rwk;
                 continue;
             }
@@ -468,7 +481,8 @@ impl ShepardGeometry {
             let (rwk, fit) = match plan(k, &mut order, &mut keys, &mut fits, have) {
                 Ok(rwk) => {
                     let i = fits.regressions.len() - 1;
-                    let (rows, read) = (fits.regressions[i].weights.len(), fits.regressions[i].read);
+                    let (rows, read) =
+                        (fits.regressions[i].weights.len(), fits.regressions[i].read);
                     let near = fits.push_near(&order, rows.max(p.nc));
                     (
                         rwk,
@@ -485,7 +499,14 @@ impl ShepardGeometry {
                     let sel = select(&order, p, lmax)?.expect("all LMAX neighbours given");
                     let near = fits.push_near(&order, p.nc);
                     let reach = reach(&order, order.len());
-                    (sel.rws.sqrt(), NodeFit { near, cubic: None, reach })
+                    (
+                        sel.rws.sqrt(),
+                        NodeFit {
+                            near,
+                            cubic: None,
+                            reach,
+                        },
+                    )
                 }
                 Err(e) => return Err(e),
             };
@@ -730,6 +751,115 @@ mod tests {
                     full.eval(a, b).map(f64::to_bits)
                 );
             }
+        }
+    }
+
+    /// A (φr, θr) grid like a measured slice's of the paper's plan, without the nodes within
+    /// 6° of (0, `hole`): columns dense near φr = 0, rows every 5°.
+    fn paper_like_slice(hole: f64) -> (Vec<f64>, Vec<f64>) {
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        let columns = [
+            0.0, 2.0, 5.0, 10.0, 20.0, 30.0, 45.0, 60.0, 90.0, 120.0, 150.0, 180.0,
+        ];
+        for p in columns {
+            for t in (1..=17).map(|i| 5.0 * i as f64) {
+                if (p * p + (t - hole) * (t - hole)).sqrt() > 6.0 {
+                    x.push(p);
+                    y.push(t);
+                }
+            }
+        }
+        (x, y)
+    }
+
+    #[test]
+    fn a_geometry_for_points_taking_fits_from_another_equals_a_fresh_build() {
+        let p = Params::scilab(200);
+        let (ax, ay) = paper_like_slice(40.0);
+        let (bx, by) = paper_like_slice(55.0);
+        let base = ShepardGeometry::new(&ax, &ay, p).unwrap();
+        // Every output cell of a grid, most of them nodes; and a few scattered points.
+        let mut points: Vec<(f64, f64)> = [0.0, 2.0, 5.0, 10.0, 20.0, 30.0, 45.0, 90.0, 180.0]
+            .iter()
+            .flat_map(|&u| (1..=17).map(move |i| (u, 5.0 * i as f64)))
+            .collect();
+        points.extend([(1.0, 52.0), (3.0, 57.5), (70.0, 33.0)]);
+        let reuse = Reuse::new(&base, &bx, &by, p).expect("few differing nodes");
+        let mut scratch = Fits {
+            node: vec![None; bx.len()],
+            ..Fits::default()
+        };
+        let copied = (0..bx.len())
+            .filter(|&k| reuse.copy_fit(k, bx[k], by[k], &mut scratch).is_some())
+            .count();
+        assert!(
+            copied > bx.len() / 2,
+            "{copied} of {} fits taken over",
+            bx.len()
+        );
+        assert!(copied < bx.len(), "the fits around the holes are planned");
+        let derived = ShepardGeometry::new_at(&bx, &by, p, Some(&base), &points).unwrap();
+        let fresh = ShepardGeometry::new(&bx, &by, p).unwrap();
+        assert_eq!(
+            derived.rw.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+            fresh.rw.iter().map(|r| r.to_bits()).collect::<Vec<_>>()
+        );
+        let skipped =
+            |g: &ShepardGeometry| g.reaching.as_ref().unwrap().iter().filter(|r| !**r).count();
+        assert!(
+            skipped(&derived) > bx.len() / 2,
+            "most nodes reach no point"
+        );
+        for f in [
+            bx.iter()
+                .zip(&by)
+                .map(|(&a, &b)| franke(a / 180.0, b / 90.0))
+                .collect::<Vec<_>>(),
+            bx.iter()
+                .zip(&by)
+                .map(|(&a, &b)| (0.03 * a).cos() / (1.0 + b))
+                .collect(),
+        ] {
+            let own = CubicShepard::from_geometry(&derived, &f).unwrap();
+            let full = CubicShepard::from_geometry(&fresh, &f).unwrap();
+            for &(u, v) in &points {
+                assert_eq!(
+                    own.eval(u, v).map(f64::to_bits),
+                    full.eval(u, v).map(f64::to_bits),
+                    "({u}, {v})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_geometry_for_points_fails_where_a_full_build_fails() {
+        // Values no solve can hold, at a node far from every point: its solve is not skipped.
+        let p = Params::scilab(200);
+        let (x, y) = paper_like_slice(40.0);
+        let points = [(1.0, 41.0), (3.0, 38.0)];
+        let g = ShepardGeometry::new_at(&x, &y, p, None, &points).unwrap();
+        let far = (0..x.len())
+            .find(|&k| x[k] == 180.0 && y[k] == 50.0)
+            .unwrap();
+        assert!(!g.reaching.as_ref().unwrap()[far]);
+        let finite: Vec<f64> = x
+            .iter()
+            .zip(&y)
+            .map(|(&a, &b)| franke(a / 180.0, b / 90.0))
+            .collect();
+        assert!(CubicShepard::from_geometry(&g, &finite).is_ok());
+        for bad in [f64::NAN, f64::INFINITY, f64::MAX] {
+            let mut f = finite.clone();
+            f[far] = bad;
+            f[far - 1] = -bad;
+            let full = CubicShepard::with_params(&x, &y, &f, p).map(|_| ());
+            assert_eq!(full, Err(ShepardError::Collinear), "{bad}");
+            assert_eq!(
+                CubicShepard::from_geometry(&g, &f).map(|_| ()),
+                full,
+                "{bad}"
+            );
         }
     }
 

@@ -40,10 +40,7 @@ impl<'a> Reuse<'a> {
     ) -> Option<Reuse<'a>> {
         let n = x.len();
         let lmax = |n: usize| MAX_NEIGHBOURS.min(n.saturating_sub(1));
-        if base.tolerant
-            || base.p.nc != p.nc
-            || base.p.nw != p.nw
-            || lmax(base.x.len()) != lmax(n)
+        if base.tolerant || base.p.nc != p.nc || base.p.nw != p.nw || lmax(base.x.len()) != lmax(n)
         {
             return None;
         }

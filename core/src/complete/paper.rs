@@ -9,7 +9,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::interp::shepard::{
-    inverse_distance, CubicShepard, Params, ShepardError, ShepardGeometry,
+    inverse_distance, CubicShepard, Params, ShepardError, ShepardGeometry, Stencils,
 };
 use crate::interp::spline::extrapolation_weights;
 use crate::raw::Sample;
@@ -87,14 +87,13 @@ impl SliceNodes {
 fn paper_slice(
     ti: f64,
     nodes: &SliceNodes,
-    geometry: &Result<Arc<ShepardGeometry>, ShepardError>,
-    phr: &[f64],
-    tr: &[f64],
+    geometry: &Result<(Arc<ShepardGeometry>, Stencils), ShepardError>,
+    points: &[(f64, f64)],
     warnings: &mut Vec<String>,
 ) -> Vec<f64> {
     let SliceNodes { x, y, f } = nodes;
     let built = match geometry {
-        Ok(g) => CubicShepard::from_geometry(g, f),
+        Ok((g, stencils)) => CubicShepard::from_geometry(g, f).map(|s| (s, stencils)),
         Err(e) => Err(*e),
     };
     let shepard = match built {
@@ -113,21 +112,23 @@ fn paper_slice(
             None
         }
     };
-    let mut out = Vec::with_capacity(phr.len() * tr.len());
     let mut outside = 0usize;
-    for &p in phr {
-        for &t in tr {
-            let v = match shepard.as_ref().map(|s| s.eval(p, t)) {
-                Some(Some(v)) => v,
-                Some(None) => {
+    let out: Vec<f64> = match shepard {
+        Some((s, stencils)) => s
+            .eval_stencils(stencils)
+            .zip(points)
+            .map(|(v, &(p, t))| {
+                v.unwrap_or_else(|| {
                     outside += 1;
                     inverse_distance(x, y, f, p, t)
-                }
-                None => inverse_distance(x, y, f, p, t),
-            };
-            out.push(v);
-        }
-    }
+                })
+            })
+            .collect(),
+        None => points
+            .iter()
+            .map(|&(p, t)| inverse_distance(x, y, f, p, t))
+            .collect(),
+    };
     if outside > 0 {
         warnings.push(format!(
             "θi = {ti}: {outside} cells lie outside every Shepard weight radius (Scilab would \
@@ -179,11 +180,17 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
     // One task per family, then per group, then per slice (rayon balances the nesting);
     // warnings gathered in slice order.
     let grid = |g: usize, geometry: &Result<Arc<ShepardGeometry>, ShepardError>| {
+        // The evaluation weights too depend on the geometry alone: computed once for its
+        // slices.
+        let geometry = match geometry {
+            Ok(g) => Ok((Arc::clone(g), g.stencils(&points))),
+            Err(e) => Err(*e),
+        };
         groups[g]
             .par_iter()
             .map(|&s| {
                 let mut w = Vec::new();
-                let v = paper_slice(slices[s].0, &nodes[s], geometry, &phr, &tr, &mut w);
+                let v = paper_slice(slices[s].0, &nodes[s], &geometry, &points, &mut w);
                 (s, v, w)
             })
             .collect::<Vec<_>>()

@@ -284,43 +284,133 @@ impl CubicShepard {
     }
 
     fn eval_with(&self, px: f64, py: f64, bounded: bool) -> Option<f64> {
-        // A grid point that is a node (most of the paper's measured grid) is answered from the
-        // few nodes of its own cell, before any weight is computed.
-        let g = &*self.geometry;
-        if let Some(k) = g.cells.node_at(&g.x, &g.y, px, py) {
-            return Some(self.f[k]);
-        }
-        let c = g.cells.cy(py) * g.cells.nx + g.cells.cx(px);
         let (mut sw, mut swc) = (0.0, 0.0);
-        for &k in &g.cover[g.cover_start[c]..g.cover_start[c + 1]] {
+        let visited = self.geometry.terms(px, py, |k, dx, dy, w| {
+            sw += w;
+            swc += w * self.nodal(k, dx, dy, bounded);
+        });
+        match visited {
+            Err(k) => Some(self.f[k]),
+            Ok(()) => (sw > 0.0).then(|| swc / sw),
+        }
+    }
+
+    /// Node `k`'s nodal function at offset (`dx`, `dy`) from it.
+    fn nodal(&self, k: usize, dx: f64, dy: f64, bounded: bool) -> f64 {
+        let a = &self.a[k];
+        let value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7]) * dx
+            + ((a[3] * dy + a[6]) * dy + a[8]) * dy
+            + self.f[k];
+        if bounded {
+            // Not `clamp`: it panics on a NaN bound; equal to it for ordered bounds.
+            value.max(self.local[k].0).min(self.local[k].1)
+        } else {
+            value
+        }
+    }
+
+    /// [`eval`](Self::eval) at every point of `stencils` (made by [`ShepardGeometry::stencils`]
+    /// on this interpolant's geometry), to the bit, in their order: only the nodal functions
+    /// are evaluated, the weights having been computed once for every value set.
+    pub fn eval_stencils<'a>(
+        &'a self,
+        stencils: &'a Stencils,
+    ) -> impl Iterator<Item = Option<f64>> + 'a {
+        stencils.point.iter().map(move |s| match *s {
+            Stencil::Node(k) => Some(self.f[k]),
+            Stencil::Weighted { ref terms, sw } => {
+                let mut swc = 0.0;
+                for &(k, dx, dy, w) in &stencils.terms[terms.clone()] {
+                    swc += w * self.nodal(k as usize, dx, dy, false);
+                }
+                (sw > 0.0).then(|| swc / sw)
+            }
+        })
+    }
+}
+
+/// The weights of evaluations at some points, from positions alone: what the slices of one
+/// geometry share when they are evaluated at the same points (see
+/// [`CubicShepard::eval_stencils`]).
+#[derive(Debug, Clone)]
+pub struct Stencils {
+    point: Vec<Stencil>,
+    /// The weighted nodes of all points: node, offset from it, weight.
+    terms: Vec<(u32, f64, f64, f64)>,
+}
+
+/// How one point is answered.
+#[derive(Debug, Clone)]
+enum Stencil {
+    /// By the value of the node there.
+    Node(usize),
+    /// By the weighted nodal functions `terms` (a range of `Stencils::terms`), their weights
+    /// summing to `sw`.
+    Weighted {
+        terms: std::ops::Range<usize>,
+        sw: f64,
+    },
+}
+
+impl ShepardGeometry {
+    /// The weighted nodes of an evaluation at (`px`, `py`), in the order the sums take them:
+    /// `visit(k, dx, dy, w)` for each node whose weight disk holds the point; `Err(k)` when the
+    /// point is node `k` (answered by its value). A grid point that is a node (most of the
+    /// paper's measured grid) is found among the few nodes of its own cell, before any weight
+    /// is computed.
+    fn terms(
+        &self,
+        px: f64,
+        py: f64,
+        mut visit: impl FnMut(usize, f64, f64, f64),
+    ) -> Result<(), usize> {
+        if let Some(k) = self.cells.node_at(&self.x, &self.y, px, py) {
+            return Err(k);
+        }
+        let c = self.cells.cy(py) * self.cells.nx + self.cells.cx(px);
+        for &k in &self.cover[self.cover_start[c]..self.cover_start[c + 1]] {
             let k = k as usize;
-            let (dx, dy) = (px - g.x[k], py - g.y[k]);
+            let (dx, dy) = (px - self.x[k], py - self.y[k]);
             let d = (dx * dx + dy * dy).sqrt();
-            let r = g.rw[k];
+            let r = self.rw[k];
             if d >= r {
                 continue;
             }
             if d == 0.0 {
-                return Some(self.f[k]);
+                return Err(k);
             }
-            let w = (1.0 / d - 1.0 / r).powi(3);
-            let a = &self.a[k];
-            let mut value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7])
-                * dx
-                + ((a[3] * dy + a[6]) * dy + a[8]) * dy
-                + self.f[k];
-            if bounded {
-                // Not `clamp`: it panics on a NaN bound; equal to it for ordered bounds.
-                value = value.max(self.local[k].0).min(self.local[k].1);
-            }
-            sw += w;
-            swc += w * value;
+            visit(k, dx, dy, (1.0 / d - 1.0 / r).powi(3));
         }
-        (sw > 0.0).then(|| swc / sw)
+        Ok(())
     }
-}
 
-impl ShepardGeometry {
+    /// The weights of evaluations at `points` by any interpolant on this geometry.
+    pub fn stencils(&self, points: &[(f64, f64)]) -> Stencils {
+        let mut terms = Vec::new();
+        let point = points
+            .iter()
+            .map(|&(px, py)| {
+                let start = terms.len();
+                let mut sw = 0.0;
+                let visited = self.terms(px, py, |k, dx, dy, w| {
+                    sw += w;
+                    terms.push((k as u32, dx, dy, w));
+                });
+                match visited {
+                    Err(k) => {
+                        terms.truncate(start);
+                        Stencil::Node(k)
+                    }
+                    Ok(()) => Stencil::Weighted {
+                        terms: start..terms.len(),
+                        sw,
+                    },
+                }
+            })
+            .collect();
+        Stencils { point, terms }
+    }
+
     /// The geometry of [`CubicShepard::with_params`]: every node fitted, and a node whose
     /// cubic cannot be fitted fails the build.
     pub fn new(x: &[f64], y: &[f64], p: Params) -> Result<Arc<Self>, ShepardError> {

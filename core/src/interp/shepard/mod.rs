@@ -482,6 +482,15 @@ impl ShepardGeometry {
             node: vec![None; n],
             ..Fits::default()
         };
+        if points.is_none() {
+            // Every node is fitted: the lists' sizes are known but for the few fits that
+            // take more rows, so they are not grown (and copied) along the way.
+            let rows = n * (p.nc.max(p.nw) + 4);
+            fits.regressions.reserve(n);
+            fits.factors.reserve(n * FACTOR);
+            fits.weights.reserve(rows);
+            fits.near.reserve(rows);
+        }
         let cells = Cells::new(x, y);
         let mut order: Vec<(f64, usize)> = Vec::with_capacity(lmax);
         let mut keys: Vec<u64> = Vec::with_capacity(8 * lmax);

@@ -16,6 +16,9 @@ use crate::raw::Sample;
 use crate::table::{Axes, BrdfTable};
 use crate::tabulate;
 
+/// A slice gridded: its index, its values on the grid and its warnings.
+type Gridded = (usize, Vec<f64>, Vec<String>);
+
 /// One θi slice's nodes on the (φr, θr) plane: positions and values.
 struct SliceNodes {
     x: Vec<f64>,
@@ -195,7 +198,7 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
             })
             .collect::<Vec<_>>()
     };
-    let done: Vec<Vec<Vec<(usize, Vec<f64>, Vec<String>)>>> = families
+    let done: Vec<Vec<Vec<Gridded>>> = families
         .par_iter()
         .map(|family| {
             let base = nodes[groups[family[0]][0]].geometry(None, &points);

@@ -12,7 +12,9 @@
 //! same distances, ties by an index order that is the same); so `B`'s search returns the same
 //! positions in the same order, with the same distances to the bit, and planning the fit would
 //! repeat `A`'s operations on the same numbers. Its weights, factor and weight radius are copied
-//! instead, and its neighbours renumbered.
+//! instead, and its neighbours renumbered. Written here because the proof rests on this
+//! module's own search and planning rules (f32 ranking, ties by index, the entries a plan
+//! reads): no interpolation crate exposes them.
 
 use super::{Fits, NodeFit, Params, Regression, ShepardGeometry, FACTOR, MAX_NEIGHBOURS};
 

@@ -23,10 +23,12 @@ use std::sync::Arc;
 
 mod cells;
 mod fit;
+mod reuse;
 
 pub(crate) use cells::Cells;
 use cells::PointBuckets;
-use fit::{plan_node, select, solve};
+use fit::{plan_node, select, solve, solve_is_finite};
+use reuse::Reuse;
 
 /// Shepard's original method, inverse-distance weighting with power 2 over all nodes: exact at
 /// the nodes, bounded by their smallest and largest values, defined for any node set. The
@@ -122,6 +124,11 @@ pub struct ShepardGeometry {
     /// Per cell, the nodes whose weight disk meets it (see [`Cells::cover`]).
     cover_start: Vec<usize>,
     cover: Vec<u32>,
+    /// For a geometry built for some evaluation points with every node fitted
+    /// ([`ShepardGeometry::new_at`]), which nodes' weight disks reach one of them: the
+    /// others' cubics are never evaluated, and their solves are skipped where they are known
+    /// to succeed.
+    reaching: Option<Vec<bool>>,
 }
 
 /// The nodal fits of a geometry, their lists concatenated.
@@ -157,6 +164,9 @@ struct NodeFit {
     /// The weighted regression (in `Fits::regressions`), or `None` for a constant
     /// nodal function.
     cubic: Option<usize>,
+    /// How far the neighbour search that planned the fit reached: the squared distance of
+    /// its last neighbour, rounded to f32 as `Cells::nearest` ranks them (see [`Reuse`]).
+    reach: f32,
 }
 
 /// The normal equations of one nodal fit, factored: the right-hand side is all that a node's
@@ -169,10 +179,23 @@ struct Regression {
     weights: std::ops::Range<usize>,
     /// Column scales of the linear, quadratic and cubic terms.
     scale: (f64, f64, f64),
+    /// How many entries of its neighbour list planning it read: the fit depends on those
+    /// alone (see [`Reuse`]).
+    read: usize,
+    /// Γ of `fit::solve_bound`: whether a solve can be skipped.
+    bound: f64,
 }
 
 /// Entries of a stored Cholesky factor: R of the 9×9 normal matrix, row-major.
 const FACTOR: usize = 81;
+
+/// [`NodeFit::reach`] of a fit whose planning read the first `read` entries of the
+/// neighbour list `order`.
+fn reach(order: &[(f64, usize)], read: usize) -> f32 {
+    order[..read]
+        .last()
+        .map_or(f32::INFINITY, |&(d2, _)| d2 as f32)
+}
 
 impl CubicShepard {
     /// Builds the interpolant with Scilab's parameters.
@@ -182,7 +205,7 @@ impl CubicShepard {
 
     /// Builds the interpolant. `x`, `y`, `f` have equal lengths.
     pub fn with_params(x: &[f64], y: &[f64], f: &[f64], p: Params) -> Result<Self, ShepardError> {
-        Self::from_geometry(&Arc::new(ShepardGeometry::build(x, y, p, None, false)?), f)
+        Self::from_geometry(&ShepardGeometry::new(x, y, p)?, f)
     }
 
     /// Builds the interpolant for evaluation at `points` only: the weight radius of every node
@@ -215,6 +238,11 @@ impl CubicShepard {
         for (k, fit) in g.fits.node.iter().enumerate() {
             let Some(fit) = fit else { continue };
             let near = &g.fits.near[fit.near.clone()];
+            if let (Some(reaching), Some(i)) = (&g.reaching, fit.cubic) {
+                if !reaching[k] && solve_is_finite(k, f, near, &g.fits, i) {
+                    continue;
+                }
+            }
             a[k] = match fit.cubic {
                 Some(i) => match solve(k, &g.x, &g.y, f, near, &g.fits, i) {
                     Some(c) => c,
@@ -256,43 +284,165 @@ impl CubicShepard {
     }
 
     fn eval_with(&self, px: f64, py: f64, bounded: bool) -> Option<f64> {
-        // A grid point that is a node (most of the paper's measured grid) is answered from the
-        // few nodes of its own cell, before any weight is computed.
-        let g = &*self.geometry;
-        if let Some(k) = g.cells.node_at(&g.x, &g.y, px, py) {
-            return Some(self.f[k]);
-        }
-        let c = g.cells.cy(py) * g.cells.nx + g.cells.cx(px);
         let (mut sw, mut swc) = (0.0, 0.0);
-        for &k in &g.cover[g.cover_start[c]..g.cover_start[c + 1]] {
+        let visited = self.geometry.terms(px, py, |k, dx, dy, w| {
+            sw += w;
+            swc += w * self.nodal(k, dx, dy, bounded);
+        });
+        match visited {
+            Err(k) => Some(self.f[k]),
+            Ok(()) => (sw > 0.0).then(|| swc / sw),
+        }
+    }
+
+    /// Node `k`'s nodal function at offset (`dx`, `dy`) from it.
+    fn nodal(&self, k: usize, dx: f64, dy: f64, bounded: bool) -> f64 {
+        let a = &self.a[k];
+        let value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7]) * dx
+            + ((a[3] * dy + a[6]) * dy + a[8]) * dy
+            + self.f[k];
+        if bounded {
+            // Not `clamp`: it panics on a NaN bound; equal to it for ordered bounds.
+            value.max(self.local[k].0).min(self.local[k].1)
+        } else {
+            value
+        }
+    }
+
+    /// [`eval`](Self::eval) at every point of `stencils` (made by [`ShepardGeometry::stencils`]
+    /// on this interpolant's geometry), to the bit, in their order: only the nodal functions
+    /// are evaluated, the weights having been computed once for every value set.
+    pub fn eval_stencils<'a>(
+        &'a self,
+        stencils: &'a Stencils,
+    ) -> impl Iterator<Item = Option<f64>> + 'a {
+        stencils.point.iter().map(move |s| match *s {
+            Stencil::Node(k) => Some(self.f[k]),
+            Stencil::Weighted { ref terms, sw } => {
+                let mut swc = 0.0;
+                for &(k, dx, dy, w) in &stencils.terms[terms.clone()] {
+                    swc += w * self.nodal(k as usize, dx, dy, false);
+                }
+                (sw > 0.0).then(|| swc / sw)
+            }
+        })
+    }
+}
+
+/// The weights of evaluations at some points, from positions alone: what the slices of one
+/// geometry share when they are evaluated at the same points (see
+/// [`CubicShepard::eval_stencils`]).
+#[derive(Debug, Clone)]
+pub struct Stencils {
+    point: Vec<Stencil>,
+    /// The weighted nodes of all points: node, offset from it, weight.
+    terms: Vec<(u32, f64, f64, f64)>,
+}
+
+/// How one point is answered.
+#[derive(Debug, Clone)]
+enum Stencil {
+    /// By the value of the node there.
+    Node(usize),
+    /// By the weighted nodal functions `terms` (a range of `Stencils::terms`), their weights
+    /// summing to `sw`.
+    Weighted {
+        terms: std::ops::Range<usize>,
+        sw: f64,
+    },
+}
+
+impl ShepardGeometry {
+    /// The weighted nodes of an evaluation at (`px`, `py`), in the order the sums take them:
+    /// `visit(k, dx, dy, w)` for each node whose weight disk holds the point; `Err(k)` when the
+    /// point is node `k` (answered by its value). A grid point that is a node (most of the
+    /// paper's measured grid) is found among the few nodes of its own cell, before any weight
+    /// is computed.
+    fn terms(
+        &self,
+        px: f64,
+        py: f64,
+        mut visit: impl FnMut(usize, f64, f64, f64),
+    ) -> Result<(), usize> {
+        if let Some(k) = self.cells.node_at(&self.x, &self.y, px, py) {
+            return Err(k);
+        }
+        let c = self.cells.cy(py) * self.cells.nx + self.cells.cx(px);
+        for &k in &self.cover[self.cover_start[c]..self.cover_start[c + 1]] {
             let k = k as usize;
-            let (dx, dy) = (px - g.x[k], py - g.y[k]);
+            let (dx, dy) = (px - self.x[k], py - self.y[k]);
             let d = (dx * dx + dy * dy).sqrt();
-            let r = g.rw[k];
+            let r = self.rw[k];
             if d >= r {
                 continue;
             }
             if d == 0.0 {
-                return Some(self.f[k]);
+                return Err(k);
             }
-            let w = (1.0 / d - 1.0 / r).powi(3);
-            let a = &self.a[k];
-            let mut value = ((a[0] * dx + a[1] * dy + a[4]) * dx + (a[2] * dy + a[5]) * dy + a[7])
-                * dx
-                + ((a[3] * dy + a[6]) * dy + a[8]) * dy
-                + self.f[k];
-            if bounded {
-                // Not `clamp`: it panics on a NaN bound; equal to it for ordered bounds.
-                value = value.max(self.local[k].0).min(self.local[k].1);
-            }
-            sw += w;
-            swc += w * value;
+            visit(k, dx, dy, (1.0 / d - 1.0 / r).powi(3));
         }
-        (sw > 0.0).then(|| swc / sw)
+        Ok(())
     }
-}
 
-impl ShepardGeometry {
+    /// The weights of evaluations at `points` by any interpolant on this geometry.
+    pub fn stencils(&self, points: &[(f64, f64)]) -> Stencils {
+        let mut terms = Vec::new();
+        let point = points
+            .iter()
+            .map(|&(px, py)| {
+                let start = terms.len();
+                let mut sw = 0.0;
+                let visited = self.terms(px, py, |k, dx, dy, w| {
+                    sw += w;
+                    terms.push((k as u32, dx, dy, w));
+                });
+                match visited {
+                    Err(k) => {
+                        terms.truncate(start);
+                        Stencil::Node(k)
+                    }
+                    Ok(()) => Stencil::Weighted {
+                        terms: start..terms.len(),
+                        sw,
+                    },
+                }
+            })
+            .collect();
+        Stencils { point, terms }
+    }
+
+    /// The geometry of [`CubicShepard::with_params`]: every node fitted, and a node whose
+    /// cubic cannot be fitted fails the build.
+    pub fn new(x: &[f64], y: &[f64], p: Params) -> Result<Arc<Self>, ShepardError> {
+        Ok(Arc::new(Self::build(x, y, p, None, false, None, None)?))
+    }
+
+    /// The geometry [`new`](Self::new) builds (every node fitted, the same errors), for
+    /// evaluation at `points` only: the lists of which weight disks meet which cell are made
+    /// for the cells of the points that are not nodes alone. Elsewhere evaluation returns
+    /// garbage. With `like` (another geometry built by `new` or this), every nodal fit that
+    /// provably comes out the same is taken from it: that of a node at the same position whose
+    /// neighbour search cannot have seen any node the two sets do not share (see [`Reuse`]).
+    /// Slices of a grid plan that differ by the few nodes of their retro holes then plan only
+    /// the fits around those holes.
+    pub fn new_at(
+        x: &[f64],
+        y: &[f64],
+        p: Params,
+        like: Option<&ShepardGeometry>,
+        points: &[(f64, f64)],
+    ) -> Result<Arc<Self>, ShepardError> {
+        Ok(Arc::new(Self::build(
+            x,
+            y,
+            p,
+            None,
+            false,
+            like,
+            Some(points),
+        )?))
+    }
+
     /// The geometry of [`CubicShepard::for_points`]: built for evaluation at `points` only,
     /// a node whose cubic cannot be fitted getting a constant nodal function.
     pub fn for_points(
@@ -301,7 +451,15 @@ impl ShepardGeometry {
         p: Params,
         points: &[(f64, f64)],
     ) -> Result<Arc<Self>, ShepardError> {
-        Ok(Arc::new(Self::build(x, y, p, Some(points), true)?))
+        Ok(Arc::new(Self::build(
+            x,
+            y,
+            p,
+            Some(points),
+            true,
+            None,
+            None,
+        )?))
     }
 
     fn build(
@@ -310,6 +468,8 @@ impl ShepardGeometry {
         p: Params,
         points: Option<&[(f64, f64)]>,
         tolerant: bool,
+        like: Option<&ShepardGeometry>,
+        eval_at: Option<&[(f64, f64)]>,
     ) -> Result<Self, ShepardError> {
         let n = x.len();
         assert!(y.len() == n, "x, y lengths differ");
@@ -322,6 +482,15 @@ impl ShepardGeometry {
             node: vec![None; n],
             ..Fits::default()
         };
+        if points.is_none() {
+            // Every node is fitted: the lists' sizes are known but for the few fits that
+            // take more rows, so they are not grown (and copied) along the way.
+            let rows = n * (p.nc.max(p.nw) + 4);
+            fits.regressions.reserve(n);
+            fits.factors.reserve(n * FACTOR);
+            fits.weights.reserve(rows);
+            fits.near.reserve(rows);
+        }
         let cells = Cells::new(x, y);
         let mut order: Vec<(f64, usize)> = Vec::with_capacity(lmax);
         let mut keys: Vec<u64> = Vec::with_capacity(8 * lmax);
@@ -385,28 +554,22 @@ impl ShepardGeometry {
                     *rwk = sel.rws.sqrt();
                     searched[k] = Some(order.clone());
                 }
-                let (start, cover) = cells.cover(x, y, &rw);
-                let mut needed = vec![false; n];
-                for &(px, py) in &points {
-                    let c = cells.cy(py) * cells.nx + cells.cx(px);
-                    for &k in &cover[start[c]..start[c + 1]] {
-                        let k = k as usize;
-                        if needed[k] {
-                            continue;
-                        }
-                        // The test `eval_with` makes, to the bit.
-                        let (dx, dy) = (px - x[k], py - y[k]);
-                        if (dx * dx + dy * dy).sqrt() < rw[k] {
-                            needed[k] = true;
-                        }
-                    }
-                }
+                let (start, cover) = cells.cover(x, y, &rw, None);
+                let needed = reaching(&cells, &start, &cover, x, y, &rw, &points);
                 // A fit gives back the weight radius of pass 1, so these lists stay right.
                 pre_cover = Some((start, cover));
                 needed
             }
         };
+        let reuse = like.and_then(|base| Reuse::new(base, x, y, p));
         for k in (0..n).filter(|&k| needed[k]) {
+            if let Some(rwk) = reuse
+                .as_ref()
+                .and_then(|r| r.copy_fit(k, x[k], y[k], &mut fits))
+            {
+                rw[k] = rwk;
+                continue;
+            }
             let have = match searched[k].take() {
                 Some(list) => {
                     order = list;
@@ -417,13 +580,15 @@ impl ShepardGeometry {
             let (rwk, fit) = match plan(k, &mut order, &mut keys, &mut fits, have) {
                 Ok(rwk) => {
                     let i = fits.regressions.len() - 1;
-                    let rows = fits.regressions[i].weights.len();
+                    let (rows, read) =
+                        (fits.regressions[i].weights.len(), fits.regressions[i].read);
                     let near = fits.push_near(&order, rows.max(p.nc));
                     (
                         rwk,
                         NodeFit {
                             near,
                             cubic: Some(i),
+                            reach: reach(&order, read),
                         },
                     )
                 }
@@ -432,7 +597,15 @@ impl ShepardGeometry {
                     cells.nearest(x, y, k, lmax, &mut keys, &mut order);
                     let sel = select(&order, p, lmax)?.expect("all LMAX neighbours given");
                     let near = fits.push_near(&order, p.nc);
-                    (sel.rws.sqrt(), NodeFit { near, cubic: None })
+                    let reach = reach(&order, order.len());
+                    (
+                        sel.rws.sqrt(),
+                        NodeFit {
+                            near,
+                            cubic: None,
+                            reach,
+                        },
+                    )
                 }
                 Err(e) => return Err(e),
             };
@@ -440,9 +613,25 @@ impl ShepardGeometry {
             fits.node[k] = Some(fit);
         }
         let rmax = rw.iter().copied().fold(0.0, f64::max);
-        let (cover_start, cover) = match pre_cover {
-            Some(c) => c,
-            None => cells.cover(x, y, &rw),
+        let mut reach = None;
+        let (cover_start, cover) = match (pre_cover, eval_at) {
+            (Some(c), _) => c,
+            (None, None) => cells.cover(x, y, &rw, None),
+            (None, Some(points)) => {
+                // Only the cells of the points that are not nodes are ever looked up.
+                let points: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|&&(px, py)| cells.node_at(x, y, px, py).is_none())
+                    .copied()
+                    .collect();
+                let mut on = vec![false; cells.nx * cells.ny];
+                for &(px, py) in &points {
+                    on[cells.cy(py) * cells.nx + cells.cx(px)] = true;
+                }
+                let (start, cover) = cells.cover(x, y, &rw, Some(&on));
+                reach = Some(reaching(&cells, &start, &cover, x, y, &rw, &points));
+                (start, cover)
+            }
         };
         Ok(ShepardGeometry {
             x: x.to_vec(),
@@ -455,8 +644,38 @@ impl ShepardGeometry {
             cells,
             cover_start,
             cover,
+            reaching: reach,
         })
     }
+}
+
+/// Which nodes' weight disks (radii `rw`, lists `start`, `cover` of [`Cells::cover`]) hold
+/// one of `points` (none of them a node) strictly inside: the nodes an evaluation at the
+/// points uses, by the test `eval_with` makes, to the bit.
+fn reaching(
+    cells: &Cells,
+    start: &[usize],
+    cover: &[u32],
+    x: &[f64],
+    y: &[f64],
+    rw: &[f64],
+    points: &[(f64, f64)],
+) -> Vec<bool> {
+    let mut needed = vec![false; x.len()];
+    for &(px, py) in points {
+        let c = cells.cy(py) * cells.nx + cells.cx(px);
+        for &k in &cover[start[c]..start[c + 1]] {
+            let k = k as usize;
+            if needed[k] {
+                continue;
+            }
+            let (dx, dy) = (px - x[k], py - y[k]);
+            if (dx * dx + dy * dy).sqrt() < rw[k] {
+                needed[k] = true;
+            }
+        }
+    }
+    needed
 }
 
 #[cfg(test)]
@@ -631,6 +850,115 @@ mod tests {
                     full.eval(a, b).map(f64::to_bits)
                 );
             }
+        }
+    }
+
+    /// A (φr, θr) grid like a measured slice's of the paper's plan, without the nodes within
+    /// 6° of (0, `hole`): columns dense near φr = 0, rows every 5°.
+    fn paper_like_slice(hole: f64) -> (Vec<f64>, Vec<f64>) {
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        let columns = [
+            0.0, 2.0, 5.0, 10.0, 20.0, 30.0, 45.0, 60.0, 90.0, 120.0, 150.0, 180.0,
+        ];
+        for p in columns {
+            for t in (1..=17).map(|i| 5.0 * i as f64) {
+                if (p * p + (t - hole) * (t - hole)).sqrt() > 6.0 {
+                    x.push(p);
+                    y.push(t);
+                }
+            }
+        }
+        (x, y)
+    }
+
+    #[test]
+    fn a_geometry_for_points_taking_fits_from_another_equals_a_fresh_build() {
+        let p = Params::scilab(200);
+        let (ax, ay) = paper_like_slice(40.0);
+        let (bx, by) = paper_like_slice(55.0);
+        let base = ShepardGeometry::new(&ax, &ay, p).unwrap();
+        // Every output cell of a grid, most of them nodes; and a few scattered points.
+        let mut points: Vec<(f64, f64)> = [0.0, 2.0, 5.0, 10.0, 20.0, 30.0, 45.0, 90.0, 180.0]
+            .iter()
+            .flat_map(|&u| (1..=17).map(move |i| (u, 5.0 * i as f64)))
+            .collect();
+        points.extend([(1.0, 52.0), (3.0, 57.5), (70.0, 33.0)]);
+        let reuse = Reuse::new(&base, &bx, &by, p).expect("few differing nodes");
+        let mut scratch = Fits {
+            node: vec![None; bx.len()],
+            ..Fits::default()
+        };
+        let copied = (0..bx.len())
+            .filter(|&k| reuse.copy_fit(k, bx[k], by[k], &mut scratch).is_some())
+            .count();
+        assert!(
+            copied > bx.len() / 2,
+            "{copied} of {} fits taken over",
+            bx.len()
+        );
+        assert!(copied < bx.len(), "the fits around the holes are planned");
+        let derived = ShepardGeometry::new_at(&bx, &by, p, Some(&base), &points).unwrap();
+        let fresh = ShepardGeometry::new(&bx, &by, p).unwrap();
+        assert_eq!(
+            derived.rw.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+            fresh.rw.iter().map(|r| r.to_bits()).collect::<Vec<_>>()
+        );
+        let skipped =
+            |g: &ShepardGeometry| g.reaching.as_ref().unwrap().iter().filter(|r| !**r).count();
+        assert!(
+            skipped(&derived) > bx.len() / 2,
+            "most nodes reach no point"
+        );
+        for f in [
+            bx.iter()
+                .zip(&by)
+                .map(|(&a, &b)| franke(a / 180.0, b / 90.0))
+                .collect::<Vec<_>>(),
+            bx.iter()
+                .zip(&by)
+                .map(|(&a, &b)| (0.03 * a).cos() / (1.0 + b))
+                .collect(),
+        ] {
+            let own = CubicShepard::from_geometry(&derived, &f).unwrap();
+            let full = CubicShepard::from_geometry(&fresh, &f).unwrap();
+            for &(u, v) in &points {
+                assert_eq!(
+                    own.eval(u, v).map(f64::to_bits),
+                    full.eval(u, v).map(f64::to_bits),
+                    "({u}, {v})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_geometry_for_points_fails_where_a_full_build_fails() {
+        // Values no solve can hold, at a node far from every point: its solve is not skipped.
+        let p = Params::scilab(200);
+        let (x, y) = paper_like_slice(40.0);
+        let points = [(1.0, 41.0), (3.0, 38.0)];
+        let g = ShepardGeometry::new_at(&x, &y, p, None, &points).unwrap();
+        let far = (0..x.len())
+            .find(|&k| x[k] == 180.0 && y[k] == 50.0)
+            .unwrap();
+        assert!(!g.reaching.as_ref().unwrap()[far]);
+        let finite: Vec<f64> = x
+            .iter()
+            .zip(&y)
+            .map(|(&a, &b)| franke(a / 180.0, b / 90.0))
+            .collect();
+        assert!(CubicShepard::from_geometry(&g, &finite).is_ok());
+        for bad in [f64::NAN, f64::INFINITY, f64::MAX] {
+            let mut f = finite.clone();
+            f[far] = bad;
+            f[far - 1] = -bad;
+            let full = CubicShepard::with_params(&x, &y, &f, p).map(|_| ());
+            assert_eq!(full, Err(ShepardError::Collinear), "{bad}");
+            assert_eq!(
+                CubicShepard::from_geometry(&g, &f).map(|_| ()),
+                full,
+                "{bad}"
+            );
         }
     }
 

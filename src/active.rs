@@ -817,6 +817,17 @@ mod tests {
         0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 75.0, 80.0, 85.0,
     ];
 
+    /// [`next_batch`] on the lab's instrument, 2 % noise, one quantity open.
+    fn batch(measured: &[PlanPoint], u: &BrdfTable, q: Quantity, secs: f64) -> Vec<PlanPoint> {
+        let motors = MotionProfile::default();
+        let ctx = Context {
+            limits: &Limits::LAB,
+            motors: &motors,
+            integration: 1.0,
+        };
+        next_batch(&ctx, measured, u, 0.02, &[(q, 1.0)], &LEVELS, secs)
+    }
+
     fn uniform_u(value: f64) -> BrdfTable {
         let mut t = BrdfTable::zeros(
             (0..=18).map(|i| 5.0 * i as f64).collect(),
@@ -853,27 +864,12 @@ mod tests {
 
     #[test]
     fn a_batch_avoids_what_is_settled_and_its_mirror_and_fits_its_time() {
-        let limits = Limits::LAB;
-        let motors = MotionProfile::default();
-        let ctx = Context {
-            limits: &limits,
-            motors: &motors,
-            integration: 1.0,
-        };
         let u = uniform_u(0.1);
-        let first = next_batch(
-            &ctx,
-            &[],
-            &u,
-            0.02,
-            &[(Quantity::Table, 1.0)],
-            &LEVELS,
-            300.0,
-        );
+        let first = batch(&[], &u, Quantity::Table, 300.0);
         assert!(!first.is_empty());
-        assert!(plan::instrument_time(&first, &motors, 1.0) <= 300.0);
+        assert!(plan::instrument_time(&first, &MotionProfile::default(), 1.0) <= 300.0);
         for p in &first {
-            assert!(limits.reachable(p.ti, p.phr, p.tr), "{p:?}");
+            assert!(Limits::LAB.reachable(p.ti, p.phr, p.tr), "{p:?}");
         }
         // Settle the first batch mirrored: none of it comes back.
         let mirrored: Vec<PlanPoint> = first
@@ -884,15 +880,7 @@ mod tests {
                 tr: p.ti,
             })
             .collect();
-        let second = next_batch(
-            &ctx,
-            &mirrored,
-            &u,
-            0.02,
-            &[(Quantity::Table, 1.0)],
-            &LEVELS,
-            300.0,
-        );
+        let second = batch(&mirrored, &u, Quantity::Table, 300.0);
         let firsts = keys(&first);
         for p in &second {
             assert!(
@@ -904,23 +892,8 @@ mod tests {
 
     #[test]
     fn the_rl_target_draws_points_to_the_grazing_retro_corner_and_retro_to_the_rim() {
-        let limits = Limits::LAB;
-        let motors = MotionProfile::default();
-        let ctx = Context {
-            limits: &limits,
-            motors: &motors,
-            integration: 1.0,
-        };
         let u = uniform_u(0.1);
-        let rl = next_batch(
-            &ctx,
-            &[],
-            &u,
-            0.02,
-            &[(Quantity::Rl30m, 1.0)],
-            &LEVELS,
-            200.0,
-        );
+        let rl = batch(&[], &u, Quantity::Rl30m, 200.0);
         let near_rl = rl
             .iter()
             .filter(|p| p.ti >= 75.0 && p.tr >= 80.0 && p.phr <= 30.0)
@@ -930,15 +903,7 @@ mod tests {
             "{near_rl} of {} near the RL geometry",
             rl.len()
         );
-        let retro = next_batch(
-            &ctx,
-            &[],
-            &u,
-            0.02,
-            &[(Quantity::Retro, 1.0)],
-            &LEVELS,
-            200.0,
-        );
+        let retro = batch(&[], &u, Quantity::Retro, 200.0);
         let rim = retro
             .iter()
             .filter(|p| retro_angle(p.ti, p.phr, p.tr) < 9.0)
@@ -952,13 +917,6 @@ mod tests {
 
     #[test]
     fn where_u_is_already_at_the_noise_nothing_much_is_gained_but_the_uncertain_part_is_sought() {
-        let limits = Limits::LAB;
-        let motors = MotionProfile::default();
-        let ctx = Context {
-            limits: &limits,
-            motors: &motors,
-            integration: 1.0,
-        };
         // u small everywhere but large for θi ≥ 60.
         let mut u = uniform_u(0.005);
         for (i, &ti) in u.ti.clone().iter().enumerate() {
@@ -966,15 +924,7 @@ mod tests {
                 u.q.index_axis_mut(ndarray::Axis(0), i).fill(0.3);
             }
         }
-        let b = next_batch(
-            &ctx,
-            &[],
-            &u,
-            0.02,
-            &[(Quantity::Table, 1.0)],
-            &LEVELS,
-            300.0,
-        );
+        let b = batch(&[], &u, Quantity::Table, 300.0);
         let high = b.iter().filter(|p| p.ti >= 55.0 || p.tr >= 55.0).count();
         assert!(high * 10 >= b.len() * 9, "{high} of {}", b.len());
     }

@@ -270,11 +270,7 @@ fn kill_9_within_a_round_then_resume_continues_that_round() {
 fn an_active_run_ends_on_a_device_that_reports_no_time() {
     let rt = tokio::runtime::Runtime::new().unwrap();
     let dev = support::ScriptedDevice::new(support::Script::default());
-    let (_slave, path) = rt.block_on(async {
-        let (master, slave, path) = gonio_sim::pty::open_pty().unwrap();
-        dev.spawn_on(master);
-        (slave, path)
-    });
+    let (_slave, path) = dev.serve_on_pty(&rt);
     let d = tempfile::tempdir().unwrap();
     let cfg = config(
         d.path(),

@@ -96,11 +96,7 @@ fn sigterm_acts_within_five_seconds_while_the_device_is_silent() {
         silent_after: Some(2),
         ..Default::default()
     });
-    let (_slave, path) = rt.block_on(async {
-        let (master, slave, path) = gonio_sim::pty::open_pty().unwrap();
-        dev.spawn_on(master);
-        (slave, path)
-    });
+    let (_slave, path) = dev.serve_on_pty(&rt);
     let d = tempfile::tempdir().unwrap();
     let cfg = config(
         d.path(),

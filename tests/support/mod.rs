@@ -269,6 +269,19 @@ impl ScriptedDevice {
 }
 
 impl ScriptedDevice {
+    /// Serves this device on a new pseudo-terminal, in a task of `rt`; returns the slave end
+    /// (keep it open while the device is used) and the device path a config names.
+    pub fn serve_on_pty(
+        &self,
+        rt: &tokio::runtime::Runtime,
+    ) -> (std::os::fd::OwnedFd, std::path::PathBuf) {
+        rt.block_on(async {
+            let (master, slave, path) = gonio_sim::pty::open_pty().unwrap();
+            self.spawn_on(master);
+            (slave, path)
+        })
+    }
+
     /// Serves this device on `io` (e.g. a PTY's master side) in a task of its own.
     pub fn spawn_on<T: AsyncRead + AsyncWrite + Send + 'static>(&self, io: T) {
         tokio::spawn(ScriptedDevice::serve(

@@ -196,6 +196,45 @@ fn two_campaigns_run_in_turn_with_tables_then_stop_on_sigterm() {
     assert!(text.contains("daemon: not running"), "{text}");
 }
 
+/// A scheduled active campaign: the daemon runs its rounds (one log line each, with the
+/// uncertainties) and `gonio status` shows the run's round and uncertainties, while the
+/// daemon runs.
+#[test]
+fn the_daemon_runs_an_active_campaign_in_rounds_and_status_shows_them() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(d.path(), "instant", &[("active", "*/2 * * * * *")]);
+    let text = std::fs::read_to_string(&cfg).unwrap().replace(
+        "plan = \"plan.txt\"",
+        "[campaign.planner]\nstrategy = \"active\"\nhours = 0.15",
+    );
+    // The planner table must come after the campaign's own keys.
+    let text = text.replace(
+        "[campaign.planner]\nstrategy = \"active\"\nhours = 0.15\nschedule = \"*/2 * * * * *\"",
+        "schedule = \"*/2 * * * * *\"\n[campaign.planner]\nstrategy = \"active\"\nhours = 0.15",
+    );
+    std::fs::write(&cfg, text).unwrap();
+    let out = d.path().join("runs");
+    let mut daemon = Daemon::start(&cfg);
+    daemon.wait(120, "a completed active run", || {
+        completed(&out, "active") >= 1
+    });
+    let status = gonio().arg("status").arg(&cfg).output().unwrap();
+    let text = String::from_utf8_lossy(&status.stdout);
+    assert!(text.contains("active: round "), "{text}");
+    assert!(text.contains("RL 30 m ±"), "{text}");
+    let log = daemon.stop();
+    assert!(
+        log.contains("round 1 done") && log.contains("round 2:"),
+        "{log}"
+    );
+    let (dir, s) = states(&out, "active")
+        .into_iter()
+        .find(|(_, s)| s.status == Status::Completed)
+        .unwrap();
+    assert_table(&dir);
+    assert!(s.active.unwrap().rounds.len() >= 2);
+}
+
 #[test]
 fn overlapping_schedules_on_one_instrument_queue() {
     let d = tempfile::tempdir().unwrap();

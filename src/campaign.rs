@@ -88,6 +88,16 @@ pub enum RunError {
     /// The completion failed (the raw data is kept).
     #[error("completion failed: {0}")]
     Completion(String),
+    /// A run cannot be resumed as its files or its campaign's config stand (a file edited or
+    /// removed by hand, an active run whose config no longer has the active planner); nothing
+    /// was measured.
+    #[error("{path}: {why}")]
+    Unresumable {
+        /// The file at fault.
+        path: PathBuf,
+        /// Why, and what to do.
+        why: String,
+    },
 }
 
 impl RunError {
@@ -100,6 +110,7 @@ impl RunError {
                 | RunError::NothingToResume(_)
                 | RunError::EmptyPlan(_)
                 | RunError::PlanRequest(_)
+                | RunError::Unresumable { .. }
         )
     }
 }
@@ -190,11 +201,13 @@ pub async fn run(
             )
         })?,
     };
+    check_active_resume(cfg, campaign, &dir, &state)?;
     if let (Some(planner), Some(_)) = (&campaign.planner, &state.active) {
         let motors = cfg.instrument_of(campaign).1.profile;
         plan.extend(later_rounds(
             &dir,
             &mut state,
+            &plan,
             &motors,
             planner.integration,
         )?);
@@ -367,25 +380,112 @@ fn resume_dir(dir: PathBuf, lock: rundir::RunLock) -> Result<OpenRun, RunError> 
     Ok((dir, state, plan, lock))
 }
 
+/// An active run is resumed as its state records it: its campaign must still have the active
+/// planner (whose integration time and limits the rounds use), and a run whose state has no
+/// active record must have no round plans. The hours and targets are the run's own (a changed
+/// config is said, not followed).
+fn check_active_resume(
+    cfg: &Config,
+    campaign: &Campaign,
+    dir: &Path,
+    state: &RunState,
+) -> Result<(), RunError> {
+    let planner = campaign
+        .planner
+        .as_ref()
+        .filter(|p| p.strategy == Strategy::Active);
+    match (&state.active, planner) {
+        (Some(a), Some(p)) => {
+            if p.hours != Some(a.hours) || p.target.unwrap_or_default() != a.targets {
+                let targets: Vec<String> = active::Quantity::ALL
+                    .iter()
+                    .filter_map(|&q| a.targets.of(q).map(|t| format!("{} = {t}", q.name())))
+                    .collect();
+                let targets = if targets.is_empty() {
+                    "no target".to_string()
+                } else {
+                    format!("target {{ {} }}", targets.join(", "))
+                };
+                tracing::warn!(
+                    "{}: the config's hours or target differ from the run's; the run keeps its own ({} h, {targets})",
+                    cfg.source.display(),
+                    a.hours,
+                );
+            }
+            Ok(())
+        }
+        (Some(_), None) => Err(RunError::Unresumable {
+            path: cfg.source.clone(),
+            why: format!(
+                "run {} is an active run (its state.json has rounds), but campaign '{}' no \
+                 longer has [campaign.planner] strategy = \"active\": restore it to resume the \
+                 run, or start a new one with --fresh",
+                dir.display(),
+                campaign.name
+            ),
+        }),
+        (None, _) if dir.join(files::round_plan(2)).exists() => Err(RunError::Unresumable {
+            path: dir.join(files::STATE),
+            why: format!(
+                "no active record, yet {} exists: the state was edited or replaced; restore it \
+                 or start a new run with --fresh",
+                files::round_plan(2)
+            ),
+        }),
+        (None, _) => Ok(()),
+    }
+}
+
 /// The plans of an active run's rounds after the seed (none for a new run). A round whose
 /// plan was written just before the process died, before the state said so, is taken up too:
 /// its plan is on disk, fsynced, and nothing of it is measured twice.
 fn later_rounds(
     dir: &Path,
     state: &mut RunState,
+    seed: &[PlanPoint],
     motors: &crate::instrument::profile::MotionProfile,
     integration: f64,
 ) -> Result<Vec<PlanPoint>, RunError> {
     let Some(a) = &mut state.active else {
         return Ok(Vec::new());
     };
+    // The seed's points, then each round's: a point planned twice (a plan edited by hand)
+    // would be measured twice.
+    let mut seen: std::collections::HashSet<tabulate::Key> = std::collections::HashSet::new();
+    let unique =
+        |path: &Path, plan: &[PlanPoint], seen: &mut std::collections::HashSet<_>| match plan
+            .iter()
+            .find(|p| !seen.insert(key(p)))
+        {
+            Some(p) => Err(RunError::Unresumable {
+                path: path.to_path_buf(),
+                why: format!(
+                    "the point ({}, {}, {}) is planned twice (in this plan or an earlier \
+                     round's): the file was edited; restore it or start a new run with --fresh",
+                    p.ti, p.phr, p.tr
+                ),
+            }),
+            None => Ok(()),
+        };
+    unique(&dir.join(files::PLAN), seed, &mut seen)?;
     let mut plans = Vec::new();
     for n in 2.. {
         let path = dir.join(files::round_plan(n));
         if !path.exists() {
+            if n <= a.round {
+                return Err(RunError::Unresumable {
+                    path,
+                    why: format!(
+                        "missing, yet state.json says round {} was reached: restore the file \
+                         or start a new run with --fresh",
+                        a.round
+                    ),
+                });
+            }
             break;
         }
         let round = raw::read_plan(&path)?;
+        unique(&path, &round, &mut seen)?;
         if n > a.round {
             a.round = n;
             a.planned_secs += crate::plan::instrument_time(&round, motors, integration);
@@ -428,6 +528,21 @@ async fn acquire(
         .map(|s| tabulate::key(s.ti, s.phr, s.tr))
         .collect();
     settled.extend(no_value.iter().map(|(p, _)| key(p)));
+    // A journaled point no plan has (a plan edited by hand) is settled all the same: the next
+    // round must not choose it again.
+    if let Some(r) = rounds.as_mut() {
+        let planned = active::keys(&r.planned);
+        let journaled = measured
+            .iter()
+            .map(|s| PlanPoint {
+                ti: s.ti,
+                phr: s.phr,
+                tr: s.tr,
+            })
+            .chain(no_value.iter().map(|(p, _)| *p));
+        let unplanned: Vec<PlanPoint> = journaled.filter(|p| !planned.contains(&key(p))).collect();
+        r.planned.extend(unplanned);
+    }
     state.done = measured.len();
     state.failed = no_value
         .iter()

@@ -197,17 +197,10 @@ fn a_target_met_by_the_seed_stops_the_run_after_it() {
     assert!(a.rounds[0].u.table <= 0.5 && a.rounds[0].u.q0 <= 0.5);
 }
 
-#[test]
-fn kill_9_within_a_round_then_resume_continues_that_round() {
-    let d = tempfile::tempdir().unwrap();
-    // At 40× real time a point takes ~0.05 s: the seed (~130 points) ~7 s, round 2 a few s.
-    let cfg = config(
-        d.path(),
-        "port = \"sim\"\n[instruments.i.simulator]\nspeed = \"40\"",
-        0.2,
-        "",
-    );
-    let mut child = quiet_run(&cfg, &[]).spawn().unwrap();
+/// Starts `cfg` (an active run on the simulator at 40× real time) in `dir` and kills it
+/// (SIGKILL) a few points into round 2; returns the run and its seed's length.
+fn killed_in_round_2(dir: &Path, cfg: &Path) -> (PathBuf, usize) {
+    let mut child = quiet_run(cfg, &[]).spawn().unwrap();
     let started = Instant::now();
     let (run, seed_len) = loop {
         assert!(
@@ -215,7 +208,7 @@ fn kill_9_within_a_round_then_resume_continues_that_round() {
             "round 2 never started"
         );
         std::thread::sleep(Duration::from_millis(30));
-        let Ok(mut rd) = std::fs::read_dir(d.path().join("runs/c")) else {
+        let Ok(mut rd) = std::fs::read_dir(dir.join("runs/c")) else {
             continue;
         };
         let Some(Ok(e)) = rd.next() else { continue };
@@ -234,6 +227,20 @@ fn kill_9_within_a_round_then_resume_continues_that_round() {
     };
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
+    (run, seed_len)
+}
+
+#[test]
+fn kill_9_within_a_round_then_resume_continues_that_round() {
+    let d = tempfile::tempdir().unwrap();
+    // At 40× real time a point takes ~0.05 s: the seed (~130 points) ~7 s, round 2 a few s.
+    let cfg = config(
+        d.path(),
+        "port = \"sim\"\n[instruments.i.simulator]\nspeed = \"40\"",
+        0.2,
+        "",
+    );
+    let (run, seed_len) = killed_in_round_2(d.path(), &cfg);
     let round2 = std::fs::read(run.join(files::round_plan(2))).unwrap();
     let before = read_raw(&run.join(files::RAW), Layout::Paper).unwrap();
     assert!(
@@ -258,6 +265,72 @@ fn kill_9_within_a_round_then_resume_continues_that_round() {
         (1..=a.round).collect::<Vec<_>>(),
         "each round recorded once"
     );
+}
+
+/// A resume follows the run's own files: an active run whose config lost the active planner,
+/// a round's plan removed or edited to plan a point twice, a state without its active record
+/// are refused (exit 2, naming the file) before anything is measured; restored, the run goes
+/// on as if nothing happened.
+#[test]
+fn a_resume_refuses_edited_rounds_and_a_config_without_the_active_planner() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        "port = \"sim\"\n[instruments.i.simulator]\nspeed = \"40\"",
+        0.2,
+        "",
+    );
+    let (run, _) = killed_in_round_2(d.path(), &cfg);
+    let raw = run.join(files::RAW);
+    let raw_before = std::fs::read(&raw).unwrap();
+    let refused = |want: &str, file: &str| {
+        let out = gonio()
+            .arg("run")
+            .arg(&cfg)
+            .arg("--resume")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{want}: {err}");
+        assert!(err.contains(want) && err.contains(file), "{want}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert_eq!(std::fs::read(&raw).unwrap(), raw_before, "{want}: measured");
+    };
+    // The campaign now names a plan file instead of the active planner.
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(d.path().join("p.txt"), "0\t0\t10\n").unwrap();
+    let planner = "[campaign.planner]\nstrategy = \"active\"\nhours = 0.2\n";
+    assert!(text.contains(planner), "{text}");
+    std::fs::write(&cfg, text.replace(planner, "plan = \"p.txt\"\n")).unwrap();
+    refused(
+        "no longer has [campaign.planner] strategy = \"active\"",
+        "c.toml",
+    );
+    std::fs::write(&cfg, &text).unwrap();
+    // Round 2's plan removed, or planning a point twice (its own, or the seed's).
+    let round2 = run.join(files::round_plan(2));
+    let plan2 = std::fs::read_to_string(&round2).unwrap();
+    std::fs::remove_file(&round2).unwrap();
+    refused("missing", "plan-round-2.txt");
+    let seed = std::fs::read_to_string(run.join(files::PLAN)).unwrap();
+    let seed_line = seed.lines().find(|l| !l.starts_with('#')).unwrap();
+    let own_line = plan2.lines().last().unwrap();
+    for extra in [own_line, seed_line] {
+        std::fs::write(&round2, format!("{plan2}{extra}\n")).unwrap();
+        refused("planned twice", "plan-round-2.txt");
+    }
+    std::fs::write(&round2, &plan2).unwrap();
+    // The state without its active record.
+    let state = std::fs::read_to_string(run.join(files::STATE)).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&state).unwrap();
+    v.as_object_mut().unwrap().remove("active").unwrap();
+    std::fs::write(run.join(files::STATE), v.to_string()).unwrap();
+    refused("no active record", "state.json");
+    std::fs::write(run.join(files::STATE), &state).unwrap();
+    // Restored, the run resumes and completes, every point once.
+    run_ok(&cfg, &["--resume"]);
+    assert_rounds_consistent(&run);
+    assert_eq!(read_state(&run).unwrap().status, Status::Completed);
 }
 
 /// A device written from docs/protocol.md alone (tests/support), not the simulator, which

@@ -34,7 +34,8 @@
 //!   spreads instead of piling on one spot. The batch is then ordered for motor time
 //!   ([`plan::order`]) and trimmed to the round's time.
 //! - **Rounds**: the seed takes [`SEED_SHARE`] of the hours, each round [`ROUND_SHARE`] of
-//!   what is left. The run stops when every target is met, when less than [`MIN_ROUND_SECS`]
+//!   what is left. The run stops when every target is met after two rounds in a row (one
+//!   assessment alone can be optimistic), when less than [`MIN_ROUND_SECS`]
 //!   is left, or (with targets) when no open target improved by [`STALL_GAIN`] over two rounds.
 //!
 //! Limits: the relevance kernels are fixed guesses of where information about a quantity
@@ -193,6 +194,25 @@ impl Targets {
             && Quantity::ALL
                 .iter()
                 .all(|&q| self.of(q).is_none_or(|t| u.get(q) <= t))
+    }
+
+    /// Every given target's quantity with its weight (U / target)², met or not (the round
+    /// that confirms targets met once).
+    pub fn targeted(&self, u: &Uncertainties) -> Vec<(Quantity, f64)> {
+        Quantity::ALL
+            .iter()
+            .filter_map(|&q| {
+                let ratio = u.get(q) / self.of(q)?;
+                Some((
+                    q,
+                    if ratio.is_finite() {
+                        ratio * ratio
+                    } else {
+                        1e6
+                    },
+                ))
+            })
+            .collect()
     }
 
     /// The quantities still to improve, with their weight (U / target)²: the given targets
@@ -682,13 +702,18 @@ pub fn decide(
     a: &Assessment,
     settled: &[PlanPoint],
 ) -> Result<Vec<PlanPoint>, Stop> {
-    if targets.met(&a.u) {
+    // Met twice in a row: one assessment alone can be optimistic (a lobe the seed did not yet
+    // reveal: on the tuning `marking` the seed states RL 30 m ± 5.6 %, the next round ± 188 %),
+    // so a run whose targets are met for the first time measures one round more, aimed at
+    // them, and stops only if they still hold.
+    let met_now = targets.met(&a.u);
+    if met_now && earlier.last().is_some_and(|e| targets.met(e)) {
         return Err(Stop::TargetsMet);
     }
     if earlier.len() + 1 >= MAX_ROUNDS {
         return Err(Stop::RoundLimit);
     }
-    if targets.any() && earlier.len() >= 2 {
+    if targets.any() && !met_now && earlier.len() >= 2 {
         let before = &earlier[earlier.len() - 2];
         let improving = targets.open(&a.u).iter().any(|&(q, _)| {
             let (was, now) = (before.get(q), a.u.get(q));
@@ -699,7 +724,11 @@ pub fn decide(
         }
     }
     let secs = round_secs(hours * 3600.0 - spent).ok_or(Stop::BudgetSpent)?;
-    let open = targets.open(&a.u);
+    let open = if met_now {
+        targets.targeted(&a.u)
+    } else {
+        targets.open(&a.u)
+    };
     let batch = next_batch(
         ctx,
         settled,
@@ -927,6 +956,35 @@ mod tests {
         let b = batch(&[], &u, Quantity::Table, 300.0);
         let high = b.iter().filter(|p| p.ti >= 55.0 || p.tr >= 55.0).count();
         assert!(high * 10 >= b.len() * 9, "{high} of {}", b.len());
+    }
+
+    /// Targets met once ask for one more round aimed at them; met twice, the run stops.
+    #[test]
+    fn targets_met_once_are_confirmed_by_a_round_before_the_stop() {
+        let motors = MotionProfile::default();
+        let ctx = Context {
+            limits: &Limits::LAB,
+            motors: &motors,
+            integration: 1.0,
+        };
+        let targets = Targets {
+            table: Some(0.5),
+            ..Default::default()
+        };
+        let u = Uncertainties {
+            table: 0.1,
+            ..Default::default()
+        };
+        let a = Assessment {
+            u,
+            noise: Some(0.02),
+            cells: uniform_u(0.1),
+            secs: 0.0,
+        };
+        let first = decide(&ctx, &targets, (1.0, 0.0), &[], &a, &[]);
+        assert!(first.as_ref().is_ok_and(|b| !b.is_empty()), "{first:?}");
+        let second = decide(&ctx, &targets, (1.0, 600.0), &[u], &a, &[]);
+        assert_eq!(second, Err(Stop::TargetsMet));
     }
 
     #[test]

@@ -179,8 +179,10 @@ fn an_active_run_measures_rounds_records_them_and_reports_them() {
     );
 }
 
+/// Targets met by the seed are confirmed by one more round, aimed at them, before the run
+/// stops: one assessment alone can be optimistic.
 #[test]
-fn a_target_met_by_the_seed_stops_the_run_after_it() {
+fn a_target_met_by_the_seed_stops_the_run_once_a_second_round_confirms_it() {
     let d = tempfile::tempdir().unwrap();
     let cfg = config(
         d.path(),
@@ -192,9 +194,14 @@ fn a_target_met_by_the_seed_stops_the_run_after_it() {
     let run = only_run(d.path());
     let a = read_state(&run).unwrap().active.unwrap();
     assert_eq!(a.stop, Some(Stop::TargetsMet));
-    assert_eq!((a.round, a.rounds.len()), (1, 1));
-    assert!(!run.join(files::round_plan(2)).exists());
-    assert!(a.rounds[0].u.table <= 0.5 && a.rounds[0].u.q0 <= 0.5);
+    assert_eq!((a.round, a.rounds.len()), (2, 2));
+    assert!(run.join(files::round_plan(2)).exists());
+    assert!(!run.join(files::round_plan(3)).exists());
+    for r in &a.rounds {
+        assert!(r.u.table <= 0.5 && r.u.q0 <= 0.5, "{r:?}");
+    }
+    // Well short of the budget.
+    assert!(a.planned_secs < 0.5 * 3600.0 * 0.9, "{} s", a.planned_secs);
 }
 
 /// Starts `cfg` (an active run on the simulator at 40× real time) in `dir` and kills it

@@ -201,17 +201,7 @@ impl Targets {
     pub fn targeted(&self, u: &Uncertainties) -> Vec<(Quantity, f64)> {
         Quantity::ALL
             .iter()
-            .filter_map(|&q| {
-                let ratio = u.get(q) / self.of(q)?;
-                Some((
-                    q,
-                    if ratio.is_finite() {
-                        ratio * ratio
-                    } else {
-                        1e6
-                    },
-                ))
-            })
+            .filter_map(|&q| Some((q, weight(u.get(q), self.of(q)?))))
             .collect()
     }
 
@@ -227,17 +217,20 @@ impl Targets {
                     None if self.any() => return None,
                     None => DEFAULT_TARGET,
                 };
-                let ratio = u.get(q) / t;
-                Some((
-                    q,
-                    if ratio.is_finite() {
-                        ratio * ratio
-                    } else {
-                        1e6
-                    },
-                ))
+                Some((q, weight(u.get(q), t)))
             })
             .collect()
+    }
+}
+
+/// A quantity's weight in the choice of a batch: (U / target)², large but finite when U is
+/// unbounded.
+fn weight(u: f64, target: f64) -> f64 {
+    let ratio = u / target;
+    if ratio.is_finite() {
+        ratio * ratio
+    } else {
+        1e6
     }
 }
 
@@ -635,8 +628,6 @@ pub struct Assessment {
     pub noise: Option<f64>,
     /// The completion's per-cell u of ln q (adaptive grid).
     pub cells: BrdfTable,
-    /// Compute time of the assessment (s).
-    pub secs: f64,
 }
 
 /// Completes `samples` with the default method on its adaptive grid (the grid the default
@@ -644,7 +635,6 @@ pub struct Assessment {
 pub fn assess(
     samples: &[crate::raw::Sample],
 ) -> Result<Assessment, crate::complete::CompleteError> {
-    let started = std::time::Instant::now();
     let tab = tabulate::tabulate(samples);
     let opts = crate::complete::Options {
         method: crate::complete::Method::Hemisphere,
@@ -657,7 +647,6 @@ pub fn assess(
         u,
         noise: tab.noise.filter(|n| !n.exact()).map(|n| n.sigma),
         cells,
-        secs: started.elapsed().as_secs_f64(),
     })
 }
 
@@ -979,7 +968,6 @@ mod tests {
             u,
             noise: Some(0.02),
             cells: uniform_u(0.1),
-            secs: 0.0,
         };
         let first = decide(&ctx, &targets, (1.0, 0.0), &[], &a, &[]);
         assert!(first.as_ref().is_ok_and(|b| !b.is_empty()), "{first:?}");

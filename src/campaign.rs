@@ -202,26 +202,22 @@ pub async fn run(
         })?,
     };
     check_active_resume(cfg, campaign, &dir, &state)?;
-    if let (Some(planner), Some(_)) = (&campaign.planner, &state.active) {
-        let motors = cfg.instrument_of(campaign).1.profile;
-        plan.extend(later_rounds(
-            &dir,
-            &mut state,
-            &plan,
-            &motors,
-            planner.integration,
-        )?);
-    }
-    let session = Instant::now();
-    let wall_before = state.wall_secs;
+    // An active run: every round's plan so far, and the loop that plans the next ones.
     let rounds = match (&campaign.planner, &state.active) {
-        (Some(planner), Some(_)) => Some(ActiveLoop {
-            planner: planner.clone(),
-            motors: cfg.instrument_of(campaign).1.profile,
-            planned: plan.clone(),
-        }),
+        (Some(planner), Some(_)) => {
+            let motors = cfg.instrument_of(campaign).1.profile;
+            let later = later_rounds(&dir, &mut state, &plan, &motors, planner.integration)?;
+            plan.extend(later);
+            Some(ActiveLoop {
+                planner: planner.clone(),
+                motors,
+                planned: plan.clone(),
+            })
+        }
         _ => None,
     };
+    let session = Instant::now();
+    let wall_before = state.wall_secs;
     let result = acquire(
         cfg,
         campaign,
@@ -828,15 +824,15 @@ impl ActiveLoop {
                 );
                 crate::atomic::write(&dir.join(files::round_plan(n)), text.as_bytes())
                     .map_err(io(dir))?;
-                a.round = n;
-                a.planned_secs +=
+                let secs =
                     crate::plan::instrument_time(&batch, &self.motors, self.planner.integration);
+                a.round = n;
+                a.planned_secs += secs;
                 state.planned += batch.len();
                 self.planned.extend(&batch);
                 tracing::info!(
-                    "round {n}: {} points, {:.0} s of instrument time",
-                    batch.len(),
-                    crate::plan::instrument_time(&batch, &self.motors, self.planner.integration)
+                    "round {n}: {} points, {secs:.0} s of instrument time",
+                    batch.len()
                 );
                 Some(batch)
             }

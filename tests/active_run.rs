@@ -204,10 +204,17 @@ fn a_target_met_by_the_seed_stops_the_run_once_a_second_round_confirms_it() {
     assert!(a.planned_secs < 0.5 * 3600.0 * 0.9, "{} s", a.planned_secs);
 }
 
-/// Starts `cfg` (an active run on the simulator at 40× real time) in `dir` and kills it
-/// (SIGKILL) a few points into round 2; returns the run and its seed's length.
-fn killed_in_round_2(dir: &Path, cfg: &Path) -> (PathBuf, usize) {
-    let mut child = quiet_run(cfg, &[]).spawn().unwrap();
+/// Writes in `dir` the config of an active run of 0.2 h on the simulator at 40× real time (a
+/// point takes ~0.05 s: the seed, ~130 points, ~7 s, round 2 a few s), starts it and kills
+/// it (SIGKILL) a few points into round 2; returns the config, the run and its seed's length.
+fn killed_in_round_2(dir: &Path) -> (PathBuf, PathBuf, usize) {
+    let cfg = config(
+        dir,
+        "port = \"sim\"\n[instruments.i.simulator]\nspeed = \"40\"",
+        0.2,
+        "",
+    );
+    let mut child = quiet_run(&cfg, &[]).spawn().unwrap();
     let started = Instant::now();
     let (run, seed_len) = loop {
         assert!(
@@ -234,20 +241,13 @@ fn killed_in_round_2(dir: &Path, cfg: &Path) -> (PathBuf, usize) {
     };
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
-    (run, seed_len)
+    (cfg, run, seed_len)
 }
 
 #[test]
 fn kill_9_within_a_round_then_resume_continues_that_round() {
     let d = tempfile::tempdir().unwrap();
-    // At 40× real time a point takes ~0.05 s: the seed (~130 points) ~7 s, round 2 a few s.
-    let cfg = config(
-        d.path(),
-        "port = \"sim\"\n[instruments.i.simulator]\nspeed = \"40\"",
-        0.2,
-        "",
-    );
-    let (run, seed_len) = killed_in_round_2(d.path(), &cfg);
+    let (cfg, run, seed_len) = killed_in_round_2(d.path());
     let round2 = std::fs::read(run.join(files::round_plan(2))).unwrap();
     let before = read_raw(&run.join(files::RAW), Layout::Paper).unwrap();
     assert!(
@@ -281,13 +281,7 @@ fn kill_9_within_a_round_then_resume_continues_that_round() {
 #[test]
 fn a_resume_refuses_edited_rounds_and_a_config_without_the_active_planner() {
     let d = tempfile::tempdir().unwrap();
-    let cfg = config(
-        d.path(),
-        "port = \"sim\"\n[instruments.i.simulator]\nspeed = \"40\"",
-        0.2,
-        "",
-    );
-    let (run, _) = killed_in_round_2(d.path(), &cfg);
+    let (cfg, run, _) = killed_in_round_2(d.path());
     let raw = run.join(files::RAW);
     let raw_before = std::fs::read(&raw).unwrap();
     let refused = |want: &str, file: &str| {

@@ -132,7 +132,13 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
             plan::adaptive(&Limits::LAB, paper.len() * 40 / 100),
         ),
     ];
-    let methods = [("paper", Method::Paper), ("default", Method::Hemisphere)];
+    // The excess and coverage rows of the summary compare the default (index 1) with the
+    // paper's method (index 0); `smoothed` is the noise-aware variant of the default.
+    let methods = [
+        ("paper", Method::Paper),
+        ("default", Method::Hemisphere),
+        ("smoothed", Method::Smoothed),
+    ];
     println!("\n### {set} surfaces ({} draws pooled, 2 % noise)\n", DRAWS);
     let heads: Vec<String> = regions
         .iter()

@@ -2,8 +2,9 @@
 //! chosen where the completed table is still uncertain in the quantities the campaign is for,
 //! until their uncertainty meets the targets or the instrument-time budget is spent.
 //!
-//! A round: complete what is measured so far with the default method (with its per-cell
-//! standard uncertainty u of ln q, `complete::hemisphere::uncertainty`), read the targeted
+//! A round: complete what is measured so far with the campaign's method (the default when
+//! that is `paper`, which states no u), with its per-cell standard uncertainty u of ln q
+//! (`complete::hemisphere::uncertainty`), read the targeted
 //! uncertainties from it ([`Uncertainties::of`]), and if a target is still open and time is
 //! left, choose the next batch ([`next_batch`]).
 //!
@@ -630,18 +631,25 @@ pub struct Assessment {
     pub cells: BrdfTable,
 }
 
-/// Completes `samples` with the default method on its adaptive grid (the grid the default
-/// method is fastest on, ~40 ms for a paper-sized set) and reads the targeted uncertainties.
+/// Completes `samples` on the adaptive grid (the grid the hemisphere methods are fastest on,
+/// ~40 ms for a paper-sized set) and reads the targeted uncertainties. The method is the
+/// campaign's when it states a u (`hemisphere`, `smoothed`), so that a run stops on the table
+/// it will write; `paper` states none, and its rounds are decided on the default's u.
 pub fn assess(
     samples: &[crate::raw::Sample],
+    method: crate::complete::Method,
 ) -> Result<Assessment, crate::complete::CompleteError> {
     let tab = tabulate::tabulate(samples);
+    let method = match method {
+        crate::complete::Method::Paper => crate::complete::Method::Hemisphere,
+        m => m,
+    };
     let opts = crate::complete::Options {
-        method: crate::complete::Method::Hemisphere,
+        method,
         grid: crate::complete::GridSpec::Adaptive,
     };
     let done = crate::complete::complete(&tab, &opts)?;
-    let cells = done.u.expect("the default method states u");
+    let cells = done.u.expect("the hemisphere methods state u");
     let u = Uncertainties::of(&done.table, &cells);
     Ok(Assessment {
         u,

@@ -211,6 +211,7 @@ pub async fn run(
             Some(ActiveLoop {
                 planner: planner.clone(),
                 motors,
+                method: campaign.completion.method,
                 planned: plan.clone(),
             })
         }
@@ -742,6 +743,8 @@ impl Session<'_> {
 struct ActiveLoop {
     planner: crate::config::PlannerConfig,
     motors: crate::instrument::profile::MotionProfile,
+    /// The campaign's completion method: the rounds are assessed with it ([`active::assess`]).
+    method: crate::complete::Method,
     /// Every round's plan so far (measured, failed and skipped points alike).
     planned: Vec<PlanPoint>,
 }
@@ -763,7 +766,8 @@ impl ActiveLoop {
         }
         let samples = raw::read_raw(&dir.join(files::RAW), raw::Layout::Paper)
             .map_err(|e| RunError::Completion(e.to_string()))?;
-        let assessed = active::assess(&samples).map_err(|e| RunError::Completion(e.to_string()))?;
+        let assessed = active::assess(&samples, self.method)
+            .map_err(|e| RunError::Completion(e.to_string()))?;
         let limits = self.planner.limits();
         let ctx = active::Context {
             limits: &limits,
@@ -927,7 +931,7 @@ fn active_report(a: &ActiveState) -> String {
         r.push_str(&format!("Targets: {}.\n\n", targets.join(", ")));
     }
     r.push_str(&format!(
-        "Relative standard uncertainties (k = 1) after each round, from the default completion \
+        "Relative standard uncertainties (k = 1) after each round, from the completion \
          of what was measured by then (plotted in `{}/{}`):\n\n",
         files::PLOTS,
         files::ROUNDS_PLOT

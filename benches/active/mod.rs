@@ -4,12 +4,14 @@
 //! adaptive plan of the same hours and the paper's plan.
 //!
 //! `GONIO_SET=held-out|tuning` (default held-out) picks the surfaces; five noise draws pooled.
+//! `GONIO_METHOD=smoothed` completes every row (the fixed plans, the rounds' assessments and the
+//! active runs' tables) with the noise-aware method instead of the default.
 
 use std::time::Instant;
 
 use super::common::{self, Region};
 use gonio::active::{self, Context, Stop, Targets, Uncertainties};
-use gonio::complete::{complete, Options};
+use gonio::complete::{complete, Method, Options};
 use gonio::instrument::profile::MotionProfile;
 use gonio::instrument::protocol::Limits;
 use gonio::plan;
@@ -19,6 +21,24 @@ use gonio::tabulate::tabulate;
 use gonio_sim::models::Model;
 
 const DRAWS: u64 = 5;
+
+/// The completion method of every row: `GONIO_METHOD` (default: the default method).
+pub fn method() -> Method {
+    match std::env::var("GONIO_METHOD") {
+        Ok(v) => v
+            .parse()
+            .unwrap_or_else(|e| panic!("GONIO_METHOD={v}: {e}")),
+        Err(_) => Method::default(),
+    }
+}
+
+/// [`Options`] of [`method`] on the default grid.
+fn options() -> Options {
+    Options {
+        method: method(),
+        ..Options::default()
+    }
+}
 
 /// One simulated active campaign.
 pub struct Outcome {
@@ -62,7 +82,7 @@ pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) 
         ));
         planned.extend(&batch);
         let t = Instant::now();
-        let a = active::assess(&samples).unwrap();
+        let a = active::assess(&samples, method()).unwrap();
         let decision = active::decide(&ctx, targets, (hours, spent), &history, &a, &planned);
         history.push(a.u);
         match decision {
@@ -75,7 +95,7 @@ pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) 
             Err(stop) => break (stop, a.u),
         }
     };
-    let done = complete(&tabulate(&samples), &Options::default()).unwrap();
+    let done = complete(&tabulate(&samples), &options()).unwrap();
     Outcome {
         table: done.table,
         u: done.u.unwrap(),
@@ -132,8 +152,9 @@ pub fn tables(noise: f64) {
     );
     let paper = plan::order(&plan::paper_grid(&Limits::LAB), &motors, 1.0);
     println!(
-        "\n### Active campaigns, {set} surfaces, {hours} h, {} % noise, {DRAWS} draws pooled\n",
-        100.0 * noise
+        "\n### Active campaigns, {set} surfaces, {hours} h, {} % noise, {DRAWS} draws pooled, method {}\n",
+        100.0 * noise,
+        method()
     );
     println!(
         "| surface | plan | points | hours | rounds | {} |",
@@ -150,7 +171,7 @@ pub fn tables(noise: f64) {
                 .map(|seed| {
                     complete(
                         &tabulate(&common::measure(points, &model, noise, seed)),
-                        &Options::default(),
+                        &options(),
                     )
                     .unwrap()
                     .table
@@ -276,7 +297,7 @@ fn targeted(names: &[&str], noise: f64, regions: &[Region]) {
                 );
                 complete(
                     &tabulate(&common::measure(&p, &model, noise, seed)),
-                    &Options::default(),
+                    &options(),
                 )
                 .unwrap()
                 .table

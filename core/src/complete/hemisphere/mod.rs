@@ -59,6 +59,10 @@ const MIN_SLICE_NODES: usize = 30;
 /// the smooth part (farther out, where it is a percent of the value or less, they cannot move
 /// ln q by much: the cost was a logarithm per lobe and cell over the whole table).
 const ALT_SHARE: f64 = 0.01;
+/// `--method smoothed` moves no node's ln S by more than this many noise σ: smoothing takes
+/// out noise, and a change larger than noise could have made is the local quadratic's bias
+/// (a steep Fresnel rise toward grazing, a narrow peak), which the node's own value avoids.
+const SMOOTH_CLAMP: f64 = 2.0;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
 
@@ -132,7 +136,11 @@ pub fn complete_subset(
         .zip(lobe.as_ref())
         .and_then(|(f, l)| f.rim_fit(l))
         .map(|r| LobeDoubt::new(&r, noise));
-    let u_noise = uncertainty::NOISE_SHARE * noise;
+    let u_noise = if smooth {
+        uncertainty::SMOOTHED_NOISE_SHARE
+    } else {
+        uncertainty::NOISE_SHARE
+    } * noise;
     // Slices too sparse to carry a surface of their own (typically the reciprocal images of a
     // few scattered points) are left out: their θi is interpolated from the dense slices
     // around it, and their data come back through reciprocity from the slices where they were
@@ -284,7 +292,7 @@ pub fn complete_subset(
         }
         prepared.par_iter_mut().zip(&group_of).for_each(|(p, g)| {
             if let (Some(p), Some(g)) = (p, g) {
-                p.smooth_with(&smoothers[*g]);
+                p.smooth_with(&smoothers[*g], SMOOTH_CLAMP * noise);
             }
         });
     }
@@ -548,5 +556,38 @@ mod tests {
         let mut failed = grid_slice_nodes(25.0, |_, _| 0.2);
         failed.remove(40);
         assert!(!a.same_geometry(&prepare(25.0, &failed)));
+    }
+
+    #[test]
+    fn smoothing_moves_no_node_by_more_than_its_bound() {
+        let phr_out: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
+        let tr_out: Vec<f64> = (0..=89).map(f64::from).collect();
+        let (all_phr, all_tr): (Vec<usize>, Vec<usize>) =
+            ((0..phr_out.len()).collect(), (0..tr_out.len()).collect());
+        // A steep rise toward grazing on a smooth base: the local quadratic cannot follow it.
+        let q = |p: f64, t: f64| 0.1 + 0.02 * (p / 40.0).cos() + 5.0 * (t / 80.0).powi(12);
+        let nodes = grid_slice_nodes(45.0, q);
+        let prepare = || {
+            prepare_slice(
+                45.0, &nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr,
+            )
+        };
+        let original = prepare();
+        let change = |bound: f64| {
+            let mut p = prepare();
+            p.smooth_with(&original.smoother(), bound);
+            p.f.iter()
+                .zip(&original.f)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let free = change(f64::INFINITY);
+        assert!(
+            free > 0.1,
+            "the unbounded smoothing moves the rise by {free}"
+        );
+        let bounded = change(0.04);
+        assert!(bounded <= 0.04 + 1e-15, "moved by {bounded}");
+        assert!(bounded > 0.039, "the bound is reached: {bounded}");
     }
 }

@@ -134,10 +134,10 @@ impl SliceNodes {
     /// ln S at the nodes smoothed by `smoother` (this slice's, or one of the same geometry):
     /// each original node over its neighbours, twins included; each twin then takes its
     /// original's value. The range is that of the smoothed values.
-    pub(super) fn smooth_with(&mut self, smoother: &Smoother) {
+    pub(super) fn smooth_with(&mut self, smoother: &Smoother, max_change: f64) {
         let smoothed = smoother.apply(&self.f);
         for (&i, v) in smoother.nodes().iter().zip(smoothed) {
-            self.f[i] = v;
+            self.f[i] += (v - self.f[i]).clamp(-max_change, max_change);
         }
         for &t in &self.twins {
             self.f[t] = self.f[t - 1];

@@ -4,7 +4,8 @@
 //! Model. The table's value is the measured data's smooth part S, carried across θi, plus the
 //! fitted lobe L. Its error has three sources, taken as independent and added in quadrature:
 //!
-//! 1. **Noise.** A cell's value is made of noisy nodes: u_noise = [`NOISE_SHARE`] · σ, σ the
+//! 1. **Noise.** A cell's value is made of noisy nodes: u_noise = [`NOISE_SHARE`] · σ
+//!    ([`SMOOTHED_NOISE_SHARE`] · σ for `--method smoothed`), σ the
 //!    relative noise read from the reciprocal pairs (`tabulate::NoiseEstimate`), or
 //!    [`ASSUMED_NOISE`] when the data hold too few pairs to read it.
 //! 2. **Across θi.** Between two slices ln S is linear; its error grows with how much the two
@@ -42,6 +43,9 @@ use crate::interp::lobe::RimFit;
 
 /// Share of the single-reading noise σ a completed cell keeps.
 pub const NOISE_SHARE: f64 = 0.6;
+/// The same for `--method smoothed`, whose nodes keep less of it (local regression averages
+/// it: 0.59σ at the nodes, `interp::smooth`).
+pub const SMOOTHED_NOISE_SHARE: f64 = 0.4;
 /// The relative noise assumed when the reciprocal pairs cannot tell it.
 pub const ASSUMED_NOISE: f64 = 0.02;
 /// Linear interpolation across θi: u per unit |ln Sa − ln Sb| at the midpoint.

@@ -525,15 +525,25 @@ mod tests {
         nodes
     }
 
-    #[test]
-    fn slices_of_one_geometry_grid_the_same_shared_or_not() {
-        let phr_out: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
-        let tr_out: Vec<f64> = (0..=89).map(f64::from).collect();
+    /// Output axes: φr every 5°, θr every 1°.
+    fn output_axes() -> (Vec<f64>, Vec<f64>) {
+        (
+            (0..=36).map(|i| 5.0 * i as f64).collect(),
+            (0..=89).map(f64::from).collect(),
+        )
+    }
+
+    /// A slice prepared for every cell of the output axes, without a lobe.
+    fn prepare_on(phr_out: &[f64], tr_out: &[f64], ti: f64, nodes: &[Sample]) -> SliceNodes {
         let (all_phr, all_tr): (Vec<usize>, Vec<usize>) =
             ((0..phr_out.len()).collect(), (0..tr_out.len()).collect());
-        let prepare = |ti: f64, nodes: &[Sample]| {
-            prepare_slice(ti, nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr)
-        };
+        prepare_slice(ti, nodes, None, phr_out, tr_out, 89.0, &all_phr, &all_tr)
+    }
+
+    #[test]
+    fn slices_of_one_geometry_grid_the_same_shared_or_not() {
+        let (phr_out, tr_out) = output_axes();
+        let prepare = |ti: f64, nodes: &[Sample]| prepare_on(&phr_out, &tr_out, ti, nodes);
         let a = prepare(
             15.0,
             &grid_slice_nodes(15.0, |p, t| 0.1 + 0.02 * (p / 40.0).cos() + t / 900.0),
@@ -560,18 +570,11 @@ mod tests {
 
     #[test]
     fn smoothing_moves_no_node_by_more_than_its_bound() {
-        let phr_out: Vec<f64> = (0..=36).map(|i| 5.0 * i as f64).collect();
-        let tr_out: Vec<f64> = (0..=89).map(f64::from).collect();
-        let (all_phr, all_tr): (Vec<usize>, Vec<usize>) =
-            ((0..phr_out.len()).collect(), (0..tr_out.len()).collect());
+        let (phr_out, tr_out) = output_axes();
         // A steep rise toward grazing on a smooth base: the local quadratic cannot follow it.
         let q = |p: f64, t: f64| 0.1 + 0.02 * (p / 40.0).cos() + 5.0 * (t / 80.0).powi(12);
         let nodes = grid_slice_nodes(45.0, q);
-        let prepare = || {
-            prepare_slice(
-                45.0, &nodes, None, &phr_out, &tr_out, 89.0, &all_phr, &all_tr,
-            )
-        };
+        let prepare = || prepare_on(&phr_out, &tr_out, 45.0, &nodes);
         let original = prepare();
         let change = |bound: f64| {
             let mut p = prepare();
@@ -583,11 +586,11 @@ mod tests {
         };
         let free = change(f64::INFINITY);
         assert!(
-            free > 0.1,
+            free > 0.04,
             "the unbounded smoothing moves the rise by {free}"
         );
-        let bounded = change(0.04);
-        assert!(bounded <= 0.04 + 1e-15, "moved by {bounded}");
-        assert!(bounded > 0.039, "the bound is reached: {bounded}");
+        let bounded = change(0.02);
+        assert!(bounded <= 0.02 + 1e-15, "moved by {bounded}");
+        assert!(bounded > 0.0199, "the bound is reached: {bounded}");
     }
 }

@@ -242,3 +242,40 @@ fn the_pole_takes_the_mean_of_its_readings() {
         pole[0]
     );
 }
+
+/// A heavy-tailed lobe (the Hapke opposition surge fits exp(−(α/w)^½), which falls to the
+/// table's cut only hundreds of degrees out) must be taken from the nodes and given back to
+/// the cells over the same retro angles: the table holds the data at the data. A reach past
+/// 180° once wrapped around in the table fill, and the interior read 4–6 % low on some noise
+/// draws (median over the nodes −5.7 %).
+#[test]
+fn a_lobe_reaching_past_the_hemisphere_gives_the_data_back() {
+    let model = gonio_sim::models::Model::preset("hapke-asphalt").unwrap();
+    let plan = gonio::plan::order(
+        &gonio::plan::paper_grid(&gonio::instrument::protocol::Limits::LAB),
+        &gonio::instrument::profile::MotionProfile::default(),
+        1.0,
+    );
+    let at: Vec<(f64, f64, f64)> = plan.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
+    for seed in 1..=5 {
+        let samples: Vec<Sample> = plan
+            .iter()
+            .zip(model.measure(&at, 0.02, seed))
+            .map(|(p, q)| p.measured(q))
+            .collect();
+        let tab = tabulate(&samples);
+        let t = complete(&tab, &measured(Method::Hemisphere)).unwrap().table;
+        let mut off: Vec<f64> = tab
+            .samples
+            .iter()
+            .filter(|s| s.ti > 0.0 && s.tr > 0.0 && s.ti <= 80.0 && s.tr <= 80.0)
+            .map(|s| (t.lookup(s.ti, s.phr, s.tr) / s.q - 1.0).abs())
+            .collect();
+        off.sort_by(f64::total_cmp);
+        let (median, p95) = (off[off.len() / 2], off[off.len() * 19 / 20]);
+        assert!(
+            median < 1e-9 && p95 < 1e-9,
+            "draw {seed}: the table is off its own data by {median} (median), {p95} (p95)"
+        );
+    }
+}

@@ -390,7 +390,14 @@ pub fn complete_subset(
         tr.iter().map(|&v| grazing_t(v)).collect(),
     );
     let lobe_reach = lobe.as_ref().map_or(0.0, |l| l.reach(LOBE_CUT));
-    let cos_reach = lobe_reach.to_radians().cos();
+    // A heavy-tailed lobe can reach past 180° (exp(−(α/w)^½) falls to 1e-9 at α = 430·w):
+    // then every cell is within it, as every node is in `prepare_slice` (a cosine of the
+    // reach itself would wrap around and leave the lobe out of cells it was taken from).
+    let cos_reach = if lobe_reach >= 180.0 {
+        f64::NEG_INFINITY
+    } else {
+        lobe_reach.to_radians().cos()
+    };
     // The table is written over the output rows of `ext` (the first n_out·nj values), one θi
     // block at a time through a copy: no second table-sized buffer to allocate and fault in.
     let nko = k_out.len();

@@ -177,7 +177,7 @@ impl RetroLobe {
         // The modulation may widen the lobe and raise its peak above the joint law's: the
         // reach is taken for the widest, relative to the lowest peak it is compared with.
         let (ln_f, ln_g) = self.modulation.max_factors();
-        let low = self.modulation.knots().map(|k| k.2).fold(0.0, f64::min);
+        let low = self.modulation.min_gain();
         self.width * ln_f.exp() * (-rel.ln() + ln_g - low).powf(1.0 / self.shape)
     }
 }

@@ -15,7 +15,9 @@
 //! that cannot tell width from strength (it sees the lobe at one rim distance) stays near the
 //! joint law. The per-ring (ln f, ln g) are then smoothed across θi (weights ¼, ½, ¼ between
 //! neighbours in t) and stored as knots in the grazing variable t = −ln(cos θ + 0.01); between
-//! knots they are linear in t̄ = (t(θi) + t(θr))/2, beyond the first and last they are held.
+//! knots they are linear in t̄ = (t(θi) + t(θr))/2; before the first they are held, past the
+//! last the width is held and the gain continues with its slope over the last knots when it
+//! falls there (never rising past the data: see `top_slope`).
 //! Being a function of t̄ and α only, the modulated lobe stays exactly reciprocal.
 //!
 //! The modulation is kept only if it predicts the rings better than the joint law when each
@@ -24,9 +26,10 @@
 //!
 //! Limits: f is searched over e^±0.75 (0.47…2.1) and g over 0.1…10 (a ring may all but lose
 //! its lobe, which is how "no lobe at this incidence" shows); the growth past the last ring is
-//! the joint fit's b, not this modulation's.
+//! the joint fit's b, tempered (never raised) by the gains' fall over the last rings: an
+//! extrapolation all the same, whose doubt the uncertainty states (`GROWTH`).
 
-use super::{power, RetroLobe, Ring, HOLE, PEAK_PENALTY};
+use super::{grazing_t, power, RetroLobe, Ring, HOLE, PEAK_PENALTY};
 
 /// Knots kept at most (rings are merged by t beyond it).
 pub const MAX_KNOTS: usize = 24;
@@ -35,6 +38,10 @@ const N_FACTORS: usize = 17;
 /// Prior scale of ln f and ln g.
 const TAU_WIDTH: f64 = 0.25;
 const TAU_GAIN: f64 = 0.5;
+/// Span in t̄ of the last knots whose slope the gain continues with past them. Chosen on the
+/// tuning zoo: 0.5 let two noisy knots decide (marking-cusp's RL 30 m on the paper plan, median
+/// of five draws, 3.5 → 11.8 %); 1.0 and 1.5 leave every tuning row as it was.
+const TOP_SPAN: f64 = 1.0;
 /// Bounds of ln g.
 const LN_GAIN_MAX: f64 = std::f64::consts::LN_10;
 
@@ -45,6 +52,8 @@ pub struct Modulation {
     t: [f64; MAX_KNOTS],
     ln_width: [f64; MAX_KNOTS],
     ln_gain: [f64; MAX_KNOTS],
+    /// d ln g / dt̄ past the last knot (≤ 0, see [`fit`]).
+    top_slope: f64,
 }
 
 impl Modulation {
@@ -54,6 +63,7 @@ impl Modulation {
         t: [0.0; MAX_KNOTS],
         ln_width: [0.0; MAX_KNOTS],
         ln_gain: [0.0; MAX_KNOTS],
+        top_slope: 0.0,
     };
 
     /// (ln f, ln g) at mean grazing variable `t_bar`.
@@ -68,7 +78,11 @@ impl Modulation {
             return (self.ln_width[0], self.ln_gain[0]);
         }
         if t_bar >= t[n - 1] {
-            return (self.ln_width[n - 1], self.ln_gain[n - 1]);
+            let past = t_bar - t[n - 1];
+            return (
+                self.ln_width[n - 1],
+                self.ln_gain[n - 1] + self.top_slope * past,
+            );
         }
         let b = t.partition_point(|&v| v <= t_bar).clamp(1, n - 1);
         let a = b - 1;
@@ -84,8 +98,21 @@ impl Modulation {
         let n = self.n;
         (
             self.ln_width[..n].iter().fold(0.0, |a: f64, &b| a.max(b)),
+            // Past the last knot the gain only falls (`top_slope` ≤ 0): the knots bound it.
             self.ln_gain[..n].iter().fold(0.0, |a: f64, &b| a.max(b)),
         )
+    }
+
+    /// The smallest ln g anywhere up to θ = 90° (at most 0).
+    pub fn min_gain(&self) -> f64 {
+        let n = self.n;
+        if n == 0 {
+            return 0.0;
+        }
+        let top = self.ln_gain[n - 1] + self.top_slope * (grazing_t(90.0) - self.t[n - 1]).max(0.0);
+        self.ln_gain[..n]
+            .iter()
+            .fold(top.min(0.0), |a, &b| a.min(b))
     }
 
     /// The knots: (t, ln f, ln g).
@@ -214,7 +241,39 @@ pub(super) fn fit(lobe: &RetroLobe, rings: &[Ring], sigma2: f64) -> Modulation {
         m.ln_width[i] = 0.25 * mean[lo].1 + 0.5 * mean[i].1 + 0.25 * mean[hi].1;
         m.ln_gain[i] = 0.25 * mean[lo].2 + 0.5 * mean[i].2 + 0.25 * mean[hi].2;
     }
+    m.top_slope = top_slope(&m, lobe.grazing);
     m
+}
+
+/// How the gain goes on past the last knot: its least-squares slope in t̄ over the knots
+/// within [`TOP_SPAN`] of the last (two at least), bounded to [−b, 0], b the joint law's
+/// growth. The joint b is one growth for every θi; where the gains fall toward the last rings
+/// the lobe grows more slowly there than b says, and continuing b alone past them (to RL 30
+/// m at θi = 88.76°, a long way in t̄ past rings that end at 80°) would carry the overstated
+/// growth the whole way. A rising gain is held, not continued: past the data nothing bounds
+/// it, and the lobe then grows by b alone, as before.
+fn top_slope(m: &Modulation, b: f64) -> f64 {
+    let n = m.n;
+    if n < 2 {
+        return 0.0;
+    }
+    let last = m.t[n - 1];
+    let from = (0..n - 1)
+        .rev()
+        .take_while(|&i| i == n - 2 || last - m.t[i] <= TOP_SPAN)
+        .last()
+        .unwrap_or(n - 2);
+    let knots = || (from..n).map(|i| (m.t[i], m.ln_gain[i]));
+    let count = (n - from) as f64;
+    let (st, sg) = knots().fold((0.0, 0.0), |(a, c), (t, g)| (a + t, c + g));
+    let (mt, mg) = (st / count, sg / count);
+    let (sxy, sxx) = knots().fold((0.0, 0.0), |(a, c), (t, g)| {
+        (a + (t - mt) * (g - mg), c + (t - mt) * (t - mt))
+    });
+    if sxx <= 0.0 {
+        return 0.0;
+    }
+    (sxy / sxx).clamp(-b.max(0.0), 0.0)
 }
 
 #[cfg(test)]
@@ -236,5 +295,32 @@ mod tests {
         assert!((f - 0.2).abs() < 1e-12 && g.abs() < 1e-12);
         assert_eq!(m.max_factors(), (0.4, 0.2));
         assert_eq!(Modulation::NONE.at(1.0), (0.0, 0.0));
+    }
+
+    #[test]
+    fn past_the_last_knot_a_falling_gain_goes_on_falling_and_a_rising_one_is_held() {
+        let knots = |gains: [f64; 4]| {
+            let mut m = Modulation::NONE;
+            m.n = 4;
+            m.t[..4].copy_from_slice(&[0.4, 0.8, 1.2, 1.6]);
+            m.ln_gain[..4].copy_from_slice(&gains);
+            m
+        };
+        // Falling by 0.5 per unit t over the last span: continued.
+        let mut m = knots([0.6, 0.4, 0.2, 0.0]);
+        m.top_slope = top_slope(&m, 1.5);
+        assert!((m.top_slope + 0.5).abs() < 1e-12, "{}", m.top_slope);
+        let (_, g) = m.at(2.6);
+        assert!((g + 0.5).abs() < 1e-12, "{g}");
+        assert!((m.min_gain() - (-0.5 * (t_of(90.0) - 1.6))).abs() < 1e-12);
+        // Never faster than the joint growth b: the lobe does not shrink past the data.
+        m.top_slope = top_slope(&m, 0.3);
+        assert_eq!(m.top_slope, -0.3);
+        // Rising: held at the last knot's.
+        let mut m = knots([0.0, 0.2, 0.4, 0.6]);
+        m.top_slope = top_slope(&m, 1.5);
+        assert_eq!(m.top_slope, 0.0);
+        assert_eq!(m.at(3.0), (0.0, 0.6));
+        assert_eq!(m.max_factors(), (0.0, 0.6));
     }
 }

@@ -132,8 +132,8 @@ impl SliceNodes {
     }
 
     /// ln S at the nodes smoothed by `smoother` (this slice's, or one of the same geometry):
-    /// each original node over its neighbours, twins included; each twin then takes its
-    /// original's value. The range is that of the smoothed values.
+    /// each original node over its neighbours, twins included, moved by at most `max_change`;
+    /// each twin then takes its original's value. The range is that of the smoothed values.
     pub(super) fn smooth_with(&mut self, smoother: &Smoother, max_change: f64) {
         let smoothed = smoother.apply(&self.f);
         for (&i, v) in smoother.nodes().iter().zip(smoothed) {

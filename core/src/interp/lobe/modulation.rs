@@ -42,6 +42,9 @@ const TAU_GAIN: f64 = 0.5;
 /// tuning zoo: 0.5 let two noisy knots decide (marking-cusp's RL 30 m on the paper plan, median
 /// of five draws, 3.5 → 11.8 %); 1.0 and 1.5 leave every tuning row as it was.
 const TOP_SPAN: f64 = 1.0;
+/// The top rings left out to decide whether the gain's slope is continued: those within this
+/// span in t of the topmost.
+const TOP_HOLDOUT: f64 = 0.25;
 /// Bounds of ln g.
 const LN_GAIN_MAX: f64 = std::f64::consts::LN_10;
 
@@ -52,7 +55,7 @@ pub struct Modulation {
     t: [f64; MAX_KNOTS],
     ln_width: [f64; MAX_KNOTS],
     ln_gain: [f64; MAX_KNOTS],
-    /// d ln g / dt̄ past the last knot (≤ 0, see [`fit`]).
+    /// d ln g / dt̄ past the last knot (≤ 0, see `top_slope`).
     top_slope: f64,
 }
 
@@ -241,8 +244,42 @@ pub(super) fn fit(lobe: &RetroLobe, rings: &[Ring], sigma2: f64) -> Modulation {
         m.ln_width[i] = 0.25 * mean[lo].1 + 0.5 * mean[i].1 + 0.25 * mean[hi].1;
         m.ln_gain[i] = 0.25 * mean[lo].2 + 0.5 * mean[i].2 + 0.25 * mean[hi].2;
     }
-    m.top_slope = top_slope(&m, lobe.grazing);
+    if slope_predicts_the_top(lobe, rings, &per) {
+        m.top_slope = top_slope(&m, lobe.grazing);
+    }
     m
+}
+
+/// Whether continuing the gain's slope past the last rings predicts them better than holding
+/// it: the rings within [`TOP_HOLDOUT`] in t of the topmost are left out, and each rule,
+/// applied to the per-ring factors `per` (sorted by t) of the rings below them, predicts
+/// their gain (the width held at the last one's); the summed residuals of the left-out rings
+/// decide. This is the choice "hold or continue" made on the data, as the issue asks of the
+/// extension beyond the last measured θi; with fewer than two rings below, the gain is held.
+fn slope_predicts_the_top(
+    lobe: &RetroLobe,
+    rings: &[Ring],
+    per: &[(f64, f64, f64, usize)],
+) -> bool {
+    let top = per[per.len() - 1].0;
+    let split = per.partition_point(|p| p.0 < top - TOP_HOLDOUT);
+    if split < 2 {
+        return false;
+    }
+    let below: Vec<(f64, f64)> = per[..split].iter().map(|p| (p.0, p.2)).collect();
+    let (t_last, f_last, g_last) = (per[split - 1].0, per[split - 1].1, per[split - 1].2);
+    let slope = gain_slope(&below, lobe.grazing);
+    if slope == 0.0 {
+        return false;
+    }
+    let (mut held, mut continued) = (0.0, 0.0);
+    for p in &per[split..] {
+        let r = &rings[p.3];
+        held += ring_residual(lobe, r, f_last, Some(g_last)).0;
+        let g = g_last + slope * (p.0 - t_last);
+        continued += ring_residual(lobe, r, f_last, Some(g)).0;
+    }
+    continued < held
 }
 
 /// How the gain goes on past the last knot: its least-squares slope in t̄ over the knots
@@ -253,21 +290,28 @@ pub(super) fn fit(lobe: &RetroLobe, rings: &[Ring], sigma2: f64) -> Modulation {
 /// growth the whole way. A rising gain is held, not continued: past the data nothing bounds
 /// it, and the lobe then grows by b alone, as before.
 fn top_slope(m: &Modulation, b: f64) -> f64 {
-    let n = m.n;
+    let knots: Vec<(f64, f64)> = (0..m.n).map(|i| (m.t[i], m.ln_gain[i])).collect();
+    gain_slope(&knots, b)
+}
+
+/// The least-squares slope of (t, ln g) over the points within [`TOP_SPAN`] in t of the last
+/// (two at least), bounded to [−b, 0]; 0 with fewer than two points.
+fn gain_slope(points: &[(f64, f64)], b: f64) -> f64 {
+    let n = points.len();
     if n < 2 {
         return 0.0;
     }
-    let last = m.t[n - 1];
+    let last = points[n - 1].0;
     let from = (0..n - 1)
         .rev()
-        .take_while(|&i| i == n - 2 || last - m.t[i] <= TOP_SPAN)
+        .take_while(|&i| i == n - 2 || last - points[i].0 <= TOP_SPAN)
         .last()
         .unwrap_or(n - 2);
-    let knots = || (from..n).map(|i| (m.t[i], m.ln_gain[i]));
-    let count = (n - from) as f64;
-    let (st, sg) = knots().fold((0.0, 0.0), |(a, c), (t, g)| (a + t, c + g));
-    let (mt, mg) = (st / count, sg / count);
-    let (sxy, sxx) = knots().fold((0.0, 0.0), |(a, c), (t, g)| {
+    let near = &points[from..];
+    let count = near.len() as f64;
+    let mt = near.iter().map(|p| p.0).sum::<f64>() / count;
+    let mg = near.iter().map(|p| p.1).sum::<f64>() / count;
+    let (sxy, sxx) = near.iter().fold((0.0, 0.0), |(a, c), &(t, g)| {
         (a + (t - mt) * (g - mg), c + (t - mt) * (t - mt))
     });
     if sxx <= 0.0 {
@@ -322,5 +366,63 @@ mod tests {
         assert_eq!(m.top_slope, 0.0);
         assert_eq!(m.at(3.0), (0.0, 0.6));
         assert_eq!(m.max_factors(), (0.0, 0.6));
+    }
+
+    /// Rings of a paper-like plan (θi 10…80) around a lobe of width 3° whose gain over the
+    /// joint law is `gain(t̄)`, on a flat background.
+    fn rings_of(lobe: &RetroLobe, gain: impl Fn(f64) -> f64) -> Vec<Ring> {
+        use crate::angles::retro_angle;
+        (1..=8)
+            .filter_map(|i| {
+                let ti = 10.0 * i as f64;
+                let mut nodes = Vec::new();
+                for phr in [0.0, 2.0, 5.0]
+                    .into_iter()
+                    .chain((1..=18).map(|j| 10.0 * j as f64))
+                {
+                    for tr in (0..=17).map(|j| 5.0 * j as f64).chain([88.0, 89.0]) {
+                        if retro_angle(ti, phr, tr) >= 2.5 {
+                            let t_bar = 0.5 * (t_of(ti) + t_of(tr));
+                            let l = lobe.value(ti, phr, tr) * gain(t_bar).exp();
+                            nodes.push(crate::raw::Sample {
+                                ti,
+                                phr,
+                                tr,
+                                q: 0.1 + l,
+                            });
+                        }
+                    }
+                }
+                super::super::ring(ti, &nodes)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_gain_is_continued_past_the_top_only_where_that_predicts_the_top_rings() {
+        let lobe = RetroLobe {
+            shape: 2.0,
+            width: 3.0,
+            ln_amplitude: (0.5f64).ln(),
+            grazing: 1.0,
+            modulation: Modulation::NONE,
+        };
+        let decide = |gain: &dyn Fn(f64) -> f64| {
+            let rings = rings_of(&lobe, gain);
+            let mut per: Vec<(f64, f64, f64, usize)> = rings
+                .iter()
+                .enumerate()
+                .filter_map(|(k, r)| ring_factors(&lobe, r, 1e-6).map(|(t, f, g)| (t, f, g, k)))
+                .collect();
+            per.sort_by(|a, b| a.0.total_cmp(&b.0));
+            assert!(per.len() >= 5, "{} rings", per.len());
+            slope_predicts_the_top(&lobe, &rings, &per)
+        };
+        // The gain falls steadily over the upper rings: continuing it predicts the top.
+        assert!(decide(&|t: f64| -0.8 * (t - 0.3).max(0.0)));
+        // It rises there: nothing is continued (the slope is bounded to ≤ 0).
+        assert!(!decide(&|t: f64| 0.8 * (t - 0.3).max(0.0)));
+        // It falls in the middle and levels off at the top: held.
+        assert!(!decide(&|t: f64| -0.8 * (t.min(0.6) - 0.3).max(0.0)));
     }
 }

@@ -16,8 +16,9 @@
 //! joint law. The per-ring (ln f, ln g) are then smoothed across θi (weights ¼, ½, ¼ between
 //! neighbours in t) and stored as knots in the grazing variable t = −ln(cos θ + 0.01); between
 //! knots they are linear in t̄ = (t(θi) + t(θr))/2; before the first they are held, past the
-//! last the width is held and the gain continues with its slope over the last knots when it
-//! falls there (never rising past the data: see `top_slope`).
+//! last the width is held and the gain is held or continues with its slope over the last
+//! knots when it falls there, whichever predicts the top rings left out (never rising past the
+//! data: see `slope_predicts_the_top`, `top_slope`).
 //! Being a function of t̄ and α only, the modulated lobe stays exactly reciprocal.
 //!
 //! The modulation is kept only if it predicts the rings better than the joint law when each
@@ -39,8 +40,9 @@ const N_FACTORS: usize = 17;
 const TAU_WIDTH: f64 = 0.25;
 const TAU_GAIN: f64 = 0.5;
 /// Span in t̄ of the last knots whose slope the gain continues with past them. Chosen on the
-/// tuning zoo: 0.5 let two noisy knots decide (marking-cusp's RL 30 m on the paper plan, median
-/// of five draws, 3.5 → 11.8 %); 1.0 and 1.5 leave every tuning row as it was.
+/// tuning zoo when the slope was continued unconditionally: 0.5 let two noisy knots decide
+/// (marking-cusp's RL 30 m on the paper plan, median of five draws, 3.5 → 11.8 %); 1.0 and 1.5
+/// left every tuning row as it was.
 const TOP_SPAN: f64 = 1.0;
 /// The top rings left out to decide whether the gain's slope is continued: those within this
 /// span in t of the topmost.
@@ -288,7 +290,7 @@ fn slope_predicts_the_top(
 /// the lobe grows more slowly there than b says, and continuing b alone past them (to RL 30
 /// m at θi = 88.76°, a long way in t̄ past rings that end at 80°) would carry the overstated
 /// growth the whole way. A rising gain is held, not continued: past the data nothing bounds
-/// it, and the lobe then grows by b alone, as before.
+/// it, and the lobe then grows by b alone. Used only where [`slope_predicts_the_top`] says so.
 fn top_slope(m: &Modulation, b: f64) -> f64 {
     let knots: Vec<(f64, f64)> = (0..m.n).map(|i| (m.t[i], m.ln_gain[i])).collect();
     gain_slope(&knots, b)

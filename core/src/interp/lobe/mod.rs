@@ -699,7 +699,8 @@ fn cross_validated(all: &[Candidate], base_k: &[f64], base: f64, sigma2: f64) ->
 mod tests {
     use super::*;
 
-    fn sample_slices(q: impl Fn(f64, f64, f64) -> f64) -> Vec<(f64, Vec<Sample>)> {
+    /// Slices θi = 0, 10 … 80 of a paper-like plan (the retro cone left out), values from `q`.
+    pub(super) fn sample_slices(q: impl Fn(f64, f64, f64) -> f64) -> Vec<(f64, Vec<Sample>)> {
         (0..=8)
             .map(|i| {
                 let ti = 10.0 * i as f64;

@@ -370,33 +370,16 @@ mod tests {
         assert_eq!(m.max_factors(), (0.0, 0.6));
     }
 
-    /// Rings of a paper-like plan (θi 10…80) around a lobe of width 3° whose gain over the
-    /// joint law is `gain(t̄)`, on a flat background.
+    /// Rings of a paper-like plan around `lobe` (width 3°) whose gain over the joint law is
+    /// `gain(t̄)`, on a flat background.
     fn rings_of(lobe: &RetroLobe, gain: impl Fn(f64) -> f64) -> Vec<Ring> {
-        use crate::angles::retro_angle;
-        (1..=8)
-            .filter_map(|i| {
-                let ti = 10.0 * i as f64;
-                let mut nodes = Vec::new();
-                for phr in [0.0, 2.0, 5.0]
-                    .into_iter()
-                    .chain((1..=18).map(|j| 10.0 * j as f64))
-                {
-                    for tr in (0..=17).map(|j| 5.0 * j as f64).chain([88.0, 89.0]) {
-                        if retro_angle(ti, phr, tr) >= 2.5 {
-                            let t_bar = 0.5 * (t_of(ti) + t_of(tr));
-                            let l = lobe.value(ti, phr, tr) * gain(t_bar).exp();
-                            nodes.push(crate::raw::Sample {
-                                ti,
-                                phr,
-                                tr,
-                                q: 0.1 + l,
-                            });
-                        }
-                    }
-                }
-                super::super::ring(ti, &nodes)
-            })
+        let q = |ti: f64, phr: f64, tr: f64| {
+            let t_bar = 0.5 * (t_of(ti) + t_of(tr));
+            0.1 + lobe.value(ti, phr, tr) * gain(t_bar).exp()
+        };
+        super::super::tests::sample_slices(q)
+            .into_iter()
+            .filter_map(|(ti, nodes)| super::super::ring(ti, &nodes))
             .collect()
     }
 

@@ -30,7 +30,7 @@
 //! simulator zoo (`gonio_sim::models::Model::TUNING`), so that the true values at the
 //! harness's test angles of each region fall within ±u 58–76 % of the time (68 % is ideal);
 //! `cargo bench --bench accuracy` reports the coverage on the held-out surfaces, which were not
-//! used (there it is 57–74 % in the interior and at grazing, 33–67 % in the retro hole and at
+//! used (there it is 58–79 % in the interior and at grazing, 33–63 % in the retro hole and at
 //! RL 30 m: see docs/accuracy.md).
 //!
 //! Limits: u is a local, per-cell figure: the errors of neighbouring cells are correlated

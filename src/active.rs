@@ -76,8 +76,6 @@ pub const MAX_ROUNDS: usize = 60;
 /// The target assumed for a quantity when no target is given (relative, k = 1): it only
 /// weighs the quantities against each other; without targets the run spends its budget.
 const DEFAULT_TARGET: f64 = 0.05;
-/// Noise assumed when the reciprocal pairs cannot tell it (relative).
-const ASSUMED_NOISE: f64 = 0.02;
 /// Reach of one measurement's information (degrees, in θi and in viewing direction).
 const REACH: f64 = 4.0;
 /// Interpolation uncertainty per degree of gap to the nearest measured point of a slice (ln
@@ -485,7 +483,7 @@ pub fn next_batch(
         let s = if noise.is_finite() && noise > 0.0 {
             noise
         } else {
-            ASSUMED_NOISE
+            crate::hemisphere::uncertainty::ASSUMED_NOISE
         };
         s * s
     };
@@ -625,8 +623,9 @@ pub fn next_batch(
 pub struct Assessment {
     /// The targeted uncertainties.
     pub u: Uncertainties,
-    /// The relative measurement noise read from the reciprocal pairs, if they tell it.
-    pub noise: Option<f64>,
+    /// The relative measurement noise the completion assumed (`complete::noise_of`: read from
+    /// the reciprocal pairs when they tell it).
+    pub noise: f64,
     /// The completion's per-cell u of ln q (adaptive grid).
     pub cells: BrdfTable,
 }
@@ -653,7 +652,7 @@ pub fn assess(
     let u = Uncertainties::of(&done.table, &cells);
     Ok(Assessment {
         u,
-        noise: tab.noise.filter(|n| !n.exact()).map(|n| n.sigma),
+        noise: crate::complete::noise_of(&tab),
         cells,
     })
 }
@@ -730,7 +729,7 @@ pub fn decide(
         ctx,
         settled,
         &a.cells,
-        a.noise.unwrap_or(ASSUMED_NOISE),
+        a.noise,
         &open,
         &plan::adaptive_levels(ctx.limits),
         secs,
@@ -974,7 +973,7 @@ mod tests {
         };
         let a = Assessment {
             u,
-            noise: Some(0.02),
+            noise: 0.02,
             cells: uniform_u(0.1),
         };
         let first = decide(&ctx, &targets, (1.0, 0.0), &[], &a, &[]);

@@ -320,7 +320,7 @@ pub fn uncertainty_summary(u: &BrdfTable) -> String {
 
 /// The relative noise the uncertainty assumes: read from the reciprocal pairs when they tell
 /// it, else [`hemisphere::uncertainty::ASSUMED_NOISE`].
-fn noise_of(tab: &Tabulated) -> f64 {
+pub fn noise_of(tab: &Tabulated) -> f64 {
     tab.noise
         .filter(|n| !n.exact())
         .map_or(hemisphere::uncertainty::ASSUMED_NOISE, |n| n.sigma)

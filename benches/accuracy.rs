@@ -23,7 +23,7 @@ use std::time::Instant;
 #[path = "common/mod.rs"]
 mod common;
 
-use common::Region;
+use common::{quantile, Region};
 use gonio::angles::retro_angle;
 use gonio::complete::{complete, GridSpec, Method, Options};
 use gonio::instrument::protocol::Limits;
@@ -74,8 +74,7 @@ impl RegionScore {
 
     /// The headline figure: the median, or for grazing the 95th percentile.
     fn headline(&self, region: &str) -> f64 {
-        let q = if region == "grazing" { 0.95 } else { 0.5 };
-        quantile(&self.errors, q)
+        common::headline(region, &self.errors)
     }
 
     /// "median / p95", or "median / worst" for a region of one point per draw.
@@ -91,12 +90,6 @@ impl RegionScore {
             100.0 * quantile(&self.errors, top)
         )
     }
-}
-
-fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
 /// One surface × plan × method: its completions over the draws.

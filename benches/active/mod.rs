@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use super::common::{self, Region};
+use super::common::{self, errors, headline, quantile, Region};
 use gonio::active::{self, Context, Stop, Targets, Uncertainties};
 use gonio::complete::{complete, Method, Options};
 use gonio::instrument::profile::MotionProfile;
@@ -108,30 +108,6 @@ pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) 
     }
 }
 
-fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
-}
-
-/// Relative errors of `tables` at a region's points, pooled.
-fn errors(tables: &[&BrdfTable], model: &Model, r: &Region) -> Vec<f64> {
-    tables
-        .iter()
-        .flat_map(|t| {
-            r.points.iter().map(|&(a, b, c)| {
-                let truth = model.q(a, b, c);
-                (t.lookup(a, b, c) - truth).abs() / truth
-            })
-        })
-        .collect()
-}
-
-/// The headline figure of a region: median, grazing p95 (as docs/accuracy.md).
-fn headline(r: &Region, e: &[f64]) -> f64 {
-    quantile(e, if r.name == "grazing" { 0.95 } else { 0.5 })
-}
-
 /// Prints the active-campaign tables.
 pub fn tables(noise: f64) {
     let regions = common::regions(2);
@@ -215,8 +191,8 @@ pub fn tables(noise: f64) {
                 .iter()
                 .enumerate()
                 .map(|(r, region)| {
-                    let e = errors(&refs, &model, region);
-                    worst[l][r] = worst[l][r].max(headline(region, &e));
+                    let e = errors(refs.iter().copied(), &model, region);
+                    worst[l][r] = worst[l][r].max(headline(region.name, &e));
                     let top = if region.points.len() == 1 { 1.0 } else { 0.95 };
                     format!(
                         "{:.1} / {:.1} %",
@@ -323,7 +299,8 @@ fn targeted(names: &[&str], noise: f64, regions: &[Region]) {
         (rl_in, rl_n, re_in, re_n) = (rl_in + ri, rl_n + rn, re_in + ei, re_n + en);
         let act: Vec<&BrdfTable> = runs.iter().map(|o| &o.table).collect();
         let one: Vec<&BrdfTable> = one_shots.iter().collect();
-        let med = |t: &[&BrdfTable], r: &Region| quantile(&errors(t, &model, r), 0.5);
+        let med =
+            |t: &[&BrdfTable], r: &Region| quantile(&errors(t.iter().copied(), &model, r), 0.5);
         let mut stops: Vec<String> = runs.iter().map(|o| format!("{:?}", o.stop)).collect();
         stops.dedup();
         println!(

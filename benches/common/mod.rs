@@ -77,9 +77,34 @@ pub fn regions(seed: u64) -> Vec<Region> {
     ]
 }
 
-fn quantile(v: &mut [f64], q: f64) -> f64 {
+/// The `q`-quantile of `v` by nearest rank.
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Relative errors |table − truth| / truth of `tables` at region `r`'s points, pooled.
+pub fn errors<'a>(
+    tables: impl IntoIterator<Item = &'a BrdfTable>,
+    model: &Model,
+    r: &Region,
+) -> Vec<f64> {
+    tables
+        .into_iter()
+        .flat_map(|table| {
+            r.points.iter().map(|&(a, b, c)| {
+                let truth = model.q(a, b, c);
+                (table.lookup(a, b, c) - truth).abs() / truth
+            })
+        })
+        .collect()
+}
+
+/// A region's headline figure (docs/accuracy.md): the median of its errors, for grazing the
+/// 95th percentile.
+pub fn headline(region: &str, errors: &[f64]) -> f64 {
+    quantile(errors, if region == "grazing" { 0.95 } else { 0.5 })
 }
 
 /// Median and 95th percentile of each region's errors, as table cells, pooled over `tables`
@@ -89,21 +114,13 @@ pub fn score(tables: &[BrdfTable], model: &Model, regions: &[Region]) -> Vec<Str
     regions
         .iter()
         .map(|r| {
-            let mut e: Vec<f64> = tables
-                .iter()
-                .flat_map(|table| {
-                    r.points.iter().map(|&(a, b, c)| {
-                        let truth = model.q(a, b, c);
-                        (table.lookup(a, b, c) - truth).abs() / truth
-                    })
-                })
-                .collect();
+            let e = errors(tables, model, r);
             if e.len() == 1 {
                 format!("{:.1} %", 100.0 * e[0])
             } else {
                 let single = r.points.len() == 1;
                 let top = if single { 1.0 } else { 0.95 };
-                let (m, p) = (quantile(&mut e, 0.5), quantile(&mut e, top));
+                let (m, p) = (quantile(&e, 0.5), quantile(&e, top));
                 format!("{:.1} / {:.1} %", 100.0 * m, 100.0 * p)
             }
         })

@@ -447,52 +447,105 @@ pub fn rho_png(table: &BrdfTable) -> Result<Vec<u8>, PlotError> {
     })
 }
 
-/// The r-table: r·10⁴ against tan γ for several β (PNG bytes).
-pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
-    let shown = [0.0, 10.0, 20.0, 45.0, 90.0, 180.0];
-    let yr = log_range(t.r.iter().flatten().copied());
-    let (ylo, yhi) = (yr.start.log10(), yr.end.log10());
-    render("r-table", CHART_SIZE, |root| {
+/// One labelled line of a [`log_lines_png`] chart: points (x, log10 y), its colour, and
+/// whether each point is marked too.
+struct LogLine {
+    label: String,
+    colour: RGBColor,
+    points: Vec<(f64, f64)>,
+    dots: bool,
+}
+
+/// The frame of a [`log_lines_png`] chart: its name in errors, caption, x range (from 0) and
+/// axis titles, the range of log10 y, and the share of the plot (width, height) its legend
+/// needs.
+struct LogChart<'a> {
+    name: &'a str,
+    caption: &'a str,
+    x_top: f64,
+    x_desc: &'a str,
+    y_desc: &'a str,
+    log_y: (f64, f64),
+    legend: (f64, f64),
+}
+
+/// Labelled lines against a log y axis, the legend where the lines leave room (PNG bytes):
+/// the r-table's and the active rounds' charts.
+fn log_lines_png(c: &LogChart, lines: Vec<LogLine>) -> Result<Vec<u8>, PlotError> {
+    let (ylo, yhi) = c.log_y;
+    render(c.name, CHART_SIZE, |root| {
         let mut chart = ChartBuilder::on(root)
-            .caption("CIE r-table (observer at 1°)", (FAMILY, 20))
+            .caption(c.caption, (FAMILY, 20))
             .margin(14)
             .x_label_area_size(36)
             .y_label_area_size(60)
-            .build_cartesian_2d(0f64..12f64, LogAxis::new(ylo, yhi))?;
+            .build_cartesian_2d(0f64..c.x_top, LogAxis::new(ylo, yhi))?;
         chart
             .configure_mesh()
             .light_line_style(RGBColor(238, 238, 238))
-            .x_desc("tan γ")
-            .y_desc("r × 10⁴, log scale")
+            .x_desc(c.x_desc)
+            .y_desc(c.y_desc)
             .y_label_formatter(&|t| tick_label(*t))
             .label_style((FAMILY, 12))
             .draw()?;
         let mut all = Vec::new();
-        for (n, &beta) in shown.iter().enumerate() {
-            let Some(col) = t.beta.iter().position(|&b| b == beta) else {
-                continue;
-            };
-            let colour = LINE_COLOURS[n % LINE_COLOURS.len()];
-            let pts: Vec<(f64, f64)> = t
+        for line in lines {
+            let colour = line.colour;
+            all.extend(
+                line.points
+                    .iter()
+                    .map(|&(x, y)| (x / c.x_top, (y - ylo) / (yhi - ylo).max(1e-12))),
+            );
+            if line.dots {
+                chart.draw_series(
+                    line.points
+                        .iter()
+                        .map(|&p| Circle::new(p, 3, colour.filled())),
+                )?;
+            }
+            chart
+                .draw_series(LineSeries::new(line.points, colour))?
+                .label(line.label)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour));
+        }
+        draw_legend(&mut chart, legend_corner(&all, c.legend.0, c.legend.1))?;
+        Ok(())
+    })
+}
+
+/// The r-table: r·10⁴ against tan γ for several β (PNG bytes).
+pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
+    let shown = [0.0, 10.0, 20.0, 45.0, 90.0, 180.0];
+    let yr = log_range(t.r.iter().flatten().copied());
+    let mut lines = Vec::new();
+    for (n, &beta) in shown.iter().enumerate() {
+        let Some(col) = t.beta.iter().position(|&b| b == beta) else {
+            continue;
+        };
+        lines.push(LogLine {
+            label: format!("β = {beta}°"),
+            colour: LINE_COLOURS[n % LINE_COLOURS.len()],
+            points: t
                 .tan_gamma
                 .iter()
                 .zip(&t.r)
                 .map(|(&x, row)| (x, row[col]))
                 .filter(|p| p.1 > 0.0)
                 .map(|(x, r)| (x, r.log10()))
-                .collect();
-            all.extend(
-                pts.iter()
-                    .map(|&(x, y)| (x / 12.0, (y - ylo) / (yhi - ylo).max(1e-12))),
-            );
-            chart
-                .draw_series(LineSeries::new(pts, colour))?
-                .label(format!("β = {beta}°"))
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour));
-        }
-        draw_legend(&mut chart, legend_corner(&all, 0.22, 0.4))?;
-        Ok(())
-    })
+                .collect(),
+            dots: false,
+        });
+    }
+    let chart = LogChart {
+        name: "r-table",
+        caption: "CIE r-table (observer at 1°)",
+        x_top: 12.0,
+        x_desc: "tan γ",
+        y_desc: "r × 10⁴, log scale",
+        log_y: (yr.start.log10(), yr.end.log10()),
+        legend: (0.22, 0.4),
+    };
+    log_lines_png(&chart, lines)
 }
 
 /// An active run's targeted uncertainties (relative, k = 1, log scale) against the instrument
@@ -510,44 +563,31 @@ pub fn rounds_png(rounds: &[crate::active::RoundRecord]) -> Result<Vec<u8>, Plot
         .flat_map(|r| Quantity::ALL.map(|q| 100.0 * r.u.get(q)))
         .filter(|v| v.is_finite() && *v > 0.0);
     let yr = log_range(values);
-    let (ylo, yhi) = (yr.start.log10(), yr.end.log10());
-    render("rounds", CHART_SIZE, |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption("Targeted uncertainties after each round", (FAMILY, 20))
-            .margin(14)
-            .x_label_area_size(36)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0f64..x_top, LogAxis::new(ylo, yhi))?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(238, 238, 238))
-            .x_desc("instrument time (h)")
-            .y_desc("relative standard uncertainty (%), log scale")
-            .y_label_formatter(&|t| tick_label(*t))
-            .label_style((FAMILY, 12))
-            .draw()?;
-        let mut all = Vec::new();
-        for (n, q) in Quantity::ALL.into_iter().enumerate() {
-            let colour = LINE_COLOURS[n % LINE_COLOURS.len()];
-            let pts: Vec<(f64, f64)> = rounds
+    let lines = Quantity::ALL
+        .into_iter()
+        .enumerate()
+        .map(|(n, q)| LogLine {
+            label: q.label().to_string(),
+            colour: LINE_COLOURS[n % LINE_COLOURS.len()],
+            points: rounds
                 .iter()
                 .map(|r| (r.instrument_secs / 3600.0, 100.0 * r.u.get(q)))
                 .filter(|p| p.1.is_finite() && p.1 > 0.0)
                 .map(|(x, v)| (x, v.log10()))
-                .collect();
-            all.extend(
-                pts.iter()
-                    .map(|&(x, y)| (x / x_top, (y - ylo) / (yhi - ylo).max(1e-12))),
-            );
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
-            chart
-                .draw_series(LineSeries::new(pts, colour))?
-                .label(q.label())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour));
-        }
-        draw_legend(&mut chart, legend_corner(&all, 0.25, 0.3))?;
-        Ok(())
-    })
+                .collect(),
+            dots: true,
+        })
+        .collect();
+    let chart = LogChart {
+        name: "rounds",
+        caption: "Targeted uncertainties after each round",
+        x_top,
+        x_desc: "instrument time (h)",
+        y_desc: "relative standard uncertainty (%), log scale",
+        log_y: (yr.start.log10(), yr.end.log10()),
+        legend: (0.25, 0.3),
+    };
+    log_lines_png(&chart, lines)
 }
 
 /// The lighting angles worth a slice plot: the raw data's own θi, or every 10° without raw.
@@ -630,10 +670,27 @@ mod tests {
     fn every_plot_decodes_with_its_size_and_is_not_blank() {
         let (t, raw) = lambert_like();
         let rt = RTable::of(&|a, b, c| t.lookup(a, b, c));
+        let rounds: Vec<crate::active::RoundRecord> = (1..=3)
+            .map(|r| crate::active::RoundRecord {
+                round: r,
+                points: 100,
+                measured: 100 * r,
+                instrument_secs: 1000.0 * r as f64,
+                compute_secs: 0.1,
+                u: crate::active::Uncertainties {
+                    rl30m: 0.3 / r as f64,
+                    q0: 0.01,
+                    s1: 0.02,
+                    retro: 0.05,
+                    table: 0.008,
+                },
+            })
+            .collect();
         for (bytes, size) in [
             (slice_png(&t, &raw, 40.0).unwrap(), SLICE_SIZE),
             (rho_png(&t).unwrap(), CHART_SIZE),
             (rtable_png(&rt).unwrap(), CHART_SIZE),
+            (rounds_png(&rounds).unwrap(), CHART_SIZE),
         ] {
             let (w, h, px) = decode(&bytes);
             assert_eq!((w, h), size);

@@ -628,8 +628,6 @@ pub fn to_text(points: &[PlanPoint], comment: &str) -> String {
 mod tests {
     use super::*;
 
-    /// One check for the command line and the config: each bad setting is named, a good
-    /// request gives its budget.
     /// With the light (θi = 0) or the detector (θr = 0) along the normal every azimuth is
     /// the same geometry: the adaptive plan keeps three of them (0, 90, 180), not thirteen.
     #[test]
@@ -645,6 +643,8 @@ mod tests {
         assert!(at_normal < 70, "{at_normal} points at θi = 0 (was 166)");
     }
 
+    /// One check for the command line and the config: each bad setting is named, a good
+    /// request gives its budget.
     #[test]
     fn requests_are_checked_once_for_both_sides() {
         let m = MotionProfile::default();

@@ -214,3 +214,43 @@ fn print_presets() {
         );
     }
 }
+
+/// `marking-double`'s narrow peak (0.8° wide) lies inside the 2.5° retro cone that no plan may
+/// enter. Its twin without that peak differs from it, on every point a plan can reach (θi to
+/// 85°, θr to 89°, a 1° × 2.5° mesh), by far less than the 2 % noise of the harnesses (at most
+/// 0.06 %), yet at the RL 30 m geometry (α = 1.05°) the twin reads q = 3.80 sr⁻¹ against
+/// 10.02. No completion of measured data can tell the two apart, and whatever value a table
+/// holds there is at least 45 % off on one of them (5.51, the value equally far from both).
+/// The twin is the family the default method was designed on (an exponential lobe on a
+/// Lambert base). This is the measurement behind the RL 30 m rows of docs/accuracy.md for
+/// this surface.
+#[test]
+fn marking_double_is_its_broad_lobe_alone_wherever_a_plan_reaches() {
+    let double = Model::preset("marking-double").unwrap();
+    let mut twin = double.clone();
+    let mut narrow = 0;
+    for t in &mut twin.terms {
+        if let Term::TwoScaleRetro(r) = t {
+            r.k_narrow = 0.0;
+            narrow += 1;
+        }
+    }
+    assert_eq!(narrow, 1, "marking-double has one two-scale lobe");
+    let mut worst: f64 = 0.0;
+    for i in 0..=34 {
+        let ti = 2.5 * i as f64;
+        for j in 0..=72 {
+            let phr = 2.5 * j as f64;
+            for tr in 0..=89 {
+                let tr = tr as f64;
+                if Geometry::new(ti, phr, tr).alpha_deg() < 2.5 {
+                    continue;
+                }
+                worst = worst.max(double.q(ti, phr, tr) / twin.q(ti, phr, tr) - 1.0);
+            }
+        }
+    }
+    assert!(worst < 1e-3, "the twins differ by {worst} somewhere reachable");
+    let (a, b) = (rl30(&double), rl30(&twin));
+    assert!(b < 0.5 * a, "RL 30 m: {a} and twin {b}");
+}

@@ -425,7 +425,7 @@ pub(super) fn finish_slice(
     let value = |(px, py): (f64, f64)| {
         let v = match &shepard {
             Ok(s) => s
-                .eval_bounded(px, py)
+                .eval_limited(px, py)
                 .unwrap_or_else(|| inverse_distance(x, y, f, px, py)),
             Err(_) => inverse_distance(x, y, f, px, py),
         };

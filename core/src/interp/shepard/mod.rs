@@ -295,6 +295,46 @@ impl CubicShepard {
         }
     }
 
+    /// Like [`eval_bounded`](Self::eval_bounded), the result then limited to the range of the
+    /// values of the point's enclosing nodes: in each quadrant around the point, the nearest
+    /// node whose weight disk holds it. Each nodal cubic is bounded by the data it was fitted
+    /// to, but where the nodes are sparse those data reach far (a specular peak 15° of
+    /// azimuth away), and the blend of such cubics can exceed every node around the point by
+    /// a factor of ten in a gap of the plan; between its enclosing nodes the interpolant now
+    /// stays within their values, a limiter in the sense of monotone schemes. Still exact at
+    /// the nodes and continuous; an extremum between nodes is cut to the largest (smallest)
+    /// enclosing value. Where fewer than two quadrants hold a node (the edge of the data), the
+    /// value is left as it is.
+    pub fn eval_limited(&self, px: f64, py: f64) -> Option<f64> {
+        let (mut sw, mut swc) = (0.0, 0.0);
+        // Per quadrant: squared distance and value of the nearest node.
+        let mut nearest = [(f64::INFINITY, 0.0); 4];
+        let visited = self.geometry.terms(px, py, |k, dx, dy, w| {
+            sw += w;
+            swc += w * self.nodal(k, dx, dy, true);
+            // dx, dy run from the node to the point: the node lies at (−dx, −dy).
+            let q = usize::from(dx <= 0.0) + 2 * usize::from(dy <= 0.0);
+            let d2 = dx * dx + dy * dy;
+            if d2 < nearest[q].0 {
+                nearest[q] = (d2, self.f[k]);
+            }
+        });
+        match visited {
+            Err(k) => Some(self.f[k]),
+            Ok(()) => (sw > 0.0).then(|| {
+                let v = swc / sw;
+                let found = nearest.iter().filter(|n| n.0.is_finite());
+                if found.clone().count() < 2 {
+                    return v;
+                }
+                let (lo, hi) = found.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), n| {
+                    (lo.min(n.1), hi.max(n.1))
+                });
+                v.max(lo).min(hi)
+            }),
+        }
+    }
+
     /// Node `k`'s nodal function at offset (`dx`, `dy`) from it.
     fn nodal(&self, k: usize, dx: f64, dy: f64, bounded: bool) -> f64 {
         let a = &self.a[k];
@@ -704,6 +744,79 @@ mod tests {
             + 0.75 * (-(9.0 * x + 1.0).powi(2) / 49.0 - (9.0 * y + 1.0) / 10.0).exp()
             + 0.5 * (-((9.0 * x - 7.0).powi(2) + (9.0 * y - 3.0).powi(2)) / 4.0).exp()
             - 0.2 * (-(9.0 * x - 4.0).powi(2) - (9.0 * y - 7.0).powi(2)).exp()
+    }
+
+    /// Nodes on arcs of a polar plan (radius 60…85 every 5) at azimuths that leave a 15° gap
+    /// (150 → 165) below a sharp ridge at 180 (values are a log-scale specular peak rising
+    /// 4 over its last 15°), mirrored across the plane as the slices are.
+    fn ridge() -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let (mut x, mut y, mut f) = (Vec::new(), Vec::new(), Vec::new());
+        for phi in [
+            105.0, 120.0, 135.0, 150.0, 165.0, 170.0, 174.0, 177.0, 180.0, 183.0, 186.0, 190.0,
+            195.0,
+        ] {
+            for r in [60.0, 65.0, 70.0, 75.0, 80.0, 85.0] {
+                let p: f64 = f64::to_radians(phi);
+                x.push(r * p.cos());
+                y.push(r * p.sin());
+                let off: f64 = (180.0f64 - phi).abs();
+                f.push(-4.0 + 4.0 * (-(off / 9.0).powi(2)).exp() + 0.02 * (r - 60.0));
+            }
+        }
+        (x, y, f)
+    }
+
+    /// In the gap the nodal cubics of the ridge's flank, bounded only by the data they were
+    /// fitted to (which reach the ridge), carry the blend far above every node around the gap;
+    /// the limited evaluation stays within the enclosing nodes and near the truth.
+    #[test]
+    fn the_limited_evaluation_does_not_overshoot_a_gap_below_a_ridge() {
+        let (x, y, f) = ridge();
+        let s = CubicShepard::new(&x, &y, &f).unwrap();
+        // The largest value on the arcs that bound the gap (φ = 150 and 165).
+        let bound = -4.0 + 4.0 * (-(15.0f64 / 9.0).powi(2)).exp() + 0.02 * 25.0;
+        let mut overshoot: f64 = 0.0;
+        for phi in [157.5f64, 160.0] {
+            for r in [62.5, 67.5, 72.5, 77.5, 82.5] {
+                let p = phi.to_radians();
+                let (px, py) = (r * p.cos(), r * p.sin());
+                let truth = -4.0 + 4.0 * (-((180.0 - phi) / 9.0).powi(2)).exp() + 0.02 * (r - 60.0);
+                let b = s.eval_bounded(px, py).unwrap();
+                let l = s.eval_limited(px, py).unwrap();
+                overshoot = overshoot.max(b - bound);
+                assert!(l <= bound + 1e-12, "φ {phi}, r {r}: {l} above {bound}");
+                assert!((l - truth).abs() < 0.3, "φ {phi}, r {r}: {l} vs {truth}");
+            }
+        }
+        assert!(
+            overshoot > 0.8,
+            "the bounded cubics overshoot by only {overshoot}"
+        );
+    }
+
+    /// Exact at the nodes, and on smooth, evenly scattered data the limiter rarely acts.
+    #[test]
+    fn the_limited_evaluation_is_exact_at_nodes_and_leaves_smooth_data_alone() {
+        let (x, y) = halton(120);
+        let f: Vec<f64> = x.iter().zip(&y).map(|(&a, &b)| franke(a, b)).collect();
+        let s = CubicShepard::new(&x, &y, &f).unwrap();
+        for k in 0..x.len() {
+            assert_eq!(s.eval_limited(x[k], y[k]), Some(f[k]));
+        }
+        let (mut same, mut total) = (0, 0);
+        for i in 1..40 {
+            for j in 1..40 {
+                let (px, py) = (i as f64 / 40.0, j as f64 / 40.0);
+                let (b, l) = (s.eval_bounded(px, py), s.eval_limited(px, py));
+                total += 1;
+                same += usize::from(b == l);
+            }
+        }
+        assert!(
+            same * 10 >= total * 8,
+            "the limiter acted at {} of {total} points",
+            total - same
+        );
     }
 
     #[test]

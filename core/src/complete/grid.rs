@@ -5,6 +5,14 @@ use crate::table::Axes;
 use crate::tabulate::{self, Tabulated};
 use crate::ParseNameError;
 
+/// The finest uniform step (degrees) a table may be asked for: 0.25° is 361 × 721 × 357 = 93 M
+/// cells, about 1.5 GB while it is completed (11 s on the project's 2-core machine); each
+/// halving of the step multiplies both by eight, and 0.05° would need ~90 GB — refused when
+/// the flag or config is read, not after a night of measuring.
+pub const MIN_STEP: f64 = 0.25;
+/// The coarsest uniform step (degrees).
+pub const MAX_STEP: f64 = 45.0;
+
 /// Which grid the completed table is written on.
 #[derive(Debug, Clone, PartialEq, Default, serde::Deserialize)]
 #[serde(try_from = "String")]
@@ -61,11 +69,14 @@ impl std::str::FromStr for GridSpec {
             "measured" => Ok(GridSpec::Measured),
             "adaptive" => Ok(GridSpec::Adaptive),
             step => match step.parse::<f64>() {
-                Ok(s) if s.is_finite() && (0.05..=45.0).contains(&s) => Ok(GridSpec::Uniform(s)),
+                Ok(s) if s.is_finite() && (MIN_STEP..=MAX_STEP).contains(&s) => {
+                    Ok(GridSpec::Uniform(s))
+                }
                 _ => Err(ParseNameError {
                     what: "grid",
                     value: step.to_string(),
-                    expected: "measured, adaptive, default, or a step in degrees from 0.05 to 45",
+                    expected: "measured, adaptive, default, or a step in degrees from 0.25 \
+                               (a 93 M-cell table; finer would need tens of GB) to 45",
                 }),
             },
         }
@@ -111,7 +122,7 @@ pub(super) fn grid_axes(
     match g {
         GridSpec::Default => grid_axes(tab, default, &GridSpec::Adaptive),
         GridSpec::Uniform(step) => {
-            if !(step.is_finite() && *step >= 0.05 && *step <= 45.0) {
+            if !(step.is_finite() && *step >= MIN_STEP && *step <= MAX_STEP) {
                 return Err(GridError { axis: "step" });
             }
             Ok(Axes {
@@ -137,6 +148,21 @@ pub(super) fn grid_axes(
                 }
             }
             Ok(a.clone())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_step_finer_than_the_machine_can_hold_is_refused_when_named() {
+        assert_eq!("0.25".parse::<GridSpec>(), Ok(GridSpec::Uniform(0.25)));
+        assert_eq!("45".parse::<GridSpec>(), Ok(GridSpec::Uniform(45.0)));
+        for bad in ["0.05", "0.2", "0", "-1", "46", "nan", "inf"] {
+            let e = bad.parse::<GridSpec>().unwrap_err();
+            assert!(e.to_string().contains("0.25"), "{bad}: {e}");
         }
     }
 }

@@ -250,7 +250,10 @@ fn marking_double_is_its_broad_lobe_alone_wherever_a_plan_reaches() {
             }
         }
     }
-    assert!(worst < 1e-3, "the twins differ by {worst} somewhere reachable");
+    assert!(
+        worst < 1e-3,
+        "the twins differ by {worst} somewhere reachable"
+    );
     let (a, b) = (rl30(&double), rl30(&twin));
     assert!(b < 0.5 * a, "RL 30 m: {a} and twin {b}");
 }

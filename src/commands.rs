@@ -78,6 +78,45 @@ fn write_with(path: &Path, f: impl FnOnce() -> std::io::Result<()>) -> Result<()
     })
 }
 
+/// Whether `a` and `b` name the same file: by their canonical paths where they exist, else
+/// by the canonical parent directory and the file name (an output not written yet).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let key = |p: &Path| {
+        p.canonicalize().ok().or_else(|| {
+            let parent = match p.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d,
+                _ => Path::new("."),
+            };
+            Some(parent.canonicalize().ok()?.join(p.file_name()?))
+        })
+    };
+    match (key(a), key(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// Refuses outputs that would overwrite an input or one another: a completion written over
+/// its raw measurements would lose them.
+fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandError> {
+    for (i, o) in outputs.iter().enumerate() {
+        if let Some(input) = inputs.iter().find(|p| same_file(p, o)) {
+            return Err(CommandError::Usage(format!(
+                "{} is an input of this command: writing an output there would overwrite it \
+                 (name another output file)",
+                input.display()
+            )));
+        }
+        if let Some(other) = outputs[..i].iter().find(|p| same_file(p, o)) {
+            return Err(CommandError::Usage(format!(
+                "{} is named for two outputs (give each its own file)",
+                other.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Logs at debug level how long a step took (`RUST_LOG=debug`: where the time of a command
 /// goes).
 fn debug_time(what: &str, since: Instant) {
@@ -93,6 +132,13 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
                 .into(),
         ));
     }
+    let bsdf_path = bsdf_output(job);
+    let outputs: Vec<&Path> = [&bsdf_path, &job.tsv, &job.zemax]
+        .into_iter()
+        .flatten()
+        .map(PathBuf::as_path)
+        .collect();
+    distinct_outputs(&[&job.raw], &outputs)?;
     let read = Instant::now();
     let samples = raw::read_raw(&job.raw, job.layout)?;
     debug_time("read the raw file", read);
@@ -180,6 +226,15 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
     })
 }
 
+/// The BSDF file `gonio complete` writes: the one named, or with no output named at all the raw
+/// file's name with extension `.bsdf`.
+fn bsdf_output(job: &CompleteJob) -> Option<PathBuf> {
+    match (&job.bsdf, &job.tsv, &job.zemax) {
+        (None, None, None) => Some(job.raw.with_extension("bsdf")),
+        (b, _, _) => b.clone(),
+    }
+}
+
 /// The summary's ρ(θi) line, then the files `gonio complete` writes, each with its `wrote`
 /// line.
 fn write_outputs(
@@ -211,11 +266,7 @@ fn write_outputs(
             .collect();
         lines.push(format!("ρ(θi): {}", rho.join(", ")));
     }
-    let bsdf_path = match (&job.bsdf, &job.tsv, &job.zemax) {
-        (None, None, None) => Some(job.raw.with_extension("bsdf")),
-        (b, _, _) => b.clone(),
-    };
-    if let Some(p) = &bsdf_path {
+    if let Some(p) = &bsdf_output(job) {
         write(p, &|| bsdf::write_with_tis(p, t, "Measured", rho_all))?;
         lines.push(format!("wrote {}", p.display()));
     }
@@ -345,6 +396,8 @@ pub fn rtable_file(
     rtb: Option<&Path>,
     name: Option<&str>,
 ) -> Result<String, CommandError> {
+    let outputs: Vec<&Path> = [output, rtb].into_iter().flatten().collect();
+    distinct_outputs(&[table], &outputs)?;
     let (t, u) =
         crate::formats::read_table_with_u(table).map_err(|e| CommandError::Usage(e.to_string()))?;
     let rt = crate::road::RTable::of(&|a, b, c| t.lookup(a, b, c));

@@ -198,7 +198,13 @@ fn default_method_on_a_uniform_grid_is_positive_and_reciprocal() {
 
 #[test]
 fn bad_method_or_grid_is_a_usage_error() {
-    for args in [["--method", "magic"], ["--grid", "0"], ["--grid", "fine"]] {
+    for args in [
+        ["--method", "magic"],
+        ["--grid", "0"],
+        ["--grid", "fine"],
+        // Finer than a table the machine can hold: refused before anything is read.
+        ["--grid", "0.05"],
+    ] {
         gonio()
             .arg("complete")
             .arg(fixture_raw())
@@ -207,6 +213,49 @@ fn bad_method_or_grid_is_a_usage_error() {
             .code(2)
             .stderr(predicate::str::contains(args[1]));
     }
+}
+
+/// An output named like an input, or two outputs named alike, is refused before anything is
+/// written: the raw measurements are never overwritten (the default output of a raw file
+/// named `*.bsdf` is that file itself).
+#[test]
+fn an_output_over_an_input_or_another_output_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("raw.bsdf");
+    std::fs::copy(fixture_raw(), &raw).unwrap();
+    let before = std::fs::read(&raw).unwrap();
+    let cases: [&[&str]; 3] = [
+        &[],
+        &["-o", "raw.bsdf"],
+        &["-o", "out.bsdf", "--table", "./out.bsdf"],
+    ];
+    for args in cases {
+        gonio()
+            .current_dir(d.path())
+            .args(["complete", "raw.bsdf"])
+            .args(args)
+            .assert()
+            .code(2)
+            .stderr(
+                predicate::str::contains("raw.bsdf is an input").or(predicate::str::contains(
+                    "out.bsdf is named for two outputs",
+                )),
+            );
+        assert_eq!(std::fs::read(&raw).unwrap(), before, "{args:?}");
+    }
+    assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+    // rtable: the r-table over the table it reads.
+    let tsv = d.path().join("t.tsv");
+    std::fs::write(&tsv, "ti\tphr\ttr\tq\n").unwrap();
+    gonio()
+        .args(["rtable"])
+        .arg(&tsv)
+        .arg("-o")
+        .arg(&tsv)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("is an input"));
+    assert_eq!(std::fs::read(&tsv).unwrap(), b"ti\tphr\ttr\tq\n");
 }
 
 /// `gonio rtable` and `gonio plot` on a table completed from the paper's fixture.

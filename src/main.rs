@@ -11,6 +11,29 @@ use gonio::config::Config;
 mod cli;
 use cli::{Cli, Command, LogFormat};
 
+/// `print!` / `println!` / `eprintln!` that never panic. Rust ignores SIGPIPE, so a write to
+/// a closed pipe (`gonio … | head`) fails with EPIPE, and the std macros panic on it: a
+/// crash with exit 101 for output nobody reads any more. What could not be written is
+/// dropped; the exit code stays the command's.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+macro_rules! errln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 /// Colour on stderr only when it is a terminal and `NO_COLOR` is unset or empty
 /// (<https://no-color.org> convention).
 fn colour_wanted(stderr_is_terminal: bool, no_color: Option<std::ffi::OsString>) -> bool {
@@ -37,7 +60,7 @@ fn init_logging(format: LogFormat) {
 }
 
 fn fail(e: &dyn std::fmt::Display, input: bool) -> ExitCode {
-    eprintln!("error: {e}");
+    errln!("error: {e}");
     ExitCode::from(if input { 2 } else { 1 })
 }
 
@@ -65,17 +88,17 @@ fn main() -> ExitCode {
         Command::Complete(args) => match args.job() {
             Ok(job) => finish(commands::complete_file(&job), input, |s| {
                 s.warnings.iter().for_each(|w| tracing::warn!("{w}"));
-                s.lines.iter().for_each(|l| println!("{l}"));
+                s.lines.iter().for_each(|l| outln!("{l}"));
             }),
             Err(e) => fail(&e, true),
         },
         Command::Plan(args) => {
             let job = commands::PlanJob::from(args);
             finish(commands::plan_file(&job), input, |plan| {
-                plan.notes.iter().for_each(|n| eprintln!("note: {n}"));
+                plan.notes.iter().for_each(|n| errln!("note: {n}"));
                 match &job.output {
-                    Some(p) => println!("{}\nwrote {}", plan.summary, p.display()),
-                    None => print!("{}", plan.text),
+                    Some(p) => outln!("{}\nwrote {}", plan.summary, p.display()),
+                    None => out!("{}", plan.text),
                 }
             })
         }
@@ -98,7 +121,7 @@ fn main() -> ExitCode {
             finish(
                 run,
                 |e| e.is_input_error(),
-                |out| println!("{}", out.summary()),
+                |out| outln!("{}", out.summary()),
             )
         }
         Command::Rtable {
@@ -109,12 +132,12 @@ fn main() -> ExitCode {
         } => {
             let (output, rtb, name) = (output.as_deref(), rtb.as_deref(), name.as_deref());
             let done = commands::rtable_file(&table, output, rtb, name);
-            finish(done, input, |text| print!("{text}"))
+            finish(done, input, |text| out!("{text}"))
         }
         Command::Plot { table, raw, output } => {
             let done = commands::plot_file(&table, raw.as_deref(), &output);
             finish(done, input, |files| {
-                files.iter().for_each(|f| println!("{}", f.display()))
+                files.iter().for_each(|f| outln!("{}", f.display()))
             })
         }
         Command::Daemon { config } => {
@@ -129,7 +152,7 @@ fn main() -> ExitCode {
         Command::Status { config, last } => finish(
             Config::load(&config),
             |_| true,
-            |cfg| print!("{}", gonio::daemon::status(&cfg, last)),
+            |cfg| out!("{}", gonio::daemon::status(&cfg, last)),
         ),
     }
 }

@@ -31,21 +31,27 @@ static ACTIVE: Mutex<Option<indicatif::ProgressBar>> = Mutex::new(None);
 /// A `tracing` writer for stderr that lifts the progress bar (when one is shown) off the
 /// terminal while a log line is written and redraws it below, so no stale bar line is left
 /// among the log lines. Each log event arrives as one `write`, so a line is never split.
+///
+/// A line that cannot be written (stderr a closed pipe: `gonio run … 2>&1 | head`) is
+/// dropped and reported written: on an error `tracing-subscriber` prints a complaint with
+/// `eprintln!`, which panics on the same closed pipe and would end the acquisition. The run
+/// goes on without its log; its journal, state and report are files, not stderr.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StderrWriter;
 
 impl Write for StderrWriter {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let bar = ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).clone();
-        match bar {
-            Some(b) if !b.is_finished() => b.suspend(|| std::io::stderr().write_all(buf))?,
-            _ => std::io::stderr().write_all(buf)?,
-        }
+        let _ = match bar {
+            Some(b) if !b.is_finished() => b.suspend(|| std::io::stderr().write_all(buf)),
+            _ => std::io::stderr().write_all(buf),
+        };
         Ok(buf.len())
     }
 
     fn flush(&mut self) -> std::io::Result<()> {
-        std::io::stderr().flush()
+        let _ = std::io::stderr().flush();
+        Ok(())
     }
 }
 

@@ -167,6 +167,30 @@ fn dry_run_from_the_shipped_config() {
     assert!(run.join("plots/slice-ti-40.png").is_file());
 }
 
+/// stdout and stderr closed by their reader before the run starts (`gonio run … 2>&1 |
+/// head -1`): the log lines and the summary are lost, the run is not. It used to panic on the
+/// first log line ("failed printing to stderr"), exit 101, and leave a "running" run behind
+/// that blocked the next one.
+#[test]
+fn a_closed_log_pipe_does_not_end_the_run() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(d.path(), &small_plan(), "speed = \"instant\"", "");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .arg("run")
+        .arg(&cfg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status}");
+    let run = only_run(d.path());
+    assert_complete_table(&run);
+    assert_exactly_once(&run);
+}
+
 #[test]
 fn kill_9_then_resume_loses_and_duplicates_nothing() {
     let d = tempfile::tempdir().unwrap();

@@ -57,7 +57,10 @@ impl CommandError {
             self,
             CommandError::Input(_)
                 | CommandError::Usage(_)
-                | CommandError::Complete(complete::CompleteError::TooSparse { .. })
+                | CommandError::Complete(
+                    complete::CompleteError::TooSparse { .. }
+                        | complete::CompleteError::NoSignal { .. }
+                )
         )
     }
 }
@@ -117,6 +120,17 @@ fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandEr
     Ok(())
 }
 
+/// Whether the file's last byte is something other than a newline (an empty or unreadable
+/// file: no).
+fn ends_without_newline(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let mut last = [0u8];
+    f.seek(SeekFrom::End(-1)).is_ok() && f.read_exact(&mut last).is_ok() && last[0] != b'\n'
+}
+
 /// Logs at debug level how long a step took (`RUST_LOG=debug`: where the time of a command
 /// goes).
 fn debug_time(what: &str, since: Instant) {
@@ -142,6 +156,22 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
     let read = Instant::now();
     let samples = raw::read_raw(&job.raw, job.layout)?;
     debug_time("read the raw file", read);
+    let mut input_warnings = Vec::new();
+    let zeros = samples.iter().filter(|s| s.q == 0.0).count();
+    if zeros > 0 && zeros < samples.len() {
+        input_warnings.push(format!(
+            "{zeros} of {} measurements read q = 0 (a dark reading, or a line cut short): \
+             the completion takes them as the floor, far below their neighbours",
+            samples.len()
+        ));
+    }
+    if ends_without_newline(&job.raw) {
+        input_warnings.push(format!(
+            "{}: the last line has no newline; if this is the journal of a run that crashed, \
+             that line may be torn (`gonio run --resume` cuts it off)",
+            job.raw.display()
+        ));
+    }
     let started = Instant::now();
     let tab = tabulate::tabulate(&samples);
     let done = complete::complete_for(&tab, &job.options, job.scene.as_ref())?;
@@ -222,7 +252,7 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
     debug_time("the summary and the files", summary);
     Ok(CompleteSummary {
         lines,
-        warnings: done.warnings,
+        warnings: input_warnings.into_iter().chain(done.warnings).collect(),
     })
 }
 

@@ -487,3 +487,90 @@ fn the_default_table_states_each_cells_uncertainty() {
         .unwrap()
         .starts_with("ti\tphr\ttr\tq\n"));
 }
+
+/// The inputs that used to complete silently: a file without its header line (its first
+/// measurement was dropped as the header), readings of q = 0 and a last line without a newline
+/// (what a crashed run's journal ends in), a file of zeros only (a table of floors), and data
+/// at normal light only (a full table invented from one lighting angle).
+#[test]
+fn inputs_that_lose_or_invent_data_are_refused_or_warned_about() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture_raw()).unwrap();
+    let data: Vec<&str> = text.lines().skip(1).collect();
+    let out = d.path().join("out.bsdf");
+    // No header: refused at line 1.
+    let headless = d.path().join("headless.txt");
+    std::fs::write(&headless, data.join("\n") + "\n").unwrap();
+    gonio()
+        .arg("complete")
+        .arg(&headless)
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(
+            predicate::str::contains("headless.txt:1:").and(predicate::str::contains("header")),
+        );
+    // One q = 0 and no final newline: completed, both warned about.
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let last = lines.len() - 1;
+    let cut: Vec<&str> = lines[last].split_whitespace().take(3).collect();
+    lines[last] = format!("{} 0.", cut.join(" "));
+    let torn = d.path().join("torn.txt");
+    std::fs::write(&torn, lines.join("\n")).unwrap();
+    gonio()
+        .arg("complete")
+        .arg(&torn)
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success()
+        .stderr(
+            predicate::str::contains("1 of 3739 measurements read q = 0")
+                .and(predicate::str::contains("the last line has no newline")),
+        );
+    // Zeros only: refused, nothing written.
+    let zeros: Vec<String> = data
+        .iter()
+        .map(|l| {
+            let f: Vec<&str> = l.split_whitespace().take(3).collect();
+            format!("{} 0", f.join(" "))
+        })
+        .collect();
+    let dark = d.path().join("dark.txt");
+    std::fs::write(&dark, format!("# dark\n{}\n", zeros.join("\n"))).unwrap();
+    let dark_out = d.path().join("dark.bsdf");
+    gonio()
+        .arg("complete")
+        .arg(&dark)
+        .arg("-o")
+        .arg(&dark_out)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains(
+            "every one of the 3739 measured values is q = 0",
+        ));
+    assert!(!dark_out.exists());
+    // Normal light only: the rows above θi = 0 are said to be extrapolated.
+    let normal: Vec<&str> = data
+        .iter()
+        .copied()
+        .filter(|l| l.split_whitespace().next() == Some("0"))
+        .collect();
+    let at_normal = d.path().join("normal.txt");
+    std::fs::write(
+        &at_normal,
+        format!("# normal light\n{}\n", normal.join("\n")),
+    )
+    .unwrap();
+    gonio()
+        .arg("complete")
+        .arg(&at_normal)
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success()
+        .stderr(predicate::str::contains(
+            "no measurement with light above θi = 0°",
+        ));
+}

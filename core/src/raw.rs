@@ -71,7 +71,9 @@ fn err(path: &Path, line: Option<usize>, message: impl Into<String>) -> ParseErr
 }
 
 /// Splits `text` into numeric rows of exactly `N` columns, with their 1-based line numbers.
-/// The first line is always a comment; later `#` lines and blank lines are skipped.
+/// The first line is always a comment; later `#` lines and blank lines are skipped. A first
+/// line that reads as a row of `N` numbers is refused: a file without its header would
+/// otherwise lose its first measurement without a word.
 fn parse_rows<const N: usize>(
     text: &str,
     path: &Path,
@@ -81,7 +83,21 @@ fn parse_rows<const N: usize>(
     for (idx, raw_line) in text.split('\n').enumerate() {
         let lineno = idx + 1;
         let line = raw_line.strip_suffix('\r').unwrap_or(raw_line);
-        if idx == 0 || line.trim().is_empty() || line.trim_start().starts_with('#') {
+        if idx == 0 {
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            if fields.len() == N && fields.iter().all(|f| f.parse::<f64>().is_ok()) {
+                return Err(err(
+                    path,
+                    Some(1),
+                    format!(
+                        "reads as a data line ({what}), but the first line is the file's \
+                         header comment (any text): add one above the data"
+                    ),
+                ));
+            }
+            continue;
+        }
+        if line.trim().is_empty() || line.trim_start().starts_with('#') {
             continue;
         }
         let fields: Vec<&str> = line.split_whitespace().collect();

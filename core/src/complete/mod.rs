@@ -123,6 +123,16 @@ pub enum CompleteError {
     /// Nothing to complete.
     #[error("no samples to complete")]
     Empty,
+    /// Every measured value is 0: there is no reflection to complete (a dark or unpowered
+    /// detector, or a unit error), and a table of floors would read as data.
+    #[error(
+        "every one of the {input} measured values is q = 0: no reflection was measured (a dark \
+         or unpowered detector?); no table is written"
+    )]
+    NoSignal {
+        /// Points in the input.
+        input: usize,
+    },
     /// A requested grid axis is empty or not increasing.
     #[error(transparent)]
     BadGrid(#[from] GridError),
@@ -186,6 +196,9 @@ fn check_support(tab: &Tabulated, warnings: &mut Vec<String>) -> Result<(), Comp
         .copied()
         .max_by_key(|s| s.1)
         .unwrap_or((0.0, 0));
+    if tab.samples.iter().all(|s| s.q == 0.0) {
+        return Err(CompleteError::NoSignal { input: tab.n_input });
+    }
     if best < MIN_SLICE_DIRECTIONS {
         return Err(CompleteError::TooSparse {
             input: tab.n_input,
@@ -196,7 +209,13 @@ fn check_support(tab: &Tabulated, warnings: &mut Vec<String>) -> Result<(), Comp
             best_ti,
         });
     }
-    let max_ti = per_slice.iter().map(|s| s.0).fold(0.0, f64::max);
+    // The highest lighting angle whose slice can carry a surface: the reciprocal images of a
+    // few points (θi = θr of measurements at normal light, one direction each) carry none.
+    let max_ti = per_slice
+        .iter()
+        .filter(|s| s.1 >= MIN_SLICE_DIRECTIONS)
+        .map(|s| s.0)
+        .fold(0.0, f64::max);
     if max_ti < 80.0 {
         warnings.push(format!(
             "no measurement with light above θi = {max_ti}°: the table's rows from there to \

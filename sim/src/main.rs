@@ -68,6 +68,9 @@ async fn main() -> anyhow::Result<()> {
     use tokio::signal::unix::{signal, SignalKind};
     let mut term = signal(SignalKind::terminate())?;
     let mut interrupt = signal(SignalKind::interrupt())?;
+    if let Some(l) = &args.link {
+        check_link(l)?;
+    }
     let sim = PtySim::start(Device::new(cfg), args.speed, args.link.clone())
         .await
         .context("cannot open a pseudo-terminal")?;
@@ -97,4 +100,42 @@ async fn main() -> anyhow::Result<()> {
         let _ = std::fs::remove_file(l);
     }
     Ok(())
+}
+
+/// Refuses a `--link` path the simulator must not take: anything but a symlink there (it
+/// would be deleted), a symlink to a device that exists (another simulator's live link), or a
+/// directory that does not exist (the error would otherwise blame the pseudo-terminal). A
+/// dangling symlink — left by a simulator that was killed — is replaced.
+fn check_link(link: &std::path::Path) -> anyhow::Result<()> {
+    match std::fs::symlink_metadata(link) {
+        Ok(m) if !m.file_type().is_symlink() => {
+            bail!(
+                "--link {}: a file is there; the simulator only replaces its own symlink",
+                link.display()
+            )
+        }
+        Ok(_) if link.exists() => bail!(
+            "--link {}: the symlink points at {} (another simulator's pseudo-terminal?); remove \
+             it if that simulator has ended",
+            link.display(),
+            std::fs::read_link(link).map_or_else(|_| "?".into(), |t| t.display().to_string())
+        ),
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let dir = match link.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d,
+                _ => std::path::Path::new("."),
+            };
+            if dir.is_dir() {
+                Ok(())
+            } else {
+                bail!(
+                    "--link {}: directory {} does not exist",
+                    link.display(),
+                    dir.display()
+                )
+            }
+        }
+        Err(e) => bail!("--link {}: {e}", link.display()),
+    }
 }

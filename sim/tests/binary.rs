@@ -86,3 +86,55 @@ fn the_help_names_every_preset() {
         assert!(help.contains(name), "--help misses {name}: {help}");
     }
 }
+
+/// `--link` only ever replaces a dangling symlink: a file there is kept and refused (it was
+/// deleted), a live link is another simulator's, and a missing directory is named as such.
+#[test]
+fn the_link_never_replaces_what_is_not_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let refused = |link: &std::path::Path, says: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_gonio-sim"))
+            .args(["--pty", "--speed", "instant", "--link"])
+            .arg(link)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{link:?} accepted");
+        assert!(err.contains(says), "{link:?}: {err}");
+    };
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "important").unwrap();
+    refused(&file, "a file is there");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "important");
+    let live = dir.path().join("live");
+    std::os::unix::fs::symlink(&file, &live).unwrap();
+    refused(&live, "another simulator");
+    assert!(std::fs::symlink_metadata(&live)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    refused(&dir.path().join("no/such/dir/goni"), "does not exist");
+    // A dangling link (a simulator killed before it could remove it) is taken over.
+    let stale = dir.path().join("stale");
+    std::os::unix::fs::symlink(dir.path().join("gone"), &stale).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gonio-sim"))
+        .args(["--pty", "--speed", "instant", "--link"])
+        .arg(&stale)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut path = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut path)
+        .unwrap();
+    assert_eq!(
+        std::fs::read_link(&stale).unwrap().to_str().unwrap(),
+        path.trim()
+    );
+    Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status()
+        .unwrap();
+    assert!(child.wait().unwrap().success());
+}

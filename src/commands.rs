@@ -431,6 +431,25 @@ pub fn rtable_file(
     let (t, u) =
         crate::formats::read_table_with_u(table).map_err(|e| CommandError::Usage(e.to_string()))?;
     let rt = crate::road::RTable::of(&|a, b, c| t.lookup(a, b, c));
+    // A table whose values where the road numbers read them are negative or not finite (an
+    // edited file, or the paper method's spline swinging below zero at grazing) gives no
+    // road numbers: a negative Q0 and a class would go into the lighting software.
+    let bad: Vec<(f64, f64, f64)> = rt
+        .tan_gamma
+        .iter()
+        .zip(&rt.r)
+        .flat_map(|(&tg, row)| rt.beta.iter().zip(row).map(move |(&b, &r)| (b, tg, r)))
+        .filter(|&(_, _, r)| !(r.is_finite() && r >= 0.0))
+        .collect();
+    if let Some(&(beta, tan_gamma, r)) = bad.first() {
+        return Err(CommandError::Usage(format!(
+            "{}: {} of the r-table's values are negative or not finite (first r·10⁴ = {r:.4} at \
+             β = {beta}°, tan γ = {tan_gamma}): the table is no reflectance there, and no road \
+             numbers are computed from it (a table completed by the default method has none)",
+            table.display(),
+            bad.len()
+        )));
+    }
     let ind = crate::road::Indicators::of_table(&t);
     let ind_u = u
         .as_ref()

@@ -574,3 +574,37 @@ fn inputs_that_lose_or_invent_data_are_refused_or_warned_about() {
             "no measurement with light above θi = 0°",
         ));
 }
+
+/// `gonio rtable` on a table that is no reflectance where the road numbers read it (negative
+/// values on the observer's row θr = 89°): refused, naming the file, not turned into a
+/// negative Q0 and a road class.
+#[test]
+fn rtable_refuses_a_table_with_negative_values_where_it_reads() {
+    let d = tempfile::tempdir().unwrap();
+    let tsv = d.path().join("t.tsv");
+    gonio()
+        .args(["complete", "--method", "paper", "--grid", "measured"])
+        .arg(fixture_raw())
+        .arg("--table")
+        .arg(&tsv)
+        .assert()
+        .success();
+    gonio().arg("rtable").arg(&tsv).assert().success();
+    let text = std::fs::read_to_string(&tsv).unwrap();
+    let edited: Vec<String> = text
+        .lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split('\t').collect();
+            if f.len() >= 4 && f[2] == "89" {
+                f[3] = "-0.5";
+            }
+            f.join("\t")
+        })
+        .collect();
+    let bad = d.path().join("negative.tsv");
+    std::fs::write(&bad, edited.join("\n") + "\n").unwrap();
+    gonio().arg("rtable").arg(&bad).assert().code(2).stderr(
+        predicate::str::contains("negative.tsv")
+            .and(predicate::str::contains("negative or not finite")),
+    );
+}

@@ -43,12 +43,14 @@ pub enum RunError {
     #[error(transparent)]
     Plan(#[from] raw::ParseError),
     /// An unfinished run exists and neither --resume nor --fresh was given.
-    #[error("campaign '{campaign}' has an unfinished run at {dir}: continue it with --resume (or start another with --fresh)")]
+    #[error("campaign '{campaign}' has an unfinished run at {dir} ({state}): continue it with --resume (once the cause is mended, if it failed), or start another with --fresh")]
     Unfinished {
         /// Campaign.
         campaign: String,
         /// Its directory.
         dir: PathBuf,
+        /// Its status and why it stopped, as `state.json` has them.
+        state: String,
     },
     /// The run is in use by another process.
     #[error(transparent)]
@@ -188,10 +190,18 @@ pub async fn run(
         (Some(dir), true) => resume_dir(dir, locked.expect("locked above"))?,
         (None, true) => return Err(RunError::NothingToResume(campaign.name.clone())),
         (Some(dir), false) if !opts.fresh => {
+            let state = match rundir::read_state(&dir) {
+                Ok(s) => match &s.message {
+                    Some(m) => format!("{}: {m}", rundir::status_name(s.status)),
+                    None => rundir::status_name(s.status).to_string(),
+                },
+                Err(_) => "no readable state.json".to_string(),
+            };
             return Err(RunError::Unfinished {
                 campaign: campaign.name.clone(),
                 dir,
-            })
+                state,
+            });
         }
         _ => blocking(|| {
             new_dir(

@@ -477,6 +477,37 @@ impl Config {
         c.output.as_ref().unwrap_or(&self.output).join(&c.name)
     }
 
+    /// Checks that the output directories can be written (created if missing): of campaign
+    /// `only`, or of every campaign. Errors name the config file and the key, before any run
+    /// directory is made.
+    pub fn check_outputs(&self, only: Option<&str>) -> Result<(), ConfigError> {
+        let writable = |dir: &Path| {
+            std::fs::create_dir_all(dir).and_then(|_| tempfile::tempfile_in(dir).map(drop))
+        };
+        let at = |key: String, dir: &Path, e: std::io::Error| {
+            ConfigError::new(
+                &self.source,
+                Some(key),
+                format!("cannot write in {}: {e}", dir.display()),
+            )
+        };
+        let chosen = |c: &Campaign| only.is_none_or(|n| n == c.name);
+        if self
+            .campaigns
+            .iter()
+            .any(|c| chosen(c) && c.output.is_none())
+        {
+            writable(&self.output).map_err(|e| at("output".into(), &self.output, e))?;
+        }
+        for (i, c) in self.campaigns.iter().enumerate() {
+            if let Some(out) = c.output.as_ref().filter(|_| chosen(c)) {
+                writable(out)
+                    .map_err(|e| at(format!("campaign[{i}] ('{}').output", c.name), out, e))?;
+            }
+        }
+        Ok(())
+    }
+
     /// The time zone of the schedules.
     pub fn time_zone(&self) -> jiff::tz::TimeZone {
         crate::schedule::time_zone(&self.timezone).expect("validated time zone")

@@ -110,6 +110,7 @@ fn main() -> ExitCode {
         } => {
             let loaded = Config::load(&config).and_then(|cfg| {
                 let camp = cfg.campaign(campaign.as_deref())?.clone();
+                cfg.check_outputs(Some(&camp.name))?;
                 Ok((cfg, camp))
             });
             let (cfg, camp) = match loaded {

@@ -512,6 +512,18 @@ fn a_missing_port_fails_at_once_with_its_name() {
     );
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/dev/ttyNOPE7 does not exist"));
+    // The next plain run names the failed run's state and cause, not only "unfinished".
+    let out = gonio()
+        .arg("run")
+        .arg(d.path().join("lab.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("(failed: ") && err.contains("/dev/ttyNOPE7 does not exist"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -530,6 +542,19 @@ fn bad_configs_are_refused_naming_the_key() {
     let out = gonio().arg("run").arg(&cfg).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("plan.txt:2"));
+    // An output that is a file: refused naming the config and the key, no run begun.
+    let cfg = config(d.path(), &small_plan(), "", "");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(d.path().join("a-file"), "").unwrap();
+    std::fs::write(
+        &cfg,
+        text.replace("output = \"runs\"", "output = \"a-file\""),
+    )
+    .unwrap();
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("c.toml: output: cannot write in"), "{err}");
 }
 
 #[test]

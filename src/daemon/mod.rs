@@ -623,31 +623,12 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
 /// output directory can be written. Errors name the key.
 pub fn check_startup(cfg: &Config) -> Result<(), ConfigError> {
     let err = |message: String| ConfigError::new(&cfg.source, None, message);
-    let at = |key: String, message: String| ConfigError::new(&cfg.source, Some(key), message);
     if !cfg.campaigns.iter().any(|c| c.schedule.is_some()) {
         return Err(err(
             "no [[campaign]] has a schedule: nothing for the daemon to run".into(),
         ));
     }
-    let writable = |dir: &Path| {
-        std::fs::create_dir_all(dir).and_then(|_| tempfile::tempfile_in(dir).map(drop))
-    };
-    writable(&cfg.output).map_err(|e| {
-        at(
-            "output".into(),
-            format!("cannot write in {}: {e}", cfg.output.display()),
-        )
-    })?;
-    for (i, c) in cfg.campaigns.iter().enumerate() {
-        if let Some(out) = &c.output {
-            writable(out).map_err(|e| {
-                at(
-                    format!("campaign[{i}] ('{}').output", c.name),
-                    format!("cannot write in {}: {e}", out.display()),
-                )
-            })?;
-        }
-    }
+    cfg.check_outputs(None)?;
     Ok(())
 }
 

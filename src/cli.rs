@@ -115,7 +115,8 @@ pub struct CompleteArgs {
     /// Adapted Radiant BSDF output (default: RAW with extension .bsdf when no output is given).
     #[arg(short = 'o', long = "output")]
     pub output: Option<PathBuf>,
-    /// TSV table output (`ti phr tr q`).
+    /// TSV table output (`ti phr tr q u`: u the standard uncertainty of ln q; the paper's
+    /// method, which states none, writes the first four).
     #[arg(long)]
     pub table: Option<PathBuf>,
     /// Zemax/Radiant BSDF output in the format's own coordinates (angles about the specular

@@ -419,6 +419,11 @@ fn the_shipped_campaigns_config_is_valid() {
         .map(|c| cfg.instrument_of(c).0)
         .collect();
     assert_eq!(names.len(), 1, "one instrument: their runs queue");
+    // The pty-simulator config names the port the README's gonio-sim command links.
+    let pty = gonio::config::Config::load(&repo.join("config/pty-sim.toml")).unwrap();
+    assert_eq!(pty.campaigns.len(), 1);
+    let readme = std::fs::read_to_string(repo.join("README.md")).unwrap();
+    assert!(readme.contains("--link /tmp/goni") && readme.contains("config/pty-sim.toml"));
     // The lab's config is a daemon config too: scheduled, in the lab's time zone.
     let lab = gonio::config::Config::load(&repo.join("config/lab.toml")).unwrap();
     assert!(lab.campaigns.iter().all(|c| lab.schedule_of(c).is_some()));

@@ -125,13 +125,15 @@ fn header_error(path: &Path, text: &str) -> String {
     let looks_raw = numbers(first) || (first.starts_with('#') && lines.next().is_some_and(numbers));
     if looks_raw {
         format!(
-            "expected a completed table (header 'ti\\tphr\\ttr\\tq'), found what looks like raw \
+            "expected a completed table (header 'ti\\tphr\\ttr\\tq', then '\\tu' if it states \
+             its uncertainty), found what looks like raw \
              measurements (θi φr θr q per line): complete them first, e.g. \
              `gonio complete {} --table table.tsv`, then use table.tsv",
             path.display()
         )
     } else {
-        "expected header 'ti\\tphr\\ttr\\tq' (a table written by `gonio complete --table`)"
+        "expected header 'ti\\tphr\\ttr\\tq' or 'ti\\tphr\\ttr\\tq\\tu' (a table written by \
+         `gonio complete --table`)"
             .to_string()
     }
 }

@@ -120,6 +120,10 @@ fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandEr
     Ok(())
 }
 
+/// Repeated measurements of one point further apart than this (relative to their mean) are
+/// warned about: ten times the 2 % noise of a good instrument.
+const DUPLICATE_WARNING: f64 = 0.2;
+
 /// Whether the file's last byte is something other than a newline (an empty or unreadable
 /// file: no).
 fn ends_without_newline(path: &Path) -> bool {
@@ -210,6 +214,23 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             w.b.ti,
             w.b.phr,
             w.b.tr
+        ));
+    }
+    if let Some(d) = tab
+        .worst_duplicate
+        .filter(|d| d.relative > DUPLICATE_WARNING)
+    {
+        input_warnings.push(format!(
+            "({}, {}, {}) was measured {} times with values from {:e} to {:e} ({:.0} % apart): \
+             averaged into one node, but a spread that wide is an outlier or a sample that \
+             changed, not noise",
+            d.low.ti,
+            d.low.phr,
+            d.low.tr,
+            d.count,
+            d.low.q,
+            d.high,
+            100.0 * d.relative
         ));
     }
     if let Some(n) = tab.noise {

@@ -608,3 +608,31 @@ fn rtable_refuses_a_table_with_negative_values_where_it_reads() {
             .and(predicate::str::contains("negative or not finite")),
     );
 }
+
+/// A point measured twice with values 1000× apart is averaged (the paper's duplicate rule) but
+/// named in a warning; ordinary repeats within the noise are not.
+#[test]
+fn a_wildly_conflicting_repeat_is_warned_about() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture_raw()).unwrap();
+    let line = text.lines().nth(100).unwrap().to_string();
+    let f: Vec<&str> = line.split_whitespace().collect();
+    let q: f64 = f[3].parse().unwrap();
+    let within = format!("{} {} {} {}", f[0], f[1], f[2], q * 1.02);
+    let outlier = format!("{} {} {} {}", f[0], f[1], f[2], q * 1000.0);
+    let out = d.path().join("out.bsdf");
+    for (extra, warned) in [(within, false), (outlier, true)] {
+        let raw = d.path().join("repeat.txt");
+        std::fs::write(&raw, format!("{text}{extra}\n")).unwrap();
+        let a = gonio()
+            .arg("complete")
+            .arg(&raw)
+            .arg("-o")
+            .arg(&out)
+            .assert()
+            .success();
+        let err = String::from_utf8_lossy(&a.get_output().stderr).into_owned();
+        let at = format!("({}, {}, {}) was measured 2 times", f[0], f[1], f[2]);
+        assert_eq!(err.contains(&at), warned, "{err}");
+    }
+}

@@ -53,6 +53,20 @@ pub struct ReciprocityMismatch {
     pub b: Sample,
 }
 
+/// The widest spread among the values of one point measured more than once (in the same
+/// orientation), which averaging merges into one node.
+#[derive(Debug, Clone, Copy)]
+pub struct DuplicateSpread {
+    /// (largest − smallest) / mean of the values.
+    pub relative: f64,
+    /// The point, with the smallest value.
+    pub low: Sample,
+    /// Its largest value.
+    pub high: f64,
+    /// How many times it was measured.
+    pub count: usize,
+}
+
 /// Tabulated data: sorted unique nodes with their averaged values.
 #[derive(Debug, Clone)]
 pub struct Tabulated {
@@ -66,6 +80,8 @@ pub struct Tabulated {
     pub n_merged: usize,
     /// The worst reciprocity disagreement among points measured both ways, if any.
     pub worst_reciprocity: Option<ReciprocityMismatch>,
+    /// The widest spread among repeated measurements of one point, if any was repeated.
+    pub worst_duplicate: Option<DuplicateSpread>,
     /// The measurement noise read from the points measured both ways, if there are enough.
     pub noise: Option<NoiseEstimate>,
 }
@@ -169,6 +185,7 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
     let total = all.len();
     let mut samples: Vec<Sample> = Vec::with_capacity(total);
     let mut worst: Option<ReciprocityMismatch> = None;
+    let mut worst_duplicate: Option<DuplicateSpread> = None;
     // Per pair measured both ways: ln(qa / qb) / √(1/na + 1/nb).
     let mut pair_noise: Vec<f64> = Vec::new();
     let mut i = 0;
@@ -190,6 +207,28 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
         // Measured here and measured at the partner: their means, compared once per pair,
         // from the side with θi < θr.
         let (direct, images) = run.split_at(run.partition_point(|&m| m < n_input));
+        if direct.len() > 1 {
+            let (lo, hi) = direct
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &m| {
+                    (l.min(all[m].q), h.max(all[m].q))
+                });
+            let m = mean(direct);
+            let relative = if m > 0.0 { (hi - lo) / m } else { 0.0 };
+            if worst_duplicate.is_none_or(|w| relative > w.relative) {
+                let low = direct
+                    .iter()
+                    .map(|&k| all[k])
+                    .find(|s| s.q == lo)
+                    .expect("the smallest is one of them");
+                worst_duplicate = Some(DuplicateSpread {
+                    relative,
+                    low,
+                    high: hi,
+                    count: direct.len(),
+                });
+            }
+        }
         if let Some(&a0) = direct.first() {
             let a = Sample {
                 q: mean(direct),
@@ -246,6 +285,7 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
         n_input,
         n_reciprocal,
         worst_reciprocity: worst,
+        worst_duplicate,
         noise,
     }
 }

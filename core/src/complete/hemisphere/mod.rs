@@ -10,7 +10,8 @@
 //!    negative), is smooth: it is interpolated in ln S, so values spanning decades keep their
 //!    ratios and the result is positive.
 //! 3. Per θi slice, ln S is gridded by cubic Shepard (each nodal cubic bounded by the data it
-//!    was fitted to, see `CubicShepard::eval_bounded`) in the azimuthal-equidistant disk
+//!    was fitted to, and each value limited to those of the point's enclosing nodes, see
+//!    `CubicShepard::eval_limited`) in the azimuthal-equidistant disk
 //!    (x, y) = θr·(cos φr, sin φr), with every node within 45° (`MIRROR_BAND`) of the lighting
 //!    plane mirrored across it (φr → −φr) and the θr = 0 nodes merged into one (at θi = 0, where the azimuth means
 //!    nothing either, the slice is averaged over φr): distances are angles on the hemisphere

@@ -404,7 +404,17 @@ pub fn plan_file(job: &PlanJob) -> Result<PlanOutput, CommandError> {
                 Strategy::Active => "active: the seed only (its rounds are chosen while it runs)",
             };
             let ordered = plan::make(job.strategy, &limits, budget, &motors, integration);
-            (ordered, name.to_string(), Vec::new())
+            let mut notes = Vec::new();
+            if let plan::Budget::Points(n) = budget {
+                if job.strategy == Strategy::Adaptive && n > ordered.len() {
+                    notes.push(format!(
+                        "the adaptive plan has {} candidate points in these limits, all of \
+                         them planned: fewer than the {n} asked for",
+                        ordered.len()
+                    ));
+                }
+            }
+            (ordered, name.to_string(), notes)
         }
     };
     if ordered.is_empty() {

@@ -64,6 +64,16 @@ fn adaptive_plans_meet_point_and_hour_budgets() {
     let plan = gonio::raw::read_plan(&out).unwrap();
     assert!((500..=600).contains(&plan.len()), "{}", plan.len());
     assert!(plan.iter().all(|p| lab.reachable(p.ti, p.phr, p.tr)));
+    // More than the plan has candidates: all of them, and a note saying so.
+    Command::cargo_bin("gonio")
+        .unwrap()
+        .args(["plan", "--budget", "100000", "-o"])
+        .arg(&out)
+        .assert()
+        .success()
+        .stderr(predicate::str::contains("fewer than the 100000 asked for"));
+    let all = gonio::raw::read_plan(&out).unwrap();
+    assert!(all.len() > plan.len() && all.len() < 100000, "{}", all.len());
     let out = d.path().join("hours.txt");
     Command::cargo_bin("gonio")
         .unwrap()

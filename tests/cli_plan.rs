@@ -73,7 +73,11 @@ fn adaptive_plans_meet_point_and_hour_budgets() {
         .success()
         .stderr(predicate::str::contains("fewer than the 100000 asked for"));
     let all = gonio::raw::read_plan(&out).unwrap();
-    assert!(all.len() > plan.len() && all.len() < 100000, "{}", all.len());
+    assert!(
+        all.len() > plan.len() && all.len() < 100000,
+        "{}",
+        all.len()
+    );
     let out = d.path().join("hours.txt");
     Command::cargo_bin("gonio")
         .unwrap()

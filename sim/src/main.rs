@@ -43,9 +43,28 @@ struct Args {
     faults: String,
 }
 
-#[tokio::main]
-async fn main() -> anyhow::Result<()> {
+/// Exit codes as `gonio`'s: 2 when the arguments are at fault, 1 when serving failed. The
+/// error is printed as one line (with its causes), never with a backtrace.
+fn main() -> std::process::ExitCode {
     let args = Args::parse();
+    let served = check_args(&args).map_err(|e| (e, 2)).and_then(|cfg| {
+        tokio::runtime::Runtime::new()
+            .context("cannot start the runtime")
+            .and_then(|rt| rt.block_on(serve(&args, cfg)))
+            .map_err(|e| (e, 1))
+    });
+    match served {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err((e, code)) => {
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
+            std::process::ExitCode::from(code)
+        }
+    }
+}
+
+/// The device configuration the arguments ask for, or what is wrong with them (the `--link`
+/// path included).
+fn check_args(args: &Args) -> anyhow::Result<DeviceConfig> {
     if !args.pty {
         bail!("nothing to serve on: pass --pty");
     }
@@ -63,14 +82,19 @@ async fn main() -> anyhow::Result<()> {
     cfg.seed = args.seed;
     cfg.noise = args.noise;
     cfg.faults = FaultSpec::parse(&args.faults)?;
+    if let Some(l) = &args.link {
+        check_link(l)?;
+    }
+    Ok(cfg)
+}
+
+/// Serves until SIGTERM or SIGINT.
+async fn serve(args: &Args, cfg: DeviceConfig) -> anyhow::Result<()> {
     // The stop signals are caught from before the device path is printed: whoever reads the
     // path may send SIGTERM at once, which must not find the default action (death, link left).
     use tokio::signal::unix::{signal, SignalKind};
     let mut term = signal(SignalKind::terminate())?;
     let mut interrupt = signal(SignalKind::interrupt())?;
-    if let Some(l) = &args.link {
-        check_link(l)?;
-    }
     let sim = PtySim::start(Device::new(cfg), args.speed, args.link.clone())
         .await
         .context("cannot open a pseudo-terminal")?;

@@ -64,10 +64,17 @@ fn bad_arguments_are_refused() {
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_gonio-sim"))
             .args(args)
+            .env("RUST_BACKTRACE", "1")
             .output()
             .unwrap();
-        assert!(!out.status.success(), "{args:?}");
-        assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+        // Exit code 2 for bad arguments, as `gonio` gives; one line, no backtrace even with
+        // RUST_BACKTRACE set.
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !err.contains("panicked") && !err.contains("backtrace"),
+            "{err}"
+        );
     }
 }
 

@@ -108,8 +108,8 @@ pub struct CompleteArgs {
     #[arg(long, default_value = "hemisphere", value_parser = str::parse::<Method>)]
     pub method: Method,
     /// Output grid: `measured` (every angle present after reciprocity, plus θi = 90),
-    /// `adaptive`, or a uniform step in degrees from 0.25 to 45 (e.g. `1`). Without it: the method's own
-    /// (`measured` for paper, `adaptive` for hemisphere and smoothed).
+    /// `adaptive`, or a uniform step in degrees from 0.25 to 45 (e.g. `1`). Without it: the
+    /// method's own (`measured` for paper, `adaptive` for hemisphere and smoothed).
     #[arg(long, value_name = "GRID", value_parser = str::parse::<GridSpec>)]
     pub grid: Option<GridSpec>,
     /// Adapted Radiant BSDF output (default: RAW with extension .bsdf when no output is given).

@@ -5,6 +5,16 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// SIGTERM to the simulator, which must then exit 0.
+fn stop(child: &mut std::process::Child) {
+    Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status()
+        .unwrap();
+    assert!(child.wait().unwrap().success());
+}
+
 #[test]
 fn serves_on_a_pty_and_cleans_up() {
     let dir = tempfile::tempdir().unwrap();
@@ -45,12 +55,7 @@ fn serves_on_a_pty_and_cleans_up() {
     );
     drop(port);
 
-    Command::new("kill")
-        .arg("-TERM")
-        .arg(child.id().to_string())
-        .status()
-        .unwrap();
-    assert!(child.wait().unwrap().success());
+    stop(&mut child);
     assert!(!link.exists(), "link removed on exit");
 }
 
@@ -138,10 +143,5 @@ fn the_link_never_replaces_what_is_not_its_own() {
         std::fs::read_link(&stale).unwrap().to_str().unwrap(),
         path.trim()
     );
-    Command::new("kill")
-        .arg("-TERM")
-        .arg(child.id().to_string())
-        .status()
-        .unwrap();
-    assert!(child.wait().unwrap().success());
+    stop(&mut child);
 }

@@ -81,9 +81,14 @@ fn write_with(path: &Path, f: impl FnOnce() -> std::io::Result<()>) -> Result<()
     })
 }
 
-/// Whether `a` and `b` name the same file: by their canonical paths where they exist, else
-/// by the canonical parent directory and the file name (an output not written yet).
+/// Whether `a` and `b` name the same file: the same device and inode where both exist (hard
+/// links and symlinks included), else the canonical parent directory and the file name (an
+/// output not written yet).
 fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+        return x.dev() == y.dev() && x.ino() == y.ino();
+    }
     let key = |p: &Path| {
         p.canonicalize().ok().or_else(|| {
             let parent = match p.parent() {

@@ -244,6 +244,15 @@ fn an_output_over_an_input_or_another_output_is_refused() {
         assert_eq!(std::fs::read(&raw).unwrap(), before, "{args:?}");
     }
     assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+    // Another name for the same file (a hard link): refused as well.
+    std::fs::hard_link(&raw, d.path().join("alias.bsdf")).unwrap();
+    gonio()
+        .current_dir(d.path())
+        .args(["complete", "raw.bsdf", "-o", "alias.bsdf"])
+        .assert()
+        .code(2);
+    assert_eq!(std::fs::read(&raw).unwrap(), before);
+    std::fs::remove_file(d.path().join("alias.bsdf")).unwrap();
     // rtable: the r-table over the table it reads.
     let tsv = d.path().join("t.tsv");
     std::fs::write(&tsv, "ti\tphr\ttr\tq\n").unwrap();

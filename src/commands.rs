@@ -86,6 +86,7 @@ fn write_with(path: &Path, f: impl FnOnce() -> std::io::Result<()>) -> Result<()
 /// output not written yet).
 fn same_file(a: &Path, b: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
+    let (a, b) = (&crate::atomic::resolve(a), &crate::atomic::resolve(b));
     if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
         return x.dev() == y.dev() && x.ino() == y.ino();
     }
@@ -107,6 +108,14 @@ fn same_file(a: &Path, b: &Path) -> bool {
 /// Refuses outputs that would overwrite an input or one another: a completion written over
 /// its raw measurements would lose them.
 fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandError> {
+    // An input that is missing is the reader's error to name; an output that is no regular
+    // file (`/dev/null`, a pipe, `/dev/stdout`) is written in place and replaces nothing.
+    let inputs: Vec<&Path> = inputs.iter().copied().filter(|p| p.exists()).collect();
+    let outputs: Vec<&Path> = outputs
+        .iter()
+        .copied()
+        .filter(|p| std::fs::metadata(p).map_or(true, |m| m.is_file()))
+        .collect();
     for (i, o) in outputs.iter().enumerate() {
         if let Some(input) = inputs.iter().find(|p| same_file(p, o)) {
             return Err(CommandError::Usage(format!(
@@ -129,15 +138,26 @@ fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandEr
 /// warned about: ten times the 2 % noise of a good instrument.
 const DUPLICATE_WARNING: f64 = 0.2;
 
-/// Whether the file's last byte is something other than a newline (an empty or unreadable
-/// file: no).
+/// Whether the file ends in a data line without a newline (what a journal cut by a crash
+/// ends in): its last bytes after the last newline hold something other than blanks or a
+/// comment. An empty or unreadable file: no.
 fn ends_without_newline(path: &Path) -> bool {
     use std::io::{Read, Seek, SeekFrom};
     let Ok(mut f) = std::fs::File::open(path) else {
         return false;
     };
-    let mut last = [0u8];
-    f.seek(SeekFrom::End(-1)).is_ok() && f.read_exact(&mut last).is_ok() && last[0] != b'\n'
+    let Ok(len) = f.seek(SeekFrom::End(0)) else {
+        return false;
+    };
+    let tail = len.min(256);
+    let mut buf = vec![0u8; tail as usize];
+    if f.seek(SeekFrom::End(-(tail as i64))).is_err() || f.read_exact(&mut buf).is_err() {
+        return false;
+    }
+    let last = buf.rsplit(|&b| b == b'\n').next().unwrap_or(&[]);
+    let text = String::from_utf8_lossy(last);
+    let line = text.trim();
+    !line.is_empty() && !line.starts_with('#')
 }
 
 /// Logs at debug level how long a step took (`RUST_LOG=debug`: where the time of a command
@@ -225,17 +245,16 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         .worst_duplicate
         .filter(|d| d.relative > DUPLICATE_WARNING)
     {
+        let ratio = if d.low.q > 0.0 {
+            format!("×{:.3}", d.high / d.low.q)
+        } else {
+            "from zero".to_string()
+        };
         input_warnings.push(format!(
-            "({}, {}, {}) was measured {} times with values from {:e} to {:e} ({:.0} % apart): \
-             averaged into one node, but a spread that wide is an outlier or a sample that \
-             changed, not noise",
-            d.low.ti,
-            d.low.phr,
-            d.low.tr,
-            d.count,
-            d.low.q,
-            d.high,
-            100.0 * d.relative
+            "repeated measurements disagree: ({}, {}, {}), the widest, was measured {} times \
+             with values from {:e} to {:e} ({ratio}); averaged into one node, but a spread \
+             that wide is an outlier or a sample that changed, not noise",
+            d.low.ti, d.low.phr, d.low.tr, d.count, d.low.q, d.high
         ));
     }
     if let Some(n) = tab.noise {
@@ -487,6 +506,15 @@ pub fn rtable_file(
         )));
     }
     let ind = crate::road::Indicators::of_table(&t);
+    if !(ind.q0 > 0.0 && ind.s1.is_finite() && ind.s2.is_finite()) {
+        return Err(CommandError::Usage(format!(
+            "{}: the table is zero where the road numbers read it (Q0 = {}, r(0, 0)·10⁴ = {}): \
+             no specular factor or class can be computed from it",
+            table.display(),
+            ind.q0,
+            rt.r[0][0]
+        )));
+    }
     let ind_u = u
         .as_ref()
         .map(|u| crate::road::Indicators::uncertainty_of(&t, u));

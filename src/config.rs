@@ -504,6 +504,18 @@ impl Config {
                 writable(out)
                     .map_err(|e| at(format!("campaign[{i}] ('{}').output", c.name), out, e))?;
             }
+            // The campaign's own directory below it, named after the campaign.
+            let dir = self.campaign_dir(c);
+            if chosen(c) && dir.exists() && !dir.is_dir() {
+                return Err(ConfigError::new(
+                    &self.source,
+                    Some(format!("campaign[{i}] ('{}').name", c.name)),
+                    format!(
+                        "the campaign's run directory {} is a file, not a directory",
+                        dir.display()
+                    ),
+                ));
+            }
         }
         Ok(())
     }

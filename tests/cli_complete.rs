@@ -616,6 +616,26 @@ fn rtable_refuses_a_table_with_negative_values_where_it_reads() {
         predicate::str::contains("negative.tsv")
             .and(predicate::str::contains("negative or not finite")),
     );
+    // Zero everywhere: no specular factor, no class (it printed S1 NaN and class R1).
+    let zeros: Vec<String> = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let mut f: Vec<&str> = l.split('\t').collect();
+            if i > 0 {
+                f[3] = "0";
+            }
+            f.join("\t")
+        })
+        .collect();
+    let zero = d.path().join("zero.tsv");
+    std::fs::write(&zero, zeros.join("\n") + "\n").unwrap();
+    gonio()
+        .arg("rtable")
+        .arg(&zero)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("zero.tsv: the table is zero"));
 }
 
 /// A point measured twice with values 1000× apart is averaged (the paper's duplicate rule) but
@@ -641,7 +661,10 @@ fn a_wildly_conflicting_repeat_is_warned_about() {
             .assert()
             .success();
         let err = String::from_utf8_lossy(&a.get_output().stderr).into_owned();
-        let at = format!("({}, {}, {}) was measured 2 times", f[0], f[1], f[2]);
+        let at = format!(
+            "({}, {}, {}), the widest, was measured 2 times",
+            f[0], f[1], f[2]
+        );
         assert_eq!(err.contains(&at), warned, "{err}");
     }
 }

@@ -78,6 +78,14 @@ fn adaptive_plans_meet_point_and_hour_budgets() {
         "{}",
         all.len()
     );
+    // To stdout through its device name, into a pipe: written in place (a rename over the
+    // file behind it used to fail, or to replace a file the shell opened to append to).
+    Command::cargo_bin("gonio")
+        .unwrap()
+        .args(["plan", "--budget", "50", "-o", "/dev/stdout"])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("# adaptive plan: 50 points"));
     let out = d.path().join("hours.txt");
     Command::cargo_bin("gonio")
         .unwrap()

@@ -555,6 +555,18 @@ fn bad_configs_are_refused_naming_the_key() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("c.toml: output: cannot write in"), "{err}");
+    // The campaign's own directory a file: refused naming the campaign.
+    std::fs::write(&cfg, &text).unwrap();
+    let _ = std::fs::remove_dir_all(d.path().join("runs/c"));
+    std::fs::create_dir_all(d.path().join("runs")).unwrap();
+    std::fs::write(d.path().join("runs/c"), "").unwrap();
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("('c').name") && err.contains("is a file"),
+        "{err}"
+    );
 }
 
 #[test]

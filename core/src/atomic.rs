@@ -2,9 +2,12 @@
 //! over the target, then the directory fsynced. A reader sees the old file or the new one,
 //! never a torn one, even across a crash.
 //!
-//! A target that is not a regular file (`/dev/null`, `/dev/stdout`, a FIFO) is written in place:
-//! a rename would replace the device node itself. A symbolic link is followed, so the link
-//! stays and the file it names is replaced.
+//! A target that is not a regular file (`/dev/null`, a FIFO) is written in place: a rename
+//! would replace the device node itself. So is one of the process's own descriptors
+//! (`/dev/stdout`, `/dev/fd/N`, `/proc/self/fd/N`), appended to: behind it is whatever the
+//! shell opened (a pipe, or a file opened to append with `>>`, which a rename would replace).
+//! A symbolic link is followed, a dangling one too, so the link stays and the file it names is
+//! replaced (or created).
 
 use std::io::Write;
 use std::os::unix::fs::PermissionsExt;
@@ -74,14 +77,17 @@ impl AtomicFile {
     }
 
     fn open(path: &Path, durable: bool) -> std::io::Result<Self> {
-        let resolved;
-        let path = match std::fs::symlink_metadata(path) {
-            Ok(m) if m.file_type().is_symlink() => {
-                resolved = std::fs::canonicalize(path)?;
-                resolved.as_path()
-            }
-            _ => path,
-        };
+        if is_own_descriptor(path) {
+            let f = std::fs::OpenOptions::new().append(true).open(path)?;
+            return Ok(Self {
+                inner: Inner::InPlace(f),
+                durable,
+                written: 0,
+                started: 0,
+            });
+        }
+        let resolved = resolve(path);
+        let path = resolved.as_path();
         if let Ok(m) = std::fs::metadata(path) {
             if !m.is_file() && !m.is_dir() {
                 let f = std::fs::OpenOptions::new().write(true).open(path)?;
@@ -215,6 +221,9 @@ pub struct Held {
 /// is no regular file there or the file system refuses the link; the replacement then deletes
 /// the old file itself, as it always did.
 pub fn hold(path: &Path) -> Option<Held> {
+    if is_own_descriptor(path) {
+        return None;
+    }
     let path = std::fs::canonicalize(path).ok()?;
     if !std::fs::metadata(&path).ok()?.is_file() {
         return None;
@@ -226,6 +235,32 @@ pub fn hold(path: &Path) -> Option<Held> {
         .ok()?
         .into_temp_path();
     Some(Held { _name: name })
+}
+
+/// Whether `path` names one of this process's open file descriptors (see the module's comment).
+fn is_own_descriptor(path: &Path) -> bool {
+    let s = path.as_os_str().to_string_lossy();
+    s == "/dev/stdout"
+        || s == "/dev/stderr"
+        || s.starts_with("/dev/fd/")
+        || s.starts_with("/proc/self/fd/")
+}
+
+/// `path` with its symbolic links followed, the last one even when it dangles (the file a
+/// write there creates); `path` itself when it is no link. At most 40 links, as the kernel.
+pub fn resolve(path: &Path) -> PathBuf {
+    let mut p = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => match std::fs::read_link(&p) {
+                Ok(t) if t.is_absolute() => p = t,
+                Ok(t) => p = p.parent().unwrap_or(Path::new(".")).join(t),
+                Err(_) => break,
+            },
+            _ => break,
+        }
+    }
+    p
 }
 
 /// Fsyncs a directory so that a rename or a new entry in it survives a crash.
@@ -252,8 +287,34 @@ mod tests {
         assert_eq!(mode(&p), mode(&plain));
     }
 
-    /// A FIFO (like /dev/null or /dev/stdout, not a regular file) is written in place, not
-    /// replaced by a regular file; a symbolic link stays a link to the new content.
+    /// One of the process's own descriptors (`/dev/stdout` behind `>> file`) is appended to,
+    /// never renamed over: the file the shell opened keeps its earlier contents and its inode.
+    /// A dangling link gets its file created behind it.
+    #[test]
+    fn own_descriptors_are_appended_to_and_dangling_links_followed() {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::MetadataExt;
+        let d = tempfile::tempdir().unwrap();
+        let log = d.path().join("log.txt");
+        std::fs::write(&log, b"earlier\n").unwrap();
+        let inode = std::fs::metadata(&log).unwrap().ino();
+        let opened = std::fs::OpenOptions::new().append(true).open(&log).unwrap();
+        let fd = std::path::PathBuf::from(format!("/proc/self/fd/{}", opened.as_raw_fd()));
+        super::write(&fd, b"appended\n").unwrap();
+        assert!(super::hold(&fd).is_none());
+        drop(opened);
+        assert_eq!(std::fs::read(&log).unwrap(), b"earlier\nappended\n");
+        assert_eq!(std::fs::metadata(&log).unwrap().ino(), inode);
+        let link = d.path().join("dangling");
+        std::os::unix::fs::symlink("made.txt", &link).unwrap();
+        super::write(&link, b"made").unwrap();
+        assert!(link.symlink_metadata().unwrap().file_type().is_symlink());
+        assert_eq!(std::fs::read(d.path().join("made.txt")).unwrap(), b"made");
+        assert_eq!(super::resolve(&link), d.path().join("made.txt"));
+    }
+
+    /// A FIFO (like /dev/null, not a regular file) is written in place, not replaced by a
+    /// regular file; a symbolic link stays a link to the new content.
     #[test]
     fn special_files_and_links_are_kept() {
         use std::os::unix::fs::FileTypeExt;

@@ -134,7 +134,8 @@ fn check_link(link: &std::path::Path) -> anyhow::Result<()> {
     match std::fs::symlink_metadata(link) {
         Ok(m) if !m.file_type().is_symlink() => {
             bail!(
-                "--link {}: a file is there; the simulator only replaces its own symlink",
+                "--link {}: a file or directory is there; the simulator only replaces its own \
+                 symlink",
                 link.display()
             )
         }

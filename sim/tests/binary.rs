@@ -116,7 +116,7 @@ fn the_link_never_replaces_what_is_not_its_own() {
     };
     let file = dir.path().join("notes.txt");
     std::fs::write(&file, "important").unwrap();
-    refused(&file, "a file is there");
+    refused(&file, "a file or directory is there");
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "important");
     let live = dir.path().join("live");
     std::os::unix::fs::symlink(&file, &live).unwrap();

@@ -6,9 +6,10 @@ use crate::tabulate::{self, Tabulated};
 use crate::ParseNameError;
 
 /// The finest uniform step (degrees) a table may be asked for: 0.25° is 361 × 721 × 357 = 93 M
-/// cells, about 1.5 GB while it is completed (11 s on the project's 2-core machine); each
-/// halving of the step multiplies both by eight, and 0.05° would need ~90 GB — refused when
-/// the flag or config is read, not after a night of measuring.
+/// cells, about 1.5 GB of memory while it is completed (11 s on the project's 2-core machine)
+/// and 4.4 GB of files for a run (BSDF and TSV); each halving of the step multiplies all of it
+/// by eight, and 0.05° would need ~90 GB of memory — refused when the flag or config is read,
+/// not after a night of measuring.
 pub const MIN_STEP: f64 = 0.25;
 /// The coarsest uniform step (degrees).
 pub const MAX_STEP: f64 = 45.0;

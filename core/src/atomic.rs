@@ -76,27 +76,27 @@ impl AtomicFile {
         Self::open(path, false)
     }
 
+    /// A write in place into the already open `f`.
+    fn in_place(f: std::fs::File, durable: bool) -> Self {
+        Self {
+            inner: Inner::InPlace(f),
+            durable,
+            written: 0,
+            started: 0,
+        }
+    }
+
     fn open(path: &Path, durable: bool) -> std::io::Result<Self> {
         if is_own_descriptor(path) {
             let f = std::fs::OpenOptions::new().append(true).open(path)?;
-            return Ok(Self {
-                inner: Inner::InPlace(f),
-                durable,
-                written: 0,
-                started: 0,
-            });
+            return Ok(Self::in_place(f, durable));
         }
         let resolved = resolve(path);
         let path = resolved.as_path();
         if let Ok(m) = std::fs::metadata(path) {
             if !m.is_file() && !m.is_dir() {
                 let f = std::fs::OpenOptions::new().write(true).open(path)?;
-                return Ok(Self {
-                    inner: Inner::InPlace(f),
-                    durable,
-                    written: 0,
-                    started: 0,
-                });
+                return Ok(Self::in_place(f, durable));
             }
         }
         let dir = match path.parent() {

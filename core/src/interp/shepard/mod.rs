@@ -271,7 +271,7 @@ impl CubicShepard {
     /// Value at `(px, py)`; `None` where the point lies outside every weight radius (where
     /// Renka's CS2VAL and Scilab's `eval_cshep2d` silently return 0).
     pub fn eval(&self, px: f64, py: f64) -> Option<f64> {
-        self.eval_with(px, py, false)
+        self.eval_with(px, py, Mode::Plain)
     }
 
     /// Like [`eval`](Self::eval), but each nodal cubic is clamped to the range of the data it
@@ -280,43 +280,27 @@ impl CubicShepard {
     /// are locally nearly collinear (two arcs of a polar grid), can take huge values a few
     /// degrees away — harmless in his tests, a factor of e^40 once the values are logarithms.
     pub fn eval_bounded(&self, px: f64, py: f64) -> Option<f64> {
-        self.eval_with(px, py, true)
+        self.eval_with(px, py, Mode::Bounded)
     }
 
-    fn eval_with(&self, px: f64, py: f64, bounded: bool) -> Option<f64> {
+    /// The weighted blend of the nodal functions at (`px`, `py`), as `mode` asks. The sums are
+    /// the same in every mode (the limited mode only also notes each quadrant's nearest node),
+    /// so `eval` stays Scilab's to the bit.
+    fn eval_with(&self, px: f64, py: f64, mode: Mode) -> Option<f64> {
         let (mut sw, mut swc) = (0.0, 0.0);
-        let visited = self.geometry.terms(px, py, |k, dx, dy, w| {
-            sw += w;
-            swc += w * self.nodal(k, dx, dy, bounded);
-        });
-        match visited {
-            Err(k) => Some(self.f[k]),
-            Ok(()) => (sw > 0.0).then(|| swc / sw),
-        }
-    }
-
-    /// Like [`eval_bounded`](Self::eval_bounded), the result then limited to the range of the
-    /// values of the point's enclosing nodes: in each quadrant around the point, the nearest
-    /// node whose weight disk holds it. Each nodal cubic is bounded by the data it was fitted
-    /// to, but where the nodes are sparse those data reach far (a specular peak 15° of
-    /// azimuth away), and the blend of such cubics can exceed every node around the point by
-    /// a factor of ten in a gap of the plan; between its enclosing nodes the interpolant now
-    /// stays within their values, a limiter in the sense of monotone schemes. Still exact at
-    /// the nodes and continuous; an extremum between nodes is cut to the largest (smallest)
-    /// enclosing value. Where fewer than two quadrants hold a node (the edge of the data), the
-    /// value is left as it is.
-    pub fn eval_limited(&self, px: f64, py: f64) -> Option<f64> {
-        let (mut sw, mut swc) = (0.0, 0.0);
-        // Per quadrant: squared distance and value of the nearest node.
+        let bounded = mode != Mode::Plain;
+        // Per quadrant: squared distance and value of the nearest node (limited mode).
         let mut nearest = [(f64::INFINITY, 0.0); 4];
         let visited = self.geometry.terms(px, py, |k, dx, dy, w| {
             sw += w;
-            swc += w * self.nodal(k, dx, dy, true);
-            // dx, dy run from the node to the point: the node lies at (−dx, −dy).
-            let q = usize::from(dx <= 0.0) + 2 * usize::from(dy <= 0.0);
-            let d2 = dx * dx + dy * dy;
-            if d2 < nearest[q].0 {
-                nearest[q] = (d2, self.f[k]);
+            swc += w * self.nodal(k, dx, dy, bounded);
+            if mode == Mode::Limited {
+                // dx, dy run from the node to the point: the node lies at (−dx, −dy).
+                let q = usize::from(dx <= 0.0) + 2 * usize::from(dy <= 0.0);
+                let d2 = dx * dx + dy * dy;
+                if d2 < nearest[q].0 {
+                    nearest[q] = (d2, self.f[k]);
+                }
             }
         });
         match visited {
@@ -333,6 +317,20 @@ impl CubicShepard {
                 v.max(lo).min(hi)
             }),
         }
+    }
+
+    /// Like [`eval_bounded`](Self::eval_bounded), the result then limited to the range of the
+    /// values of the point's enclosing nodes: in each quadrant around the point, the nearest
+    /// node whose weight disk holds it. Each nodal cubic is bounded by the data it was fitted
+    /// to, but where the nodes are sparse those data reach far (a specular peak 15° of
+    /// azimuth away), and the blend of such cubics can exceed every node around the point by
+    /// a factor of ten in a gap of the plan; between its enclosing nodes the interpolant now
+    /// stays within their values, a limiter in the sense of monotone schemes. Still exact at
+    /// the nodes and continuous; an extremum between nodes is cut to the largest (smallest)
+    /// enclosing value. Where fewer than two quadrants hold a node (the edge of the data), the
+    /// value is left as it is.
+    pub fn eval_limited(&self, px: f64, py: f64) -> Option<f64> {
+        self.eval_with(px, py, Mode::Limited)
     }
 
     /// Node `k`'s nodal function at offset (`dx`, `dy`) from it.
@@ -367,6 +365,15 @@ impl CubicShepard {
             }
         })
     }
+}
+
+/// How [`CubicShepard`] evaluates: Renka's plain blend, each nodal cubic bounded by its data,
+/// or that bounded blend limited to the enclosing nodes' values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    Plain,
+    Bounded,
+    Limited,
 }
 
 /// The weights of evaluations at some points, from positions alone: what the slices of one

@@ -138,28 +138,6 @@ fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandEr
 /// warned about: ten times the 2 % noise of a good instrument.
 const DUPLICATE_WARNING: f64 = 0.2;
 
-/// Whether the file ends in a data line without a newline (what a journal cut by a crash
-/// ends in): its last bytes after the last newline hold something other than blanks or a
-/// comment. An empty or unreadable file: no.
-fn ends_without_newline(path: &Path) -> bool {
-    use std::io::{Read, Seek, SeekFrom};
-    let Ok(mut f) = std::fs::File::open(path) else {
-        return false;
-    };
-    let Ok(len) = f.seek(SeekFrom::End(0)) else {
-        return false;
-    };
-    let tail = len.min(256);
-    let mut buf = vec![0u8; tail as usize];
-    if f.seek(SeekFrom::End(-(tail as i64))).is_err() || f.read_exact(&mut buf).is_err() {
-        return false;
-    }
-    let last = buf.rsplit(|&b| b == b'\n').next().unwrap_or(&[]);
-    let text = String::from_utf8_lossy(last);
-    let line = text.trim();
-    !line.is_empty() && !line.starts_with('#')
-}
-
 /// Logs at debug level how long a step took (`RUST_LOG=debug`: where the time of a command
 /// goes).
 fn debug_time(what: &str, since: Instant) {
@@ -183,7 +161,8 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         .collect();
     distinct_outputs(&[&job.raw], &outputs)?;
     let read = Instant::now();
-    let samples = raw::read_raw(&job.raw, job.layout)?;
+    let text = raw::read_text(&job.raw)?;
+    let samples = raw::parse_raw(&text, &job.raw, job.layout)?;
     debug_time("read the raw file", read);
     let mut input_warnings = Vec::new();
     let zeros = samples.iter().filter(|s| s.q == 0.0).count();
@@ -194,7 +173,7 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             samples.len()
         ));
     }
-    if ends_without_newline(&job.raw) {
+    if raw::ends_in_unterminated_line(&text) {
         input_warnings.push(format!(
             "{}: the last line has no newline; if this is the journal of a run that crashed, \
              that line may be torn (`gonio run --resume` cuts it off)",

@@ -254,7 +254,15 @@ pub fn read_plan(path: &Path) -> Result<Vec<PlanPoint>, ParseError> {
     parse_plan(&text, path)
 }
 
-fn read_text(path: &Path) -> Result<String, ParseError> {
+/// Whether `text` ends in a data line without its newline (what a journal cut by a crash ends
+/// in): the text after the last newline holds something other than blanks or a comment.
+pub fn ends_in_unterminated_line(text: &str) -> bool {
+    let last = text.rsplit('\n').next().unwrap_or("").trim();
+    !last.is_empty() && !last.starts_with('#')
+}
+
+/// A text file's contents, refused (naming the line) when it is not UTF-8.
+pub fn read_text(path: &Path) -> Result<String, ParseError> {
     let bytes = std::fs::read(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
     String::from_utf8(bytes).map_err(|e| {
         let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
@@ -277,6 +285,21 @@ mod tests {
 
     fn p() -> &'static Path {
         Path::new("t.txt")
+    }
+
+    #[test]
+    fn an_unterminated_last_line_is_told_only_when_it_is_data() {
+        assert!(ends_in_unterminated_line("# h\n0 0 5 0.1\n0 2 75 0."));
+        assert!(ends_in_unterminated_line("# h\r\n0 0 5 0.1\r"));
+        for ended in [
+            "# h\n0 0 5 0.1\n",
+            "# h\n0 0 5 0.1\r\n",
+            "# h\n0 0 5 0.1\n# end",
+            "# h\n1 2 3 4\n  ",
+            "",
+        ] {
+            assert!(!ends_in_unterminated_line(ended), "{ended:?}");
+        }
     }
 
     #[test]

@@ -179,23 +179,26 @@ pub async fn run(
 ) -> Result<RunOutcome, RunError> {
     let campaign_dir = cfg.campaign_dir(campaign);
     std::fs::create_dir_all(&campaign_dir).map_err(io(&campaign_dir))?;
-    let unfinished = rundir::newest_unfinished(&campaign_dir);
+    let unfinished = rundir::to_resume(&campaign_dir);
     // An unfinished run another process is working on is refused at once, whatever was asked:
     // two processes appending to one journal would measure every point twice.
     let locked = match &unfinished {
-        Some(dir) if !opts.fresh || opts.resume => Some(rundir::lock(dir)?),
+        Some((dir, _)) if !opts.fresh || opts.resume => Some(rundir::lock(dir)?),
         _ => None,
     };
-    let (dir, mut state, mut plan, _lock) = match (unfinished, opts.resume) {
-        (Some(dir), true) => resume_dir(dir, locked.expect("locked above"))?,
+    let (dir, mut state, mut plan, lock) = match (unfinished, opts.resume) {
+        (Some((dir, why)), true) => {
+            tracing::info!("resuming run {} ({why})", dir.display());
+            resume_dir(cfg, campaign, dir, why, locked.expect("locked above"))?
+        }
         (None, true) => return Err(RunError::NothingToResume(campaign.name.clone())),
-        (Some(dir), false) if !opts.fresh => {
+        (Some((dir, why)), false) if !opts.fresh => {
             let state = match rundir::read_state(&dir) {
                 Ok(s) => match &s.message {
-                    Some(m) => format!("{}: {m}", rundir::status_name(s.status)),
-                    None => rundir::status_name(s.status).to_string(),
+                    Some(m) => format!("{why}: {m}"),
+                    None => why.to_string(),
                 },
-                Err(_) => "no readable state.json".to_string(),
+                Err(_) => why.to_string(),
             };
             return Err(RunError::Unfinished {
                 campaign: campaign.name.clone(),
@@ -243,60 +246,144 @@ pub async fn run(
     .await;
     state.wall_secs = wall_before + session.elapsed().as_secs_f64();
     state.updated = jiff::Timestamp::now();
-    match result {
-        Ok(()) => {}
-        Err(e) => {
-            state.status = if matches!(e, RunError::Interrupted { .. }) {
-                Status::Interrupted
-            } else {
-                Status::Failed
-            };
-            state.message = Some(e.to_string());
-            rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-            return Err(e);
+    if let Err(e) = result {
+        let interrupted = matches!(e, RunError::Interrupted { .. });
+        // A run that failed in its first session before journaling anything (a wrong port, an
+        // instrument that never answered) leaves no directory: it holds nothing, and it would
+        // only stand in the way of the next plain run.
+        if !interrupted && state.sessions <= 1 && rundir::journaled_nothing(&dir) {
+            match rundir::remove(&dir) {
+                Ok(()) => {
+                    tracing::info!(
+                        "run {} failed before measuring anything: its directory is removed",
+                        dir.display()
+                    );
+                    return Err(e);
+                }
+                Err(re) => tracing::warn!("{}: not removed ({re})", dir.display()),
+            }
         }
+        state.status = if interrupted {
+            Status::Interrupted
+        } else {
+            Status::Failed
+        };
+        state.message = Some(e.to_string());
+        rundir::write_state(&dir, &state, true).map_err(io(&dir.join(files::STATE)))?;
+        return Err(e);
     }
-    blocking(|| finish(campaign, dir, state))
+    finish(campaign, dir, state, lock, &cancel, &cfg.source).await
 }
 
-/// After the acquisition: the completion, its tables, report, r-tables and plots.
-fn finish(campaign: &Campaign, dir: PathBuf, mut state: RunState) -> Result<RunOutcome, RunError> {
+/// After the acquisition: the completion and every output, and only then `completed`, so that
+/// a kill at any moment before leaves the run `acquired` (or `interrupted`), which the next
+/// resume completes ([`rundir::to_resume`]).
+///
+/// The completion and the outputs are made on a thread of their own, raced against `cancel`: a
+/// shutdown during a long completion (seconds at fine grids) marks the run interrupted at once
+/// instead of when the completion ends. That thread holds the run's lock until it ends, so no
+/// other process takes the run up while it may still be writing an output (each atomically);
+/// once the process exits, the thread is gone with it.
+async fn finish(
+    campaign: &Campaign,
+    dir: PathBuf,
+    mut state: RunState,
+    lock: rundir::RunLock,
+    cancel: &CancellationToken,
+    config: &Path,
+) -> Result<RunOutcome, RunError> {
     state.status = Status::Acquired;
-    rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-    let (table, u, samples) = match complete_run(campaign, &dir, &mut state) {
-        Ok(t) => t,
+    state.message = None;
+    let state_file = dir.join(files::STATE);
+    rundir::write_state(&dir, &state, true).map_err(io(&state_file))?;
+    let lock = std::sync::Arc::new(lock);
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    {
+        let (campaign, run_dir, mut state, lock) =
+            (campaign.clone(), dir.clone(), state.clone(), lock.clone());
+        std::thread::Builder::new()
+            .name("completion".into())
+            .spawn(move || {
+                let _held = lock;
+                let made = write_outputs(&campaign, &run_dir, &mut state).map(|()| state);
+                let _ = tx.send(made);
+            })
+            .map_err(io(&dir))?;
+    }
+    let made = tokio::select! {
+        _ = cancel.cancelled() => None,
+        r = rx => Some(r),
+    };
+    let failed = |mut state: RunState, status: Status, e: RunError| {
+        state.status = status;
+        state.message = Some(e.to_string());
+        rundir::write_state(&dir, &state, true).map_err(io(&state_file))?;
+        Err(e)
+    };
+    match made {
+        None => {
+            let e = RunError::Interrupted {
+                campaign: campaign.name.clone(),
+                config: config.to_path_buf(),
+            };
+            failed(state, Status::Interrupted, e)
+        }
+        Some(Err(_)) => {
+            let e = RunError::Completion("the completion stopped without a result".into());
+            failed(state, Status::Failed, e)
+        }
+        Some(Ok(Err(e))) => failed(state, Status::Failed, e),
+        Some(Ok(Ok(mut done))) => {
+            done.status = Status::Completed;
+            done.message = None;
+            done.finished = Some(jiff::Timestamp::now());
+            rundir::write_state(&dir, &done, true).map_err(io(&state_file))?;
+            Ok(RunOutcome { dir, state: done })
+        }
+    }
+}
+
+/// The completion's tables, the report, the r-tables and the plots, each durable when this
+/// returns (the plots, which elsewhere are rebuilt at will, are fsynced here: the run is marked
+/// completed next).
+fn write_outputs(campaign: &Campaign, dir: &Path, state: &mut RunState) -> Result<(), RunError> {
+    let (table, u, samples) = complete_run(campaign, dir, state)?;
+    write_report(dir, state, &table, u.as_ref())?;
+    let rtable = crate::road::RTable::of(&|a, b, c| table.lookup(a, b, c));
+    let rtable_path = dir.join(files::RTABLE);
+    crate::atomic::write(&rtable_path, rtable.to_text().as_bytes()).map_err(io(&rtable_path))?;
+    let q0 = crate::road::q0(&|a, b, c| table.lookup(a, b, c));
+    let rtb_path = dir.join(files::RTB);
+    crate::formats::rtb::write(&rtb_path, &rtable, q0, &campaign.sample).map_err(io(&rtb_path))?;
+    // Plots are a convenience: a failure is logged, the run is completed all the same.
+    let plots = dir.join(files::PLOTS);
+    let mut pngs = match crate::plot::write_all(&plots, &table, &samples) {
+        Ok(p) => p,
         Err(e) => {
-            state.status = Status::Failed;
-            state.message = Some(e.to_string());
-            rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-            return Err(e);
+            tracing::warn!("plots not written: {e}");
+            Vec::new()
         }
     };
-    state.status = Status::Completed;
-    state.message = None;
-    state.finished = Some(jiff::Timestamp::now());
-    rundir::write_state(&dir, &state, true).map_err(io(&dir))?;
-    write_report(&dir, &state, &table, u.as_ref())?;
-    let rtable = crate::road::RTable::of(&|a, b, c| table.lookup(a, b, c));
-    crate::atomic::write(&dir.join(files::RTABLE), rtable.to_text().as_bytes())
-        .map_err(io(&dir))?;
-    let q0 = crate::road::q0(&|a, b, c| table.lookup(a, b, c));
-    crate::formats::rtb::write(&dir.join(files::RTB), &rtable, q0, &campaign.sample)
-        .map_err(io(&dir))?;
-    // Plots are a convenience: a failure is logged, the run stays completed.
-    if let Err(e) = crate::plot::write_all(&dir.join(files::PLOTS), &table, &samples) {
-        tracing::warn!("plots not written: {e}");
-    }
     if let Some(a) = state.active.as_ref().filter(|a| !a.rounds.is_empty()) {
-        let path = dir.join(files::PLOTS).join(files::ROUNDS_PLOT);
+        let path = plots.join(files::ROUNDS_PLOT);
         let written = crate::plot::rounds_png(&a.rounds)
             .map_err(|e| e.to_string())
             .and_then(|png| crate::atomic::write_fast(&path, &png).map_err(|e| e.to_string()));
-        if let Err(e) = written {
-            tracing::warn!("{}: not written: {e}", path.display());
+        match written {
+            Ok(()) => pngs.push(path),
+            Err(e) => tracing::warn!("{}: not written: {e}", path.display()),
         }
     }
-    Ok(RunOutcome { dir, state })
+    if !pngs.is_empty() {
+        let synced = pngs
+            .iter()
+            .try_for_each(|p| std::fs::File::open(p)?.sync_all())
+            .and_then(|()| crate::atomic::sync_dir(&plots));
+        if let Err(e) = synced {
+            tracing::warn!("{}: not synced: {e}", plots.display());
+        }
+    }
+    Ok(())
 }
 
 /// A run directory, its state and plan, and the lock held on it for the run's life.
@@ -376,15 +463,78 @@ fn new_dir(
     Ok((dir, state, plan, lock))
 }
 
-fn resume_dir(dir: PathBuf, lock: rundir::RunLock) -> Result<OpenRun, RunError> {
-    let state = rundir::read_state(&dir).map_err(io(&dir.join(files::STATE)))?;
+fn resume_dir(
+    cfg: &Config,
+    campaign: &Campaign,
+    dir: PathBuf,
+    why: rundir::Unfinished,
+    lock: rundir::RunLock,
+) -> Result<OpenRun, RunError> {
     let plan = raw::read_plan(&dir.join(files::PLAN))?;
-    tracing::info!(
-        "resuming run {} (was {})",
-        dir.display(),
-        crate::rundir::status_name(state.status)
-    );
+    let state = match why {
+        rundir::Unfinished::StateUnreadable(e) => {
+            let state = rebuild_state(cfg, campaign, &dir, &plan)?;
+            tracing::warn!(
+                "{}: unreadable ({e}); rebuilt from the journals and the plans, which are the \
+                 record (the instrument time and the recovery counts of the earlier sessions, \
+                 and an active run's round records, are not in them and start again from zero)",
+                dir.join(files::STATE).display()
+            );
+            rundir::write_state(&dir, &state, true).map_err(io(&dir.join(files::STATE)))?;
+            state
+        }
+        _ => rundir::read_state(&dir).map_err(io(&dir.join(files::STATE)))?,
+    };
     Ok((dir, state, plan, lock))
+}
+
+/// A run's state made anew from what is on disk: its plans (the seed's and, for an active
+/// run, each round's), its id (the directory name: the UTC second it started) and the
+/// campaign's config. The counts of measured, failed and skipped points are recounted from the
+/// journals when the acquisition resumes.
+fn rebuild_state(
+    cfg: &Config,
+    campaign: &Campaign,
+    dir: &Path,
+    seed: &[PlanPoint],
+) -> Result<RunState, RunError> {
+    let id = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let started = id
+        .get(..16)
+        .and_then(|t| jiff::fmt::strtime::parse("%Y%m%dT%H%M%SZ", t).ok())
+        .and_then(|t| t.to_datetime().ok())
+        .and_then(|t| jiff::tz::TimeZone::UTC.to_timestamp(t).ok())
+        .unwrap_or_else(jiff::Timestamp::now);
+    let mut state = RunState::new(&campaign.name, &campaign.sample, &id, seed.len(), started);
+    state.status = Status::Interrupted;
+    state.updated = jiff::Timestamp::now();
+    if let Some(p) = campaign
+        .planner
+        .as_ref()
+        .filter(|p| p.strategy == Strategy::Active)
+    {
+        let profile = cfg.instrument_of(campaign).1.profile;
+        let mut round = 1;
+        let mut planned_secs = crate::plan::instrument_time(seed, &profile, p.integration);
+        while dir.join(files::round_plan(round + 1)).exists() {
+            let plan = raw::read_plan(&dir.join(files::round_plan(round + 1)))?;
+            planned_secs += crate::plan::instrument_time(&plan, &profile, p.integration);
+            state.planned += plan.len();
+            round += 1;
+        }
+        state.active = Some(ActiveState {
+            hours: p.hours.expect("validated: active needs hours"),
+            targets: p.target.unwrap_or_default(),
+            round,
+            planned_secs,
+            rounds: Vec::new(),
+            stop: None,
+        });
+    }
+    Ok(state)
 }
 
 /// An active run is resumed as its state records it: its campaign must still have the active

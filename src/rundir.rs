@@ -2,8 +2,9 @@
 //!
 //! Files: `plan.txt` (the plan as run; an active run's later rounds in `plan-round-N.txt`),
 //! `raw.txt` and `failed.txt` (the journals), `state.json`
-//! (this module), then `table.bsdf`, `table.tsv`, `rtable.txt`, `report.md` and `plots/` once
-//! completed.
+//! (this module), then `table.bsdf`, `table.tsv`, `rtable.txt`, `rtable.rtb`, `report.md`,
+//! `plots/` (and `table-zemax.bsdf` on request) once completed. `state.json` says `completed`
+//! only once every one of them is durable.
 
 use std::path::{Path, PathBuf};
 
@@ -231,13 +232,127 @@ fn creation_key(id: &str) -> (String, u64) {
     }
 }
 
-/// The newest unfinished run of a campaign, if any.
-pub fn newest_unfinished(campaign_dir: &Path) -> Option<PathBuf> {
-    runs(campaign_dir).into_iter().rev().find(|d| {
-        read_state(d)
-            .map(|s| s.status.is_unfinished())
-            .unwrap_or(true)
+/// The outputs every completed run has (the plots aside, which are rebuilt by `gonio plot`):
+/// a run marked completed without one of them is finished again on resume.
+pub const REQUIRED_OUTPUTS: [&str; 5] = [
+    files::BSDF,
+    files::TSV,
+    files::REPORT,
+    files::RTABLE,
+    files::RTB,
+];
+
+/// The first of [`REQUIRED_OUTPUTS`] missing from `dir`, if any.
+pub fn missing_output(dir: &Path) -> Option<&'static str> {
+    REQUIRED_OUTPUTS
+        .into_iter()
+        .find(|f| !dir.join(f).is_file())
+}
+
+/// Why a run needs more work, as [`to_resume`] ranks it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Unfinished {
+    /// Running (the process died), interrupted or acquired: resumable as it stands.
+    Resumable(Status),
+    /// Marked completed, but an output is missing (killed while writing them, or removed by
+    /// hand): the resume writes them again.
+    OutputsMissing(&'static str),
+    /// `state.json` cannot be read (a power cut can leave it empty or torn): the resume
+    /// rebuilds it from the journals and the plans.
+    StateUnreadable(String),
+    /// Stopped by an error after measuring: resumable once the cause is mended.
+    Failed,
+    /// Stopped by an error before measuring anything (left by older versions, which kept such
+    /// runs): resuming it is starting its plan afresh.
+    FailedEmpty,
+}
+
+impl std::fmt::Display for Unfinished {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Unfinished::Resumable(s) => write!(f, "{}", status_name(*s)),
+            Unfinished::OutputsMissing(name) => {
+                write!(f, "marked completed, but {name} is missing")
+            }
+            Unfinished::StateUnreadable(why) => write!(f, "state.json unreadable ({why})"),
+            Unfinished::Failed => write!(f, "failed"),
+            Unfinished::FailedEmpty => write!(f, "failed before measuring anything"),
+        }
+    }
+}
+
+impl Unfinished {
+    /// Whether the daemon resumes it by itself: a failed run waits for a person to mend the
+    /// cause and resume it.
+    pub fn is_automatic(&self) -> bool {
+        !matches!(self, Unfinished::Failed | Unfinished::FailedEmpty)
+    }
+
+    /// Rank for [`to_resume`]: lower is picked first.
+    fn rank(&self) -> u8 {
+        match self {
+            Unfinished::Resumable(_)
+            | Unfinished::OutputsMissing(_)
+            | Unfinished::StateUnreadable(_) => 0,
+            Unfinished::Failed => 1,
+            Unfinished::FailedEmpty => 2,
+        }
+    }
+}
+
+/// Whether the run in `dir` needs more work, and why.
+pub fn unfinished(dir: &Path) -> Option<Unfinished> {
+    let state = match read_state(dir) {
+        Ok(s) => s,
+        Err(e) => return Some(Unfinished::StateUnreadable(e.to_string())),
+    };
+    match state.status {
+        Status::Completed => missing_output(dir).map(Unfinished::OutputsMissing),
+        Status::Failed if journaled_nothing(dir) => Some(Unfinished::FailedEmpty),
+        Status::Failed => Some(Unfinished::Failed),
+        s => Some(Unfinished::Resumable(s)),
+    }
+}
+
+/// Whether neither journal of `dir` holds a point (only their header lines).
+pub fn journaled_nothing(dir: &Path) -> bool {
+    [files::RAW, files::FAILED].iter().all(|f| {
+        std::fs::read_to_string(dir.join(f)).is_ok_and(|t| {
+            t.lines()
+                .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+                .count()
+                <= 1
+        })
     })
+}
+
+/// The run of a campaign that `--resume` (and the daemon at start-up) continues, and why it
+/// has work left: the newest run resumable as it stands (running, interrupted, acquired, its
+/// outputs or state to remake), else the newest failed run that measured something, else the
+/// newest that failed before measuring. A newer failed run therefore does not strand an older
+/// interrupted one behind it.
+pub fn to_resume(campaign_dir: &Path) -> Option<(PathBuf, Unfinished)> {
+    let mut best: Option<(PathBuf, Unfinished)> = None;
+    for dir in runs(campaign_dir).into_iter().rev() {
+        if let Some(u) = unfinished(&dir) {
+            if best.as_ref().is_none_or(|(_, b)| u.rank() < b.rank()) {
+                best = Some((dir, u));
+            }
+        }
+    }
+    best
+}
+
+/// Removes a run directory whole (renamed to a hidden name first, so a crash half-way leaves
+/// no half-run behind: [`create`] clears such leftovers).
+pub fn remove(dir: &Path) -> std::io::Result<()> {
+    let (Some(parent), Some(name)) = (dir.parent(), dir.file_name()) else {
+        return Err(std::io::Error::other("not a run directory"));
+    };
+    let hidden = parent.join(format!(".removing-{}", name.to_string_lossy()));
+    std::fs::rename(dir, &hidden)?;
+    crate::atomic::sync_dir(parent)?;
+    std::fs::remove_dir_all(&hidden)
 }
 
 /// A fresh run id from the time (UTC, to the second), unused within `campaign_dir`.
@@ -363,7 +478,8 @@ fn remove_abandoned(campaign_dir: &Path) {
         .flatten()
     {
         let name = e.file_name();
-        if !name.to_string_lossy().starts_with(".creating-") {
+        let name = name.to_string_lossy();
+        if !name.starts_with(".creating-") && !name.starts_with(".removing-") {
             continue;
         }
         let path = e.path();

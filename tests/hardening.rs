@@ -305,26 +305,206 @@ fn a_run_in_use_is_refused_and_kill_leaves_no_temporary_files() {
 }
 
 /// Item 9: a run that fails keeps what its driver had to overcome in `state.json` (the counters
-/// stayed 0).
+/// stayed 0). The device goes silent after two points, so the run has journaled something (a
+/// run that fails before its first point leaves no directory, issue 27).
 #[test]
 fn a_failed_run_keeps_its_recovery_counters() {
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let dev = support::ScriptedDevice::new(support::Script {
+        silent_after: Some(2),
+        ..Default::default()
+    });
+    let (_slave, path) = dev.serve_on_pty(&rt);
     let d = tempfile::tempdir().unwrap();
     let cfg = config(
         d.path(),
         &format!(
-            "{SIM}\n[instruments.i.simulator]\nfaults = \"drop=1\"\n[instruments.i.driver]\n\
-             timeout_secs = 0.05\nretry_initial_secs = 0.001\nretry_max_secs = 0.002\n\
-             motion_timeout_secs = 0.1\nreconnect_attempts = 1"
+            "port = \"{}\"\n[instruments.i.driver]\ntimeout_secs = 0.05\n\
+             retry_initial_secs = 0.001\nretry_max_secs = 0.002\nmotion_timeout_secs = 0.1\n\
+             measure_timeout_secs = 0.1\nreconnect_attempts = 1",
+            path.display()
         ),
         "plan = \"plan.txt\"",
     );
     let out = gonio().arg("run").arg(&cfg).output().unwrap();
     assert!(!out.status.success());
-    let state = read_state(&run_dirs(d.path())[0]).unwrap();
+    let run = &run_dirs(d.path())[0];
+    assert_eq!(raw_lines(run), 2);
+    let state = read_state(run).unwrap();
     assert_eq!(state.status, Status::Failed);
-    assert_eq!(
-        state.recovery.retries, 5,
-        "six attempts of *IDN?: {:?}",
-        state.recovery
+    assert!(state.recovery.retries >= 5, "{:?}", state.recovery);
+}
+
+// ---- Issue 27 (hardening, round two) ----
+
+/// A completed run in `d` (the 36-point plan on the embedded simulator), and its directory.
+fn completed_run(d: &Path) -> (PathBuf, PathBuf) {
+    let cfg = config(d, SIM, "plan = \"plan.txt\"");
+    run_ok(&cfg, &[]);
+    let run = run_dirs(d).pop().unwrap();
+    assert_eq!(read_state(&run).unwrap().status, Status::Completed);
+    (cfg, run)
+}
+
+/// Sets a run's status in its `state.json`, as a process killed at that stage leaves it.
+fn set_status(run: &Path, status: &str) {
+    let p = run.join("state.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    v["status"] = serde_json::Value::String(status.into());
+    std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+/// Keeps the journal's header and first `n` points, as a run killed after `n` points left it.
+fn keep_points(run: &Path, n: usize) {
+    let p = run.join("raw.txt");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let kept: String = text.lines().take(n + 1).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&p, kept).unwrap();
+}
+
+const OUTPUTS: [&str; 6] = [
+    "table.bsdf",
+    "table.tsv",
+    "report.md",
+    "rtable.txt",
+    "rtable.rtb",
+    "plots/rho.png",
+];
+
+fn assert_outputs(run: &Path) {
+    for f in OUTPUTS {
+        assert!(run.join(f).is_file(), "{f} missing in {}", run.display());
+    }
+}
+
+/// Item 1: `completed` is written last. An output that cannot be written (here a directory
+/// stands where `rtable.txt` goes) used to leave the run "completed" without it (the state was
+/// written before the report, the r-tables and the plots), and no command would finish it. Now
+/// the run stays unfinished, and the resume writes every output; a run marked completed with
+/// an output missing is finished again on resume too.
+#[test]
+fn completed_is_written_last_and_missing_outputs_are_made_on_resume() {
+    let d = tempfile::tempdir().unwrap();
+    let (cfg, run) = completed_run(d.path());
+    set_status(&run, "acquired");
+    for f in OUTPUTS {
+        std::fs::remove_file(run.join(f)).unwrap();
+    }
+    std::fs::create_dir(run.join("rtable.txt")).unwrap();
+    let out = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .arg("--resume")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("rtable.txt"), "{err}");
+    let state = read_state(&run).unwrap();
+    assert_ne!(
+        state.status,
+        Status::Completed,
+        "completed without rtable.txt"
     );
+    std::fs::remove_dir(run.join("rtable.txt")).unwrap();
+    run_ok(&cfg, &["--resume"]);
+    assert_eq!(read_state(&run).unwrap().status, Status::Completed);
+    assert_outputs(&run);
+    // Completed, yet the report is gone: a plain run says the run is unfinished and why, and
+    // the resume makes it again.
+    std::fs::remove_file(run.join("report.md")).unwrap();
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("report.md is missing"), "{err}");
+    run_ok(&cfg, &["--resume"]);
+    assert_outputs(&run);
+    assert_eq!(run_dirs(d.path()).len(), 1);
+}
+
+/// Item 7: a run that fails before its first point (here a port that does not exist) leaves
+/// no run directory; and `--resume` picks the run with work to finish, not merely the newest
+/// unfinished one (a newer run that failed empty, as older versions left them, stranded an
+/// interrupted one behind it).
+#[test]
+fn a_failed_start_leaves_nothing_and_resume_picks_the_run_with_work() {
+    let d = tempfile::tempdir().unwrap();
+    let bad = config(
+        d.path(),
+        "port = \"/dev/gonio-no-such-port\"",
+        "plan = \"plan.txt\"",
+    );
+    let out = gonio().arg("run").arg(&bad).output().unwrap();
+    assert!(!out.status.success());
+    assert!(
+        run_dirs(d.path()).is_empty(),
+        "a failed start left {:?}",
+        run_dirs(d.path())
+    );
+    let (cfg, run) = completed_run(d.path());
+    keep_points(&run, 10);
+    set_status(&run, "interrupted");
+    // A newer run that failed before measuring, as older versions left one.
+    let newer = run.with_file_name(format!("{}-2", run.file_name().unwrap().to_string_lossy()));
+    std::fs::create_dir(&newer).unwrap();
+    for f in ["plan.txt", "state.json"] {
+        std::fs::copy(run.join(f), newer.join(f)).unwrap();
+    }
+    std::fs::write(newer.join("raw.txt"), "# journal\n").unwrap();
+    std::fs::write(newer.join("failed.txt"), "# failed\n").unwrap();
+    set_status(&newer, "failed");
+    assert_eq!(run_dirs(d.path()).last(), Some(&newer));
+    let out = gonio()
+        .arg("run")
+        .arg(&cfg)
+        .arg("--resume")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains(&format!("resuming run {} (interrupted)", run.display())),
+        "{err}"
+    );
+    assert_eq!(raw_lines(&run), PLAN_POINTS);
+    assert_eq!(read_state(&run).unwrap().status, Status::Completed);
+    assert_eq!(raw_lines(&newer), 0);
+}
+
+/// Item 8: a `state.json` a power cut left empty, NUL-filled, torn or replaced made an intact
+/// run unresumable. The state is rebuilt from the journals and the plan, which are the record,
+/// and the run completes with every point journaled once.
+#[test]
+fn an_unreadable_state_is_rebuilt_from_the_journals() {
+    let d = tempfile::tempdir().unwrap();
+    let (cfg, run) = completed_run(d.path());
+    let good = std::fs::read_to_string(run.join("state.json")).unwrap();
+    for (what, bad) in [
+        ("empty", String::new()),
+        ("NUL-filled", "\0".repeat(good.len())),
+        ("torn", good[..good.len() / 2].to_string()),
+        ("other JSON", "{\"a\": 1}".to_string()),
+    ] {
+        keep_points(&run, 12);
+        for f in OUTPUTS {
+            let _ = std::fs::remove_file(run.join(f));
+        }
+        std::fs::write(run.join("state.json"), bad).unwrap();
+        let out = gonio()
+            .arg("run")
+            .arg(&cfg)
+            .arg("--resume")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{what}: {err}");
+        assert!(err.contains("rebuilt from the journals"), "{what}: {err}");
+        let state = read_state(&run).unwrap();
+        assert_eq!(state.status, Status::Completed, "{what}");
+        assert_eq!((state.done, state.planned), (PLAN_POINTS, PLAN_POINTS));
+        assert_eq!(state.sample, "s");
+        assert_eq!(raw_lines(&run), PLAN_POINTS, "{what}");
+        assert_outputs(&run);
+    }
 }

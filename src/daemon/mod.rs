@@ -43,7 +43,7 @@ pub use status::status;
 
 use crate::campaign::{self, RunOptions};
 use crate::config::{Campaign, Config, ConfigError};
-use crate::rundir::{self, Status};
+use crate::rundir;
 
 /// The longest sleep between two looks at the wall clock.
 const MAX_SLEEP: Duration = Duration::from_secs(60);
@@ -292,30 +292,23 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
         let now = self.clock.now();
         let campaigns = self.cfg.campaigns.clone();
         for c in &campaigns {
-            if let Some(dir) = rundir::newest_unfinished(&self.campaign_dir(&c.name)) {
-                match rundir::read_state(&dir).map(|s| s.status) {
-                    Ok(Status::Running | Status::Interrupted | Status::Acquired) => {
-                        tracing::info!(
-                            campaign = %c.name,
-                            "unfinished run {} found: resuming it first",
-                            dir.display()
-                        );
-                        self.enqueue(Job {
-                            campaign: c.name.clone(),
-                            kind: JobKind::Resume,
-                        });
-                    }
-                    Ok(status) => tracing::warn!(
+            if let Some((dir, why)) = rundir::to_resume(&self.campaign_dir(&c.name)) {
+                if why.is_automatic() {
+                    tracing::info!(
                         campaign = %c.name,
-                        "run {} ended {}; left for `gonio run --resume`",
-                        dir.display(),
-                        rundir::status_name(status)
-                    ),
-                    Err(e) => tracing::warn!(
-                        campaign = %c.name,
-                        "run {}: unreadable state ({e}); left alone",
+                        "unfinished run {} found ({why}): resuming it first",
                         dir.display()
-                    ),
+                    );
+                    self.enqueue(Job {
+                        campaign: c.name.clone(),
+                        kind: JobKind::Resume,
+                    });
+                } else {
+                    tracing::warn!(
+                        campaign = %c.name,
+                        "run {} {why}; left for `gonio run --resume`",
+                        dir.display()
+                    );
                 }
             }
         }

@@ -508,3 +508,36 @@ fn an_unreadable_state_is_rebuilt_from_the_journals() {
         assert_outputs(&run);
     }
 }
+
+/// Item 10: SIGTERM during the completion (seconds long on a fine grid) was ignored until it
+/// ended, then the run read "completed", exit 0. Now the run is interrupted within 2 s, and
+/// `--resume` completes it.
+#[test]
+fn sigterm_during_the_completion_interrupts_within_two_seconds() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        SIM,
+        "plan = \"plan.txt\"\n[campaign.completion]\ngrid = \"0.5\"",
+    );
+    let mut child = quiet_run(&cfg, &[]).spawn().unwrap();
+    wait_for("the completion to start", Duration::from_secs(120), || {
+        run_dirs(d.path())
+            .first()
+            .and_then(|r| read_state(r).ok())
+            .is_some_and(|s| s.status == Status::Acquired)
+    });
+    sigterm(&child);
+    let (status, took) = wait_exit(&mut child, Duration::from_secs(120));
+    assert!(took < Duration::from_secs(2), "SIGTERM took {took:?}");
+    assert!(!status.success());
+    let run = run_dirs(d.path()).pop().unwrap();
+    let state = read_state(&run).unwrap();
+    assert_eq!(state.status, Status::Interrupted);
+    assert!(!run.join("report.md").exists());
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, text.replace("grid = \"0.5\"", "grid = \"default\"")).unwrap();
+    run_ok(&cfg, &["--resume"]);
+    assert_eq!(read_state(&run).unwrap().status, Status::Completed);
+    assert_outputs(&run);
+}

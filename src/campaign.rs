@@ -745,6 +745,7 @@ async fn acquire(
     } else {
         let port = SerialConnector {
             path: PathBuf::from(&inst_cfg.port),
+            parity: inst_cfg.parity,
         };
         let inst = Instrument::new(port, inst_cfg.driver.clone(), cancel.clone())
             .with_profile(inst_cfg.profile);
@@ -837,7 +838,7 @@ impl Session<'_> {
         let limits: Limits = inst.limits().await?;
         let t0 = inst.instrument_time().await?.unwrap_or(0.0);
         let secs_before = state.instrument_secs;
-        rundir::write_state(dir, state, true).map_err(io(dir))?;
+        rundir::write_state(dir, state, true).map_err(io(&dir.join(files::STATE)))?;
         for (i, p) in todo.iter().enumerate() {
             if !limits.reachable(p.ti, p.phr, p.tr) {
                 let why = format!(
@@ -891,7 +892,8 @@ impl Session<'_> {
             state.recovery = recovery_before + inst.recovery;
             state.wall_secs = self.wall_before + self.started.elapsed().as_secs_f64();
             state.updated = jiff::Timestamp::now();
-            blocking(|| rundir::write_state(dir, state, false)).map_err(io(dir))?;
+            blocking(|| rundir::write_state(dir, state, false))
+                .map_err(io(&dir.join(files::STATE)))?;
             self.progress.update(state);
         }
         Ok(())
@@ -973,7 +975,7 @@ impl ActiveLoop {
         // The record is durable before the next round's plan exists: a crash between the two
         // leaves either no next plan (the choice is made again, the same from the same
         // journal) or a next plan the resume takes up, never a round without its record.
-        rundir::write_state(dir, state, true).map_err(io(dir))?;
+        rundir::write_state(dir, state, true).map_err(io(&dir.join(files::STATE)))?;
         let a = state.active.as_mut().expect("checked above");
         let next = match decision {
             Ok(batch) => {
@@ -1006,7 +1008,7 @@ impl ActiveLoop {
                 None
             }
         };
-        rundir::write_state(dir, state, true).map_err(io(dir))?;
+        rundir::write_state(dir, state, true).map_err(io(&dir.join(files::STATE)))?;
         Ok(next)
     }
 }
@@ -1050,12 +1052,13 @@ fn complete_run(
     }
     // ρ(θi) once, the TIS of both BSDF files.
     let rho = done.table.rho_all();
-    bsdf::write_with_tis(&dir.join(files::BSDF), &done.table, "Measured", &rho).map_err(io(dir))?;
-    tsv::write_with(&dir.join(files::TSV), &done.table, done.u.as_ref()).map_err(io(dir))?;
+    let (bsdf_path, tsv_path) = (dir.join(files::BSDF), dir.join(files::TSV));
+    bsdf::write_with_tis(&bsdf_path, &done.table, "Measured", &rho).map_err(io(&bsdf_path))?;
+    tsv::write_with(&tsv_path, &done.table, done.u.as_ref()).map_err(io(&tsv_path))?;
     if campaign.completion.zemax {
         let zemax = dir.join(files::ZEMAX);
         crate::formats::zemax::write_with_tis(&zemax, &done.table, "Measured", &rho)
-            .map_err(io(dir))?;
+            .map_err(io(&zemax))?;
     }
     state.completion = Some(CompletionSummary {
         method: campaign.completion.method.to_string(),
@@ -1204,7 +1207,8 @@ fn write_report(
         files::BSDF,
         files::TSV
     ));
-    crate::atomic::write(&dir.join(files::REPORT), r.as_bytes()).map_err(io(dir))
+    let path = dir.join(files::REPORT);
+    crate::atomic::write(&path, r.as_bytes()).map_err(io(&path))
 }
 
 #[cfg(test)]

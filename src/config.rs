@@ -6,6 +6,7 @@
 //!
 //! [instruments.sim]
 //! port = "sim"                    # "sim": the embedded simulator on a PTY; else a device path
+//! # parity = "even"               # serial ports: "none" (8N1, default), "even", "odd"
 //! [instruments.sim.simulator]     # only with port = "sim"
 //! sample = "asphalt"              # preset on the simulated sample holder
 //! speed = "instant"               # or a factor on real time
@@ -109,6 +110,9 @@ fn default_timezone() -> String {
 pub struct InstrumentConfig {
     /// `"sim"` or a serial device path.
     pub port: String,
+    /// The serial line's parity (`"none"`, `"even"`, `"odd"`; serial ports only).
+    #[serde(default)]
+    pub parity: crate::instrument::serial::LineParity,
     /// The embedded simulator's settings (with `port = "sim"`).
     #[serde(default)]
     pub simulator: Option<SimulatorConfig>,
@@ -294,7 +298,7 @@ impl Config {
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| ConfigError::new(path, None, format!("cannot read: {e}")))?;
-        Config::parse(&text, path)
+        Config::parse(crate::raw::strip_bom(&text), path)
     }
 
     /// Parses and validates config text; `path` locates relative paths and names errors.
@@ -341,6 +345,12 @@ impl Config {
                     return Err(at(
                         format!("{key}.simulator"),
                         "only allowed with port = \"sim\"".into(),
+                    ))
+                }
+                (_, true) if inst.parity != crate::instrument::serial::LineParity::None => {
+                    return Err(at(
+                        format!("{key}.parity"),
+                        "only for a serial port (the embedded simulator has no line)".into(),
                     ))
                 }
                 (sim, true) => {
@@ -506,14 +516,31 @@ impl Config {
             }
             // The campaign's own directory below it, named after the campaign.
             let dir = self.campaign_dir(c);
-            if chosen(c) && dir.exists() && !dir.is_dir() {
+            let problem = if !chosen(c) {
+                None
+            } else if dir.exists() && !dir.is_dir() {
+                Some(format!(
+                    "the campaign's run directory {} is a file, not a directory",
+                    dir.display()
+                ))
+            } else if !dir.exists() && dir.is_symlink() {
+                // `create_dir_all` says only "File exists" of a link that leads nowhere.
+                let to = std::fs::read_link(&dir)
+                    .map(|t| t.display().to_string())
+                    .unwrap_or_default();
+                Some(format!(
+                    "the campaign's run directory {} is a symbolic link to {to}, which does not \
+                     exist or loops: create the directory it names, or remove the link",
+                    dir.display()
+                ))
+            } else {
+                None
+            };
+            if let Some(why) = problem {
                 return Err(ConfigError::new(
                     &self.source,
                     Some(format!("campaign[{i}] ('{}').name", c.name)),
-                    format!(
-                        "the campaign's run directory {} is a file, not a directory",
-                        dir.display()
-                    ),
+                    why,
                 ));
             }
         }

@@ -168,7 +168,7 @@ impl Connector for SimConnector {
         // `None` while a simulated disconnect lasts: a vanished port, waited for by the driver.
         let current = self.path.borrow_and_update().clone();
         match current {
-            Some(p) => serial::open(&p),
+            Some(p) => serial::open(&p, serial::LineParity::None),
             None => Err(OpenError::Missing(PathBuf::from("sim"))),
         }
     }

@@ -194,7 +194,18 @@ pub fn write_state(dir: &Path, state: &RunState, durable: bool) -> std::io::Resu
     let text = serde_json::to_string_pretty(state).map_err(std::io::Error::other)?;
     let path = dir.join(files::STATE);
     if durable {
-        crate::atomic::write(&path, text.as_bytes())
+        crate::atomic::write(&path, text.as_bytes()).or_else(|e| {
+            // A full disk has no room for the temporary copy, and the run would stay
+            // "running" on disk after failing: the state is then overwritten in place (its
+            // own blocks are freed by the truncation). A crash during that write leaves it
+            // torn, which a resume rebuilds from the journals.
+            if e.kind() != std::io::ErrorKind::StorageFull {
+                return Err(e);
+            }
+            std::fs::write(&path, text.as_bytes())
+                .and_then(|()| std::fs::File::open(&path)?.sync_all())
+                .map_err(|_| e)
+        })
     } else {
         crate::atomic::write_fast(&path, text.as_bytes())
     }

@@ -67,27 +67,43 @@ async fn a_tiny_angle_is_sent_at_fixed_precision() {
 }
 
 /// Item 1: a link that comes back after every reconnection only to drop again cannot hold a
-/// point forever: the reconnections one point may cost are bounded.
+/// point forever: the reconnections one point may cost are bounded, and so are the link losses
+/// in a row without a point measured (issue 27: `losses_in_row`, 5 by default, ends such a
+/// run within seconds).
 #[tokio::test(start_paused = true)]
 async fn reconnections_per_point_are_bounded() {
-    let (mut inst, seen) = driver(Script {
-        hang_up_on_move: true,
-        ..Default::default()
-    });
-    inst.connect().await.unwrap();
-    let e = tokio::time::timeout(Duration::from_secs(3600), inst.measure(30.0, 90.0, 30.0))
-        .await
-        .expect("the point ends")
-        .unwrap_err();
-    assert!(
-        matches!(e, DriverError::Unstable { attempts: 10, .. }),
-        "{e}"
-    );
-    assert_eq!(
-        seen.lock().unwrap().opens,
-        11,
-        "the first link and ten reconnections"
-    );
+    for (losses_in_row, opens) in [(100, 11), (5, 6)] {
+        let dev = ScriptedDevice::new(Script {
+            hang_up_on_move: true,
+            ..Default::default()
+        });
+        let seen = dev.seen.clone();
+        let settings = DriverSettings {
+            reconnect_initial_secs: 0.01,
+            reconnect_max_secs: 0.02,
+            losses_in_row,
+            ..Default::default()
+        };
+        let mut inst = Instrument::new(dev, settings, CancellationToken::new());
+        inst.connect().await.unwrap();
+        let e = tokio::time::timeout(Duration::from_secs(3600), inst.measure(30.0, 90.0, 30.0))
+            .await
+            .expect("the point ends")
+            .unwrap_err();
+        if losses_in_row == 100 {
+            assert!(
+                matches!(e, DriverError::Unstable { attempts: 10, .. }),
+                "{e}"
+            );
+        } else {
+            assert!(matches!(e, DriverError::Failing { losses: 6, .. }), "{e}");
+        }
+        assert_eq!(
+            seen.lock().unwrap().opens,
+            opens,
+            "the first link and its reconnections"
+        );
+    }
 }
 
 /// Item 2: a device that stops answering sends the driver into resynchronisation, which waits
@@ -106,14 +122,14 @@ async fn cancellation_ends_a_resynchronisation_at_once() {
     // The measurement's reply never comes: timeout (integration + margin), then resync.
     let c = cancel.clone();
     tokio::spawn(async move {
-        tokio::time::sleep(Duration::from_secs(20)).await;
+        tokio::time::sleep(Duration::from_secs(5)).await;
         c.cancel();
     });
     let e = inst.measure(20.0, 180.0, 20.0).await.unwrap_err();
     assert!(matches!(e, DriverError::Cancelled), "{e}");
     let took = t0.elapsed();
     assert!(
-        took < Duration::from_secs(20) + Duration::from_millis(10),
+        took < Duration::from_secs(5) + Duration::from_millis(10),
         "cancelled after {took:?}, not at once"
     );
 }
@@ -241,4 +257,85 @@ async fn a_lost_reply_costs_the_step_not_the_ceiling() {
         "a lost reply cost {cost:.2} s (timeout {timeout:.2} s, move {move_secs:.2} s)"
     );
     assert!(cost < 10.0, "far below the 120 s ceiling");
+}
+
+/// Issue 27, item 2: an instrument without `FETC?` (it queues -113 and does not reply) is
+/// detected at the first value, once, and measured unconfirmed from then on.
+#[tokio::test(start_paused = true)]
+async fn an_instrument_without_fetch_is_detected_once_and_still_works() {
+    let (mut inst, seen) = driver(Script {
+        fetch: false,
+        ..Default::default()
+    });
+    inst.connect().await.unwrap();
+    for tr in [10.0, 20.0, 30.0, 40.0] {
+        let q = value(inst.measure(40.0, 90.0, tr).await.unwrap());
+        assert_truth(q, [40.0, 90.0, tr], "without FETC?");
+    }
+    let fetches = seen
+        .lock()
+        .unwrap()
+        .lines
+        .iter()
+        .filter(|l| l.starts_with("FETC?"))
+        .count();
+    assert_eq!(fetches, 1, "asked once, then known absent");
+}
+
+/// Issue 27, item 9: under the default settings, a device that turns to line noise or stops
+/// ending its lines mid-run, or goes silent, ends the point (and so the run) with its cause
+/// within 60 s of the onset (a lost `*IDN?` during resynchronisation cost the 120 s motion
+/// ceiling each time: garbage took 900 s for 13 points, no-newline 374 s).
+#[tokio::test(start_paused = true)]
+async fn hostile_modes_end_within_a_minute_of_their_onset() {
+    for (name, script) in [
+        (
+            "garbage",
+            Script {
+                garbage_after: Some(3),
+                ..Default::default()
+            },
+        ),
+        (
+            "no newline",
+            Script {
+                no_newline_after: Some(3),
+                ..Default::default()
+            },
+        ),
+        (
+            "silent",
+            Script {
+                silent_after: Some(3),
+                ..Default::default()
+            },
+        ),
+    ] {
+        let dev = ScriptedDevice::new(script);
+        let mut inst = Instrument::new(dev, DriverSettings::default(), CancellationToken::new());
+        inst.connect().await.unwrap();
+        let mut onset = tokio::time::Instant::now();
+        let mut n = 0;
+        let e = loop {
+            match inst.measure(40.0, 90.0, 10.0 + n as f64).await {
+                Ok(o) => {
+                    value(o);
+                    n += 1;
+                    onset = tokio::time::Instant::now();
+                }
+                Err(e) => break e,
+            }
+            assert!(n < 10, "{name}: still measuring");
+        };
+        let took = onset.elapsed();
+        assert!(n <= 3, "{name}: {n} points");
+        assert!(took < Duration::from_secs(60), "{name}: {took:?} ({e})");
+        assert!(
+            matches!(
+                e,
+                DriverError::NoResponse { .. } | DriverError::Failing { .. }
+            ),
+            "{name}: {e}"
+        );
+    }
 }

@@ -69,6 +69,12 @@ enum Edit {
     DoubleLine(usize),
     DropLine(usize),
     Token(usize, usize),
+    /// A UTF-8 byte order mark in front (spreadsheet exports).
+    Bom,
+    /// Every LF turned into a CR (old Mac line endings).
+    CrOnly,
+    /// An invisible control byte inserted.
+    Control(usize, u8),
 }
 
 fn edits() -> impl Strategy<Value = Vec<Edit>> {
@@ -79,6 +85,9 @@ fn edits() -> impl Strategy<Value = Vec<Edit>> {
         any::<usize>().prop_map(Edit::DoubleLine),
         any::<usize>().prop_map(Edit::DropLine),
         (any::<usize>(), 0..AWKWARD.len()).prop_map(|(i, t)| Edit::Token(i, t)),
+        Just(Edit::Bom),
+        Just(Edit::CrOnly),
+        (any::<usize>(), 0u8..0x20).prop_map(|(i, b)| Edit::Control(i, b)),
     ];
     prop::collection::vec(edit, 1..6)
 }
@@ -95,7 +104,12 @@ fn mutate(seed: &str, edits: &[Edit]) -> Vec<u8> {
                     b[i % n] = v;
                 }
             }
-            Edit::Insert(i, v) => b.insert(i % (b.len() + 1), v),
+            Edit::Insert(i, v) | Edit::Control(i, v) => b.insert(i % (b.len() + 1), v),
+            Edit::Bom => b.splice(0..0, "\u{FEFF}".bytes()).for_each(drop),
+            Edit::CrOnly => b
+                .iter_mut()
+                .filter(|c| **c == b'\n')
+                .for_each(|c| *c = b'\r'),
             Edit::Delete(i) => {
                 if !b.is_empty() {
                     b.remove(i % n);
@@ -199,8 +213,18 @@ fn raw_and_plan_files() {
             let text = String::from_utf8_lossy(&bytes);
             let lines = text.lines().count();
             let layout = if cie { Layout::Cie066 } else { Layout::Paper };
+            // Every line after the header that is not blank or a comment is a sample: a file is
+            // read whole or refused, never with a line silently left out.
+            let data_lines = text
+                .strip_prefix('\u{FEFF}')
+                .unwrap_or(&text)
+                .split('\n')
+                .skip(1)
+                .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+                .count();
             match parse_raw(&text, path, layout) {
                 Ok(samples) => {
+                    assert_eq!(samples.len(), data_lines, "{text:?}");
                     for s in samples {
                         assert!(s.ti.is_finite() && (0.0..=90.0).contains(&s.ti), "{s:?}");
                         assert!((0.0..=180.0).contains(&s.phr) && (0.0..=90.0).contains(&s.tr));
@@ -213,6 +237,12 @@ fn raw_and_plan_files() {
             let text = String::from_utf8_lossy(&bytes);
             match parse_plan(&text, path) {
                 Ok(points) => {
+                    // No point twice: it would be measured twice.
+                    let mut at = std::collections::HashSet::new();
+                    for p in &points {
+                        let k = [p.ti, p.phr, p.tr].map(|a| (a * 1000.0).round() as i64);
+                        assert!(at.insert(k), "planned twice: {p:?} in {text:?}");
+                    }
                     for p in points {
                         assert!(p.ti.is_finite() && p.phr.is_finite() && p.tr.is_finite());
                         // Whatever a plan holds can be sent to the instrument.

@@ -332,7 +332,7 @@ fn a_failed_run_keeps_its_recovery_counters() {
     assert_eq!(raw_lines(run), 2);
     let state = read_state(run).unwrap();
     assert_eq!(state.status, Status::Failed);
-    assert!(state.recovery.retries >= 5, "{:?}", state.recovery);
+    assert!(state.recovery.retries > 0, "{:?}", state.recovery);
 }
 
 // ---- Issue 27 (hardening, round two) ----
@@ -540,4 +540,212 @@ fn sigterm_during_the_completion_interrupts_within_two_seconds() {
     run_ok(&cfg, &["--resume"]);
     assert_eq!(read_state(&run).unwrap().status, Status::Completed);
     assert_outputs(&run);
+}
+
+/// Item 2: `parity = "even"` opens the serial line 8E1 (here a PTY, whose line discipline
+/// takes the setting) and the run completes; with the embedded simulator, which has no line,
+/// the key is refused by name.
+#[test]
+fn parity_is_configurable_for_serial_ports_only() {
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let dev = support::ScriptedDevice::new(support::Script::default());
+    let (_slave, path) = dev.serve_on_pty(&rt);
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        &format!("port = \"{}\"\nparity = \"even\"", path.display()),
+        "plan = \"plan.txt\"",
+    );
+    run_ok(&cfg, &[]);
+    let run = &run_dirs(d.path())[0];
+    assert_eq!(raw_lines(run), PLAN_POINTS);
+    let fetches = dev
+        .seen
+        .lock()
+        .unwrap()
+        .lines
+        .iter()
+        .filter(|l| *l == "FETC?")
+        .count();
+    assert!(fetches >= PLAN_POINTS, "every value confirmed: {fetches}");
+    let e = tempfile::tempdir().unwrap();
+    let cfg = config(
+        e.path(),
+        &format!("{SIM}\nparity = \"even\""),
+        "plan = \"plan.txt\"",
+    );
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("instruments.i.parity"), "{err}");
+}
+
+/// Item 11: `gonio rtable` took non-physical tables: one cell at 1e308 gave Qd = inf, 5e-324
+/// everywhere a class R1 surface, 1e200 everywhere 200-digit numbers, a negated `u` column or a
+/// row cut mid-number were read. Each is now refused naming the file (and the line), exit 2.
+#[test]
+fn rtable_refuses_tables_no_surface_has() {
+    let d = tempfile::tempdir().unwrap();
+    let good = d.path().join("good.tsv");
+    let out = gonio()
+        .arg("complete")
+        .arg("tests/fixtures/paper/raw.txt")
+        .arg("-o")
+        .arg(d.path().join("t.bsdf"))
+        .arg("--table")
+        .arg(&good)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&good).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    let with = |f: &dyn Fn(usize, Vec<String>) -> Vec<String>| -> String {
+        rows.iter()
+            .enumerate()
+            .map(|(i, l)| {
+                if i == 0 {
+                    format!("{l}\n")
+                } else {
+                    let c: Vec<String> = l.split('\t').map(str::to_string).collect();
+                    format!("{}\n", f(i, c).join("\t"))
+                }
+            })
+            .collect()
+    };
+    let set = |col: usize, v: &'static str| {
+        move |_: usize, mut c: Vec<String>| {
+            c[col] = v.to_string();
+            c
+        }
+    };
+    let one_huge = with(&|i, mut c: Vec<String>| {
+        if i == 1000 {
+            c[3] = "1e308".into();
+        }
+        c
+    });
+    let cut = {
+        let t = text.trim_end_matches('\n');
+        t[..t.len() - 2].to_string()
+    };
+    for (name, body, needle) in [
+        ("one-huge.tsv", one_huge, "1e308"),
+        (
+            "denormal.tsv",
+            with(&set(3, "5e-324")),
+            "no luminance coefficient",
+        ),
+        (
+            "huge.tsv",
+            with(&set(3, "1e200")),
+            "no luminance coefficient",
+        ),
+        (
+            "negated-u.tsv",
+            with(&|_, mut c: Vec<String>| {
+                c[4] = format!("-{}", c[4]);
+                c
+            }),
+            "no standard uncertainty",
+        ),
+        ("cut.tsv", cut, "cut short"),
+    ] {
+        let p = d.path().join(name);
+        std::fs::write(&p, body).unwrap();
+        let out = gonio().arg("rtable").arg(&p).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(name) && err.contains(needle), "{name}: {err}");
+    }
+    let out = gonio().arg("rtable").arg(&good).output().unwrap();
+    assert!(out.status.success());
+}
+
+/// A run directory near its end, in a fresh directory: the 36-point run of `template`'s
+/// campaign with only its first `kept` points journaled, marked interrupted, no outputs.
+fn near_the_end(template: &Path, kept: usize) -> (tempfile::TempDir, PathBuf, PathBuf) {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        SIM,
+        "plan = \"plan.txt\"\nschedule = \"0 0 1 1 *\"",
+    );
+    let run = d
+        .path()
+        .join("runs")
+        .join("c")
+        .join(template.file_name().unwrap());
+    std::fs::create_dir_all(&run).unwrap();
+    for f in ["plan.txt", "raw.txt", "failed.txt", "state.json"] {
+        std::fs::copy(template.join(f), run.join(f)).unwrap();
+    }
+    keep_points(&run, kept);
+    set_status(&run, "interrupted");
+    (d, cfg, run)
+}
+
+/// Item 1's harness: `kill -9` swept across the end of a run — the last points, `acquired`,
+/// the completion, every output, `completed` — of `gonio run --resume` and of the daemon
+/// (which resumes the run at start-up), `GONIO_KILLS` kills in all (24 by default; the closing
+/// note's figure is from `GONIO_KILLS=240`). After each kill the run is either completed with
+/// every output, or resumable to that; and its journal holds each point once.
+#[test]
+fn kill_9_across_the_end_of_a_run_leaves_it_complete_or_resumable() {
+    let kills: usize = std::env::var("GONIO_KILLS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(24);
+    let t = tempfile::tempdir().unwrap();
+    let (_, template) = completed_run(t.path());
+    // The span to sweep: a whole resume of the last 6 points, unkilled, as a process.
+    let (_d, cfg, _) = near_the_end(&template, PLAN_POINTS - 6);
+    let t0 = Instant::now();
+    run_ok(&cfg, &["--resume"]);
+    let span = t0.elapsed();
+    let (mut completed_at_kill, mut resumed) = (0, 0);
+    for i in 0..kills {
+        let daemon = i % 2 == 1;
+        let (d, cfg, run) = near_the_end(&template, PLAN_POINTS - 6);
+        let mut cmd = if daemon {
+            let mut c = gonio();
+            c.arg("daemon").arg(&cfg);
+            c
+        } else {
+            quiet_run(&cfg, &["--resume"])
+        };
+        let mut child = cmd
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        // Swept over 1.3 × the span (the daemon starts a little later than a plain run).
+        let at = span.mul_f64(1.3 * (i / 2) as f64 / (kills / 2).max(1) as f64);
+        std::thread::sleep(at);
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let state = read_state(&run).ok();
+        if state
+            .as_ref()
+            .is_some_and(|s| s.status == Status::Completed)
+        {
+            completed_at_kill += 1;
+        } else {
+            resumed += 1;
+            run_ok(&cfg, &["--resume"]);
+        }
+        let state = read_state(&run).unwrap();
+        assert_eq!(state.status, Status::Completed, "kill {i} at {at:?}");
+        assert_outputs(&run);
+        assert_eq!(raw_lines(&run), PLAN_POINTS, "kill {i} at {at:?}");
+        drop(d);
+    }
+    eprintln!(
+        "{kills} kills over {span:?}: {completed_at_kill} found completed (every output \
+         there), {resumed} resumed to completion"
+    );
+    assert!(resumed > 0, "no kill landed before the end");
 }

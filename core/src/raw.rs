@@ -2,8 +2,10 @@
 //!
 //! A raw file is the instrument's own format: one comment line (any text), then one line per
 //! measurement with 4 whitespace- or tab-separated numbers. More lines starting with `#` are
-//! comments too; blank lines, CRLF endings and a missing final newline are accepted. Everything
-//! else is an error: gonio never guesses at a measurement.
+//! comments too; blank lines, CRLF endings, a missing final newline and a leading UTF-8 byte
+//! order mark (which spreadsheet exports add) are accepted. Everything else is an error, named
+//! with its line: CR-only line endings, invisible control bytes in a field, a plan point given
+//! twice. gonio never guesses at a measurement.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -79,6 +81,17 @@ fn parse_rows<const N: usize>(
     path: &Path,
     what: &str,
 ) -> Result<Vec<(usize, [f64; N])>, ParseError> {
+    // A byte order mark glued to the first line hid a data line there from the header check
+    // below (`\u{FEFF}0` is no number), and the file lost its first measurement silently.
+    let text = strip_bom(text);
+    if let Some(line) = cr_only_line(text) {
+        return Err(err(
+            path,
+            Some(line),
+            "a carriage return (CR) ends a line without a line feed (LF): the file has CR-only \
+             (old Mac) line endings; convert them to LF or CR LF",
+        ));
+    }
     let mut rows = Vec::new();
     for (idx, raw_line) in text.split('\n').enumerate() {
         let lineno = idx + 1;
@@ -111,11 +124,16 @@ fn parse_rows<const N: usize>(
         let mut values = [0.0; N];
         for (i, field) in fields.iter().enumerate() {
             let v: f64 = field.parse().map_err(|_| {
-                err(
-                    path,
-                    Some(lineno),
-                    format!("column {}: '{field}' is not a number", i + 1),
-                )
+                let message = match invisible(field) {
+                    Some(c) => format!(
+                        "column {}: '{}' holds the invisible character U+{:04X}",
+                        i + 1,
+                        field.escape_debug(),
+                        c as u32
+                    ),
+                    None => format!("column {}: '{field}' is not a number", i + 1),
+                };
+                err(path, Some(lineno), message)
             })?;
             if !v.is_finite() {
                 return Err(err(
@@ -237,15 +255,57 @@ impl PlanPoint {
     }
 }
 
-/// Parses a plan file: the raw format without the q column.
+/// Parses a plan file: the raw format without the q column. A point planned twice (the same
+/// position at the 0.001° the instrument is sent) is refused, naming both lines: it would be
+/// measured twice, and a run resumed between the two copies would count it once.
 pub fn parse_plan(text: &str, path: &Path) -> Result<Vec<PlanPoint>, ParseError> {
+    let mut first_at: std::collections::HashMap<[i64; 3], usize> = std::collections::HashMap::new();
     parse_rows::<3>(text, path, "θi φr θr")?
         .into_iter()
         .map(|(line, [ti, phr, tr])| {
             check_angles(path, line, ti, phr, tr)?;
+            let at = [ti, phr, tr].map(|a| (a * 1000.0).round() as i64);
+            if let Some(first) = first_at.insert(at, line) {
+                return Err(err(
+                    path,
+                    Some(line),
+                    format!(
+                        "the point ({ti}, {phr}, {tr}) is planned twice (also at line {first}): \
+                         remove one"
+                    ),
+                ));
+            }
             Ok(PlanPoint { ti, phr, tr })
         })
         .collect()
+}
+
+/// `text` without a leading UTF-8 byte order mark.
+pub fn strip_bom(text: &str) -> &str {
+    text.strip_prefix('\u{FEFF}').unwrap_or(text)
+}
+
+/// The 1-based line of the first CR that no LF follows, if any.
+fn cr_only_line(text: &str) -> Option<usize> {
+    let b = text.as_bytes();
+    let i = (0..b.len()).find(|&i| b[i] == b'\r' && b.get(i + 1) != Some(&b'\n'))?;
+    // A CR as the file's very last byte (a CRLF file cut after it) is the torn-line case.
+    if i + 1 == b.len() {
+        return None;
+    }
+    Some(1 + b[..i].iter().filter(|&&c| c == b'\n').count())
+}
+
+/// The first character of `field` that shows as nothing: a control character, a byte order
+/// mark or a zero-width space.
+fn invisible(field: &str) -> Option<char> {
+    field.chars().find(|c| {
+        c.is_control()
+            || matches!(
+                c,
+                '\u{FEFF}' | '\u{200B}' | '\u{200C}' | '\u{200D}' | '\u{2060}'
+            )
+    })
 }
 
 /// Reads and parses a plan file.
@@ -285,6 +345,43 @@ mod tests {
 
     fn p() -> &'static Path {
         Path::new("t.txt")
+    }
+
+    /// Issue 27, item 3: a byte order mark hid a header-less file's first data line from the
+    /// header check (3738 of 3739 samples read, exit 0); CR-only endings and invisible bytes
+    /// in a field must be named.
+    #[test]
+    fn a_bom_cr_endings_and_invisible_bytes_are_handled_by_name() {
+        let with_header = "\u{FEFF}# header\n0 0 5 0.1\n10 0 5 0.2\n";
+        assert_eq!(parse_raw(with_header, p(), Layout::Paper).unwrap().len(), 2);
+        let headerless = "\u{FEFF}0 0 5 0.1\n10 0 5 0.2\n";
+        let e = parse_raw(headerless, p(), Layout::Paper).unwrap_err();
+        assert_eq!(e.line, Some(1));
+        assert!(e.message.contains("reads as a data line"), "{e}");
+        let e = parse_plan("\u{FEFF}0 0 5\n10 0 5\n", p()).unwrap_err();
+        assert_eq!(e.line, Some(1), "{e}");
+        let e = parse_raw("# h\r0 0 5 0.1\r10 0 5 0.2\r", p(), Layout::Paper).unwrap_err();
+        assert_eq!(e.line, Some(1));
+        assert!(e.message.contains("CR-only"), "{e}");
+        let e = parse_raw("# h\n0 0 5 0.1\n10\u{7} 0 5 0.2\n", p(), Layout::Paper).unwrap_err();
+        assert_eq!(e.line, Some(3));
+        assert!(e.message.contains("U+0007"), "{e}");
+        let e = parse_raw("# h\n0 0 5 0.1\u{200B}\n", p(), Layout::Paper).unwrap_err();
+        assert!(e.message.contains("U+200B"), "{e}");
+    }
+
+    /// Issue 27, item 4: a plan point given twice was measured twice, without a word.
+    #[test]
+    fn a_plan_point_given_twice_is_refused_naming_both_lines() {
+        let e = parse_plan("# plan\n10 90 30\n20 90 30\n10.0000 90 30.0001\n", p()).unwrap_err();
+        assert_eq!(e.line, Some(4));
+        assert!(e.message.contains("planned twice (also at line 2)"), "{e}");
+        assert_eq!(
+            parse_plan("# plan\n10 90 30\n10 90 30.001\n", p())
+                .unwrap()
+                .len(),
+            2
+        );
     }
 
     #[test]

@@ -260,7 +260,8 @@ impl Scene {
             kind,
         };
         let text = std::fs::read_to_string(path).map_err(|e| err(SceneErrorKind::Unreadable(e)))?;
-        let mut scene: Scene = toml::from_str(&text).map_err(|e| err(SceneErrorKind::Syntax(e)))?;
+        let mut scene: Scene = toml::from_str(crate::raw::strip_bom(&text))
+            .map_err(|e| err(SceneErrorKind::Syntax(e)))?;
         if scene.name.is_empty() {
             scene.name = spec.to_string();
         }

@@ -111,6 +111,9 @@ pub struct Device {
     integration: f64,
     errors: VecDeque<(i32, &'static str)>,
     measurements: u64,
+    /// The last `MEAS:LUM?` reply as the device produced it (before any fault on the line),
+    /// which `FETC?` repeats; gone at a reset.
+    last_reading: Option<String>,
 }
 
 /// A parsed command.
@@ -127,6 +130,7 @@ enum Cmd {
     Angle,
     AngleQuery,
     Measure,
+    Fetch,
     Integration,
     IntegrationQuery,
 }
@@ -145,6 +149,8 @@ const COMMANDS: &[(&str, bool, Cmd)] = &[
     ("GONIometer:ANGLe", false, Cmd::Angle),
     ("GONIometer:ANGLe", true, Cmd::AngleQuery),
     ("MEASure:LUMinance", true, Cmd::Measure),
+    ("FETCh", true, Cmd::Fetch),
+    ("FETCh:LUMinance", true, Cmd::Fetch),
     ("MEASure:INTegration", false, Cmd::Integration),
     ("MEASure:INTegration", true, Cmd::IntegrationQuery),
 ];
@@ -182,6 +188,7 @@ impl Device {
             integration: DEFAULT_INTEGRATION,
             errors: VecDeque::new(),
             measurements: 0,
+            last_reading: None,
             cfg,
         }
     }
@@ -235,6 +242,10 @@ impl Device {
                     self.faults.garble(&mut bytes);
                     resp.reply = Some(bytes);
                 }
+                ReplyFate::Flip => {
+                    self.faults.flip(&mut bytes);
+                    resp.reply = Some(bytes);
+                }
                 ReplyFate::Stall => {
                     resp.stall = self.faults.spec.stall_time;
                     resp.reply = Some(bytes);
@@ -254,6 +265,7 @@ impl Device {
         self.errors.clear();
         self.integration = DEFAULT_INTEGRATION;
         self.busy_until = self.clock;
+        self.last_reading = None;
     }
 
     /// Parses and runs one line; returns the reply text for queries that succeed.
@@ -350,7 +362,18 @@ impl Device {
             } else {
                 nan3()
             }),
-            Cmd::Measure => Some(self.measure()),
+            Cmd::Measure => {
+                let r = self.measure();
+                self.last_reading = Some(r.clone());
+                Some(r)
+            }
+            Cmd::Fetch => match &self.last_reading {
+                Some(r) => Some(r.clone()),
+                None => {
+                    self.push_error(-230, "Data corrupt or stale");
+                    None
+                }
+            },
             Cmd::Integration => {
                 if (0.01..=10.0).contains(&nums[0]) {
                     self.integration = nums[0];

@@ -3,6 +3,9 @@
 //! Spec: comma-separated `kind=rate` pairs, rates as probabilities in [0, 1]:
 //! - `drop`: a query's reply is never sent (per reply);
 //! - `garble`: a reply's bytes are corrupted (per reply);
+//! - `flip`: one bit of one digit of a reply is flipped so that it is still a digit (per
+//!   reply): the line stays well-formed, `3.085873E-02` may read `3.085873E-03`, which only a
+//!   second reading (`FETC?`) or parity can reveal;
 //! - `stall`: a reply is delayed by `stall-secs` of real time (per reply);
 //! - `reset`: the device resets spontaneously after a command: motors lose their position,
 //!   the error queue and settings are lost (per received line);
@@ -24,6 +27,8 @@ pub struct FaultSpec {
     pub drop: f64,
     /// Probability that a reply is garbled.
     pub garble: f64,
+    /// Probability that a digit of a reply has a bit flipped.
+    pub flip: f64,
     /// Probability that a reply stalls.
     pub stall: f64,
     /// Probability of a spontaneous reset after a line.
@@ -82,8 +87,8 @@ pub enum FaultSpecErrorKind {
     },
     /// No such kind.
     #[error(
-        "unknown kind '{kind}' (drop, garble, stall, reset, disconnect, exposure, stall-secs, \
-         reconnect-secs)"
+        "unknown kind '{kind}' (drop, garble, flip, stall, reset, disconnect, exposure, \
+         stall-secs, reconnect-secs)"
     )]
     UnknownKind {
         /// The kind as written.
@@ -137,6 +142,7 @@ impl FaultSpec {
             match k.trim() {
                 "drop" => f.drop = rate(v)?,
                 "garble" => f.garble = rate(v)?,
+                "flip" => f.flip = rate(v)?,
                 "stall" => f.stall = rate(v)?,
                 "reset" => f.reset = rate(v)?,
                 "disconnect" => f.disconnect = rate(v)?,
@@ -178,6 +184,8 @@ pub enum ReplyFate {
     Drop,
     /// Sent with corrupted bytes.
     Garble,
+    /// Sent with one digit changed (still a well-formed line).
+    Flip,
     /// Sent after a stall.
     Stall,
 }
@@ -189,6 +197,8 @@ pub struct FaultCounts {
     pub dropped: u64,
     /// Replies garbled.
     pub garbled: u64,
+    /// Replies with a digit flipped.
+    pub flipped: u64,
     /// Replies stalled.
     pub stalled: u64,
     /// Spontaneous resets.
@@ -225,7 +235,7 @@ impl Faults {
 
     /// Decides the fate of one reply (at most one fault per reply).
     pub fn reply(&mut self) -> ReplyFate {
-        let u: f64 = if self.spec.drop + self.spec.garble + self.spec.stall > 0.0 {
+        let u: f64 = if self.spec.drop + self.spec.garble + self.spec.stall + self.spec.flip > 0.0 {
             self.rng.gen()
         } else {
             return ReplyFate::Deliver;
@@ -240,6 +250,9 @@ impl Faults {
         } else if u < s.drop + s.garble + s.stall {
             self.counts.stalled += 1;
             ReplyFate::Stall
+        } else if u < s.drop + s.garble + s.stall + s.flip {
+            self.counts.flipped += 1;
+            ReplyFate::Flip
         } else {
             ReplyFate::Deliver
         }
@@ -256,6 +269,20 @@ impl Faults {
             let i = self.rng.gen_range(0..n);
             reply[i] = self.rng.gen_range(0x80..=0xff);
         }
+    }
+
+    /// Flips one bit of one digit of a reply, keeping it a digit (bit 0 always does: 0↔1, …,
+    /// 8↔9; bits 1 and 2 do for 0…7). A reply without digits is left as it is.
+    pub fn flip(&mut self, reply: &mut [u8]) {
+        let digits: Vec<usize> = (0..reply.len())
+            .filter(|&i| reply[i].is_ascii_digit())
+            .collect();
+        if digits.is_empty() {
+            return;
+        }
+        let i = digits[self.rng.gen_range(0..digits.len())];
+        let bits: &[u8] = if reply[i] < b'8' { &[1, 2, 4] } else { &[1] };
+        reply[i] ^= bits[self.rng.gen_range(0..bits.len())];
     }
 
     /// Whether the device resets after this line.

@@ -1009,7 +1009,7 @@ schedule = "*/10 * * * * *"
         std::fs::create_dir_all(&run).unwrap();
         let mut state =
             rundir::RunState::new("b", "s", "20261212T000000Z", 1, START.parse().unwrap());
-        state.status = Status::Interrupted;
+        state.status = rundir::Status::Interrupted;
         state.sessions = 1;
         rundir::write_state(&run, &state, true).unwrap();
         let runs = run_for(cfg, &[], 3).await;

@@ -113,6 +113,7 @@ fn classify(e: io::Error) -> LinkError {
 pub struct Connection<T> {
     framed: Framed<T, LineCodec>,
     unsolicited: u64,
+    heard: u64,
 }
 
 impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
@@ -121,6 +122,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
         Connection {
             framed: Framed::new(io, LineCodec::default()),
             unsolicited: 0,
+            heard: 0,
         }
     }
 
@@ -129,6 +131,21 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
     /// previous count may not be the one it was taken for.
     pub fn unsolicited(&self) -> u64 {
         self.unsolicited
+    }
+
+    /// Lines received so far, of any kind (noise and overlong lines included): unchanged over
+    /// a query and its resynchronisation means the device said nothing at all.
+    pub fn heard(&self) -> u64 {
+        self.heard
+    }
+
+    /// The next frame, counted in [`Connection::heard`].
+    async fn next_frame(&mut self) -> Option<io::Result<Line>> {
+        let f = self.framed.next().await;
+        if matches!(f, Some(Ok(_))) {
+            self.heard += 1;
+        }
+        f
     }
 
     /// Sends one command line.
@@ -146,7 +163,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
     pub async fn drain(&mut self) -> Result<usize, LinkError> {
         let mut n = 0;
         loop {
-            match tokio::time::timeout(Duration::ZERO, self.framed.next()).await {
+            match tokio::time::timeout(Duration::ZERO, self.next_frame()).await {
                 Err(_) => return Ok(n),
                 Ok(Some(Ok(_))) => n += 1,
                 Ok(Some(Err(e))) => return Err(classify(e)),
@@ -168,7 +185,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
         let deadline = tokio::time::Instant::now() + wait;
         let mut discarded = 0;
         loop {
-            match tokio::time::timeout_at(deadline, self.framed.next()).await {
+            match tokio::time::timeout_at(deadline, self.next_frame()).await {
                 Err(_) => return Err(LinkError::Timeout(wait)),
                 Ok(None) => return Err(LinkError::Disconnected("end of stream".into())),
                 Ok(Some(Err(e))) => return Err(classify(e)),
@@ -189,7 +206,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
             tracing::debug!("discarded {stale} unsolicited line(s) before '{line}'");
         }
         self.send(line).await?;
-        match tokio::time::timeout(wait, self.framed.next()).await {
+        match tokio::time::timeout(wait, self.next_frame()).await {
             Err(_) => Err(LinkError::Timeout(wait)),
             Ok(None) => Err(LinkError::Disconnected("end of stream".into())),
             Ok(Some(Err(e))) => Err(classify(e)),

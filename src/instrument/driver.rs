@@ -9,14 +9,23 @@
 //! - a step's timeout is its expected duration (the move's time from the [`MotionProfile`], the
 //!   integration time read from the device) times `1 + duration_slack`, plus the quick-query
 //!   timeout, capped by the fixed ceilings: a lost reply costs about what the step itself costs;
-//! - a measured value is journaled only if it can be attributed: it must read as a luminance
-//!   (scientific notation), and the position query sent right after it must be answered next
-//!   with the point's position and no unasked line in between; otherwise the point is measured
-//!   again. A value outside `[q_min, q_max]` is [`PointOutcome::Implausible`], never data;
+//! - a measured value is journaled only if it is confirmed and can be attributed: `FETC?` (the
+//!   last value again, without a new exposure) must repeat it digit for digit — a reply whose
+//!   digits the line changed reads once, the true one at least twice — and the position query
+//!   sent right after it must be answered next with the point's position and no unasked line
+//!   in between; otherwise the point is measured again. A device without `FETC?` is detected
+//!   once (no reply, `-113` queued), warned about, and measured unconfirmed. A value outside
+//!   `[q_min, q_max]` is [`PointOutcome::Implausible`], never data;
+//! - replies that decide something for the whole session (`*IDN?`, `GONI:LIM?`, `MEAS:INT?`)
+//!   and the instrument time are read until two agree, for the same reason;
 //! - EOF/EIO: the port is reopened with exponential backoff (bounded attempts), the device
 //!   re-identified, re-homed if it lost its position, and the point repeated from its move; the
-//!   reconnections one point may cost are bounded too, so a link that comes back only to fail
-//!   again cannot hold a point forever;
+//!   reconnections one point may cost are bounded too, and so are the link losses in a row
+//!   without a point measured (`losses_in_row`), so a link that comes back only to fail again
+//!   ends the run with its cause within seconds instead of holding it for minutes;
+//! - resynchronisation waits `timeout_secs` for the identity (the failed step's own timeout
+//!   has already covered the motion), and a device that answers not even `*IDN?` twice in a
+//!   row is given up at once rather than after every attempt's full timeout;
 //! - error 110 (device reset): `*RST`, wait, repeat the point from its move;
 //! - -222 / 101: the point is unreachable; 201 / 202: exposure failure (the caller decides);
 //! - a line the protocol cannot carry is a host bug: fatal at once, never a disconnect;
@@ -63,6 +72,9 @@ pub struct DriverSettings {
     /// Reopening attempts before the instrument is declared gone; also the most reconnections
     /// one point may cost.
     pub reconnect_attempts: u32,
+    /// Link losses in a row, without a point measured in between, before the run is given up
+    /// as failed (a link that keeps coming back only to drop again).
+    pub losses_in_row: u32,
     /// Smallest plausible luminance coefficient (sr⁻¹); below it a value is a failed exposure.
     pub q_min: f64,
     /// Largest plausible luminance coefficient (sr⁻¹); above it a value is a failed exposure.
@@ -82,6 +94,7 @@ impl Default for DriverSettings {
             reconnect_initial_secs: 1.0,
             reconnect_max_secs: 60.0,
             reconnect_attempts: 10,
+            losses_in_row: 5,
             // Road surfaces and markings read 1e-4 … 10 sr⁻¹; a glass-bead marking's
             // retroreflection peak stays below 1e3. 1e-8 … 1e4 leaves two decades either side
             // and still refuses a detector's garbage (9.8E37, 4.9E-324, 0).
@@ -103,10 +116,12 @@ impl DriverSettings {
             ("reconnect_initial_secs", self.reconnect_initial_secs),
             ("reconnect_max_secs", self.reconnect_max_secs),
         ] {
-            if !(v.is_finite() && v > 0.0 && v < 1e6) {
+            // 1 ms at least: below it no serial reply can arrive, and a subnormal figure (1e-320)
+            // made every query time out at once.
+            if !(v.is_finite() && (1e-3..1e6).contains(&v)) {
                 return Err(SettingError::new(
                     k,
-                    format!("must be a positive number of seconds below 1e6, got {v}"),
+                    format!("must be a number of seconds from 0.001 to 1e6, got {v}"),
                 ));
             }
         }
@@ -125,16 +140,23 @@ impl DriverSettings {
                 format!("must be 1 to 1000, got {}", self.retries),
             ));
         }
-        if self.reconnect_attempts == 0 || self.reconnect_attempts > 1000 {
-            return Err(SettingError::new(
-                "reconnect_attempts",
-                format!("must be 1 to 1000, got {}", self.reconnect_attempts),
-            ));
+        for (k, v) in [
+            ("reconnect_attempts", self.reconnect_attempts),
+            ("losses_in_row", self.losses_in_row),
+        ] {
+            if v == 0 || v > 1000 {
+                return Err(SettingError::new(k, format!("must be 1 to 1000, got {v}")));
+            }
         }
         let q_ok = |v: f64| v.is_finite() && (0.0..1e30).contains(&v);
         if !(q_ok(self.q_min) && q_ok(self.q_max) && self.q_min < self.q_max) {
+            let key = if q_ok(self.q_min) && !q_ok(self.q_max) {
+                "q_max"
+            } else {
+                "q_min"
+            };
             return Err(SettingError::new(
-                "q_min",
+                key,
                 format!(
                     "q_min and q_max must satisfy 0 ≤ q_min < q_max < 1e30 (sr⁻¹), got {} and {}",
                     self.q_min, self.q_max
@@ -179,6 +201,14 @@ pub enum DriverError {
         /// Reconnections it cost.
         attempts: u32,
     },
+    /// The link was lost `losses` times in a row without a point measured in between.
+    #[error("instrument link lost {losses} times in a row without a point measured (last: {last}); giving up")]
+    Failing {
+        /// Losses in a row.
+        losses: u32,
+        /// The last cause.
+        last: String,
+    },
     /// A command the protocol cannot carry (a host bug; nothing was sent).
     #[error(transparent)]
     Unsendable(LinkError),
@@ -210,13 +240,15 @@ pub trait Connector {
 pub struct SerialConnector {
     /// The device path.
     pub path: PathBuf,
+    /// The line's parity.
+    pub parity: serial::LineParity,
 }
 
 impl Connector for SerialConnector {
     type Io = tokio_serial::SerialStream;
 
     async fn open(&mut self) -> Result<Self::Io, OpenError> {
-        serial::open(&self.path)
+        serial::open(&self.path, self.parity)
     }
 
     fn describe(&self) -> String {
@@ -300,6 +332,10 @@ pub struct Instrument<C: Connector> {
     position: Option<[f64; 3]>,
     /// The device's integration time (s), read at connection, 1 s after `*RST`.
     integration: f64,
+    /// Whether the device answers `FETC?` (`None`: not known yet).
+    fetch: Option<bool>,
+    /// Link losses since the last point measured.
+    losses: u32,
     /// What had to be overcome so far.
     pub recovery: RecoveryCounts,
 }
@@ -307,6 +343,10 @@ pub struct Instrument<C: Connector> {
 fn secs(s: f64) -> Duration {
     Duration::from_secs_f64(s.clamp(0.0, 1e9))
 }
+
+/// SCPI's "Data corrupt or stale": `FETC?` with no reading to repeat (none yet, or lost in a
+/// reset).
+const NO_DATA: i32 = -230;
 
 /// `*RST` sets the integration time back to this (docs/protocol.md).
 const RESET_INTEGRATION: f64 = 1.0;
@@ -323,6 +363,8 @@ impl<C: Connector> Instrument<C> {
             identity: None,
             position: None,
             integration: RESET_INTEGRATION,
+            fetch: None,
+            losses: 0,
             recovery: RecoveryCounts::default(),
         }
     }
@@ -380,6 +422,7 @@ impl<C: Connector> Instrument<C> {
                                 self.connector.describe()
                             );
                             self.conn = None;
+                            self.lost(why)?;
                         }
                     }
                 }
@@ -400,7 +443,7 @@ impl<C: Connector> Instrument<C> {
     async fn prepare(&mut self) -> Result<(), StepError> {
         let quick = secs(self.settings.timeout_secs);
         let reply = self
-            .ask_retrying("*IDN?", quick, protocol::parse_identity)
+            .ask_confirmed("*IDN?", quick, protocol::parse_identity)
             .await?;
         if let Some(was) = &self.identity {
             if *was != reply {
@@ -415,7 +458,7 @@ impl<C: Connector> Instrument<C> {
         self.identity = Some(reply);
         self.send("*CLS").await?;
         let integration = self
-            .ask_retrying("MEAS:INT?", quick, |r| match protocol::parse_number(r)? {
+            .ask_confirmed("MEAS:INT?", quick, |r| match protocol::parse_number(r)? {
                 Some(t) if t > 0.0 => Ok(t),
                 _ => Err(protocol::ReplyError {
                     expected: "an integration time",
@@ -460,10 +503,17 @@ impl<C: Connector> Instrument<C> {
         let mut pause = secs(self.settings.retry_initial_secs);
         let mut last = String::new();
         let mut out_of_step = false;
+        // Attempts in a row in which the device said nothing at all, neither to the query nor
+        // to the resynchronisation after it. After the first, the step's own time has passed
+        // (its motion is over), so the next attempts wait only `timeout_secs`; after the third
+        // the device is taken for silent — a dropped reply now and then does not do that
+        // (three drops of query and identity in a row: p⁶), a dead device does it in seconds.
+        let mut silent = 0;
+        let mut heard = self.conn.as_ref().map_or(0, Connection::heard);
         for attempt in 1..=self.settings.retries {
             if attempt > 1 {
                 self.recovery.retries += 1;
-                tracing::debug!("retrying '{query}' ({last})");
+                tracing::info!("retrying '{query}' ({last})");
                 self.pause(pause).await.map_err(StepError::Fatal)?;
                 pause = (pause * 2).min(secs(self.settings.retry_max_secs));
             }
@@ -474,9 +524,28 @@ impl<C: Connector> Instrument<C> {
                     if let LinkError::Disconnected(why) = e {
                         return Err(StepError::Link(why));
                     }
+                }
+                let now = self.conn.as_ref().map_or(0, Connection::heard);
+                silent = if now == heard { silent + 1 } else { 0 };
+                heard = now;
+                if silent >= 3 {
+                    return Err(StepError::Fatal(DriverError::NoResponse {
+                        command: query.to_string(),
+                        attempts: attempt,
+                        last: format!(
+                            "{last}; the device said nothing at all {silent} times in a row"
+                        ),
+                    }));
+                }
+                if out_of_step {
                     continue;
                 }
             }
+            let wait = if silent > 0 {
+                wait.min(secs(self.settings.timeout_secs))
+            } else {
+                wait
+            };
             let cancel = self.cancel.clone();
             let conn = self.conn_mut()?;
             // A shutdown abandons the wait (a long move may take minutes): the point is then
@@ -508,11 +577,13 @@ impl<C: Connector> Instrument<C> {
         }))
     }
 
-    /// See [`Connection::resync`]; waits as long as a motion may take, since the device may
-    /// still be finishing one before it answers. The outer `Result` is the cancellation.
+    /// See [`Connection::resync`]; waits `timeout_secs`: `*IDN?` is answered at once, and the
+    /// step that timed out has already waited as long as its motion or exposure may take (a
+    /// 120 s wait here made one lost identity reply cost two minutes). The outer `Result` is
+    /// the cancellation.
     async fn resync(&mut self) -> Result<Result<(), LinkError>, StepError> {
         let known = self.identity.clone();
-        let wait = secs(self.settings.motion_timeout_secs);
+        let wait = secs(self.settings.timeout_secs);
         let cancel = self.cancel.clone();
         let conn = self.conn_mut()?;
         let n = guarded(
@@ -605,7 +676,7 @@ impl<C: Connector> Instrument<C> {
         let mut links = 0;
         loop {
             let wait = secs(self.settings.timeout_secs);
-            match self.ask_retrying(query, wait, parse).await {
+            match self.ask_confirmed(query, wait, parse).await {
                 Ok(v) => return Ok(v),
                 Err(e) => {
                     links += 1;
@@ -615,16 +686,57 @@ impl<C: Connector> Instrument<C> {
         }
     }
 
-    /// The device's limits.
+    /// The device's limits (read until two replies agree: one digit changed on the line would
+    /// skip or try points wrongly for the whole session).
     pub async fn limits(&mut self) -> Result<Limits, DriverError> {
         self.ask_recovering("GONI:LIM?", protocol::parse_limits)
             .await
     }
 
-    /// Instrument time the device accounted so far (s), if it reports one.
+    /// Instrument time the device accounted so far (s), if it reports one (read until two
+    /// replies agree).
     pub async fn instrument_time(&mut self) -> Result<Option<f64>, DriverError> {
         self.ask_recovering("SYST:TIME?", protocol::parse_number)
             .await
+    }
+
+    /// A query read until two replies agree to the character (at most `retries` extra
+    /// readings): the link has no checksum, and a flipped digit still parses.
+    async fn ask_confirmed<T>(
+        &mut self,
+        query: &str,
+        wait: Duration,
+        parse: impl Fn(&str) -> Result<T, protocol::ReplyError> + Copy,
+    ) -> Result<T, StepError> {
+        let text = |r: &str| parse(r).map(|_| r.trim().to_string());
+        let mut seen: Vec<String> = Vec::new();
+        for _ in 0..=self.settings.retries {
+            let r = self.ask_retrying(query, wait, text).await?;
+            if seen.contains(&r) {
+                return parse(&r).map_err(|e| StepError::Retry(e.to_string()));
+            }
+            if !seen.is_empty() {
+                self.recovery.retries += 1;
+                tracing::info!("'{query}': replies {seen:?} and '{r}' differ; reading again");
+            }
+            seen.push(r);
+        }
+        Err(StepError::Retry(format!(
+            "'{query}': no two of the replies {seen:?} agree"
+        )))
+    }
+
+    /// One more link lost without a point measured since the last: an error once there were
+    /// more than `losses_in_row`.
+    fn lost(&mut self, why: String) -> Result<(), DriverError> {
+        self.losses += 1;
+        if self.losses > self.settings.losses_in_row {
+            return Err(DriverError::Failing {
+                losses: self.losses,
+                last: why,
+            });
+        }
+        Ok(())
     }
 
     /// Handles a failed step: a lost link is reopened, unless `step` has already cost more
@@ -649,6 +761,7 @@ impl<C: Connector> Instrument<C> {
                     "{}: link lost ({why}); reconnecting",
                     self.connector.describe()
                 );
+                self.lost(why)?;
                 self.recovery.reconnects += 1;
                 self.position = None;
                 self.reopen(false).await
@@ -672,12 +785,15 @@ impl<C: Connector> Instrument<C> {
                 return Err(DriverError::Cancelled);
             }
             match self.try_measure(ti, phr, tr).await {
-                Ok(Some(outcome)) => return Ok(outcome),
+                Ok(Some(outcome)) => {
+                    self.losses = 0;
+                    return Ok(outcome);
+                }
                 // The device reset: home and repeat the point from its move.
                 Ok(None) => {
                     rehomes += 1;
                     self.recovery.rehomes += 1;
-                    if rehomes > self.settings.retries {
+                    if rehomes >= self.settings.retries {
                         return Err(DriverError::NoResponse {
                             command,
                             attempts: rehomes,
@@ -763,12 +879,22 @@ impl<C: Connector> Instrument<C> {
         let wait = self
             .settings
             .step_timeout(self.integration, self.settings.measure_timeout_secs);
-        let value = self
-            .ask_retrying("MEAS:LUM?", wait, protocol::parse_luminance)
+        let (text, value) = self
+            .ask_retrying("MEAS:LUM?", wait, |r| {
+                protocol::parse_luminance(r).map(|v| (r.trim().to_string(), v))
+            })
             .await?;
         match value {
-            Some(q) => {
-                if !self.attributed(&at_target).await? {
+            Some(first) => {
+                // Unasked lines from here to the position's reply (read by FETC?'s drain too)
+                // make the value unattributable.
+                let mark = self.conn.as_ref().map_or(0, Connection::unsolicited);
+                let Some(q) = self.confirmed(&text).await? else {
+                    return Err(StepError::Retry(format!(
+                        "value {first:e} at ({ti}, {phr}, {tr}) not confirmed by FETC?"
+                    )));
+                };
+                if !self.attributed(&at_target, mark).await? {
                     return Err(StepError::Retry(format!(
                         "value {q:e} at ({ti}, {phr}, {tr}) cannot be attributed to its query \
                          (the device sent lines it was not asked for)"
@@ -798,6 +924,76 @@ impl<C: Connector> Instrument<C> {
         }
     }
 
+    /// The value of a `MEAS:LUM?` reply `first`, confirmed by `FETC?`: the readings are
+    /// compared as text, and a value is taken once two of them agree digit for digit (a digit
+    /// flipped on the line makes a reading that occurs once; the true one comes back). `None`
+    /// when no two of `retries` + 1 readings agree (the point is then measured again).
+    ///
+    /// What it cannot catch: the same digit flipped the same way in two replies, about
+    /// p² / 25 per point for a flip rate p per reply (1.6·10⁻⁵ at a 2 % rate; a real line's
+    /// rate is orders of magnitude lower, and parity catches single-bit flips before this).
+    /// A device without `FETC?` (no reply and `-113` queued, found at the first try) is
+    /// warned about once and its values are taken unconfirmed.
+    async fn confirmed(&mut self, first: &str) -> Result<Option<f64>, StepError> {
+        let value = |t: &str| protocol::parse_luminance(t).ok().flatten();
+        if self.fetch == Some(false) {
+            return Ok(value(first));
+        }
+        let quick = secs(self.settings.timeout_secs);
+        let mut seen = vec![first.to_string()];
+        for _ in 0..self.settings.retries {
+            let cancel = self.cancel.clone();
+            let conn = self.conn_mut()?;
+            match guarded(&cancel, conn.query("FETC?", quick)).await? {
+                Ok(r) => {
+                    self.fetch = Some(true);
+                    let r = r.trim().to_string();
+                    if protocol::parse_luminance(&r).is_err() {
+                        // Noise, or another query's line: realign, read again.
+                        if let Err(LinkError::Disconnected(why)) = self.resync().await? {
+                            return Err(StepError::Link(why));
+                        }
+                    } else if seen.contains(&r) {
+                        return Ok(value(&r));
+                    } else {
+                        tracing::info!("FETC? reads '{r}' after {seen:?}: reading again");
+                        seen.push(r);
+                    }
+                }
+                Err(e @ (LinkError::Disconnected(_) | LinkError::Unsendable(_))) => {
+                    return Err(e.into())
+                }
+                Err(_) => {
+                    let errors = self.errors().await?;
+                    if self.fetch.is_none()
+                        && errors.iter().any(|e| e.code == protocol::UNDEFINED_HEADER)
+                    {
+                        self.fetch = Some(false);
+                        tracing::warn!(
+                            "{}: the instrument does not know FETC?; its values are journaled \
+                             unconfirmed (a digit changed on the line would go unnoticed: \
+                             consider parity = \"even\")",
+                            self.connector.describe()
+                        );
+                        return Ok(value(first));
+                    }
+                    // No reading to repeat (the device reset, or lost it): measure again.
+                    if errors
+                        .iter()
+                        .any(|e| e.code == NO_DATA || e.class() == ErrorClass::NotHomed)
+                    {
+                        return Ok(None);
+                    }
+                    if let Err(LinkError::Disconnected(why)) = self.resync().await? {
+                        return Err(StepError::Link(why));
+                    }
+                }
+            }
+            self.recovery.retries += 1;
+        }
+        Ok(None)
+    }
+
     /// Whether the reply just read answered the query it was taken for: the device answers in
     /// order, one line per query, so the next query's reply must come next — with no line in
     /// between, and being what that query answers here (the position the axes were sent to).
@@ -807,11 +1003,11 @@ impl<C: Connector> Instrument<C> {
     async fn attributed(
         &mut self,
         at_target: &impl Fn(&[f64; 3]) -> bool,
+        mark: u64,
     ) -> Result<bool, StepError> {
         let quick = secs(self.settings.timeout_secs);
         let cancel = self.cancel.clone();
         let conn = self.conn_mut()?;
-        let mark = conn.unsolicited();
         let reply = guarded(&cancel, conn.query("GONI:ANGL?", quick)).await?;
         let clean = conn.unsolicited() == mark;
         match reply {
@@ -914,6 +1110,9 @@ mod tests {
             sim("drop=0.1,garble=0.1,reset=0.05,disconnect=0.02"),
             DriverSettings {
                 retries: 10,
+                // At a 2 % disconnect rate per line, on top of drops and resets that break the
+                // reconnection's own queries, several losses in a row are routine here.
+                losses_in_row: 100,
                 ..fast()
             },
             CancellationToken::new(),
@@ -945,5 +1144,88 @@ mod tests {
         let mut inst = Instrument::new(sim("drop=1"), fast(), CancellationToken::new());
         let e = inst.connect().await.unwrap_err();
         assert!(matches!(e, DriverError::NoResponse { .. }), "{e}");
+    }
+
+    /// Issue 27, item 2: a device that flips one digit of one reply in 50 (the line stays
+    /// well-formed: `3.085873E-02` may read `3.085873E-03`) had every flip journaled. With
+    /// `FETC?` confirming each value, none of more than 2000 values is wrong.
+    #[tokio::test]
+    async fn flipped_digits_are_never_journaled() {
+        let dev = sim("flip=0.02");
+        let device = dev.device.clone();
+        let mut inst = Instrument::new(dev, fast(), CancellationToken::new());
+        inst.connect().await.unwrap();
+        let m = Model::preset("asphalt").unwrap();
+        let mut measured = 0;
+        for ti in (0..=80).step_by(10) {
+            for phr in (0..=180).step_by(15) {
+                for tr in (0..=85).step_by(5) {
+                    let (ti, phr, tr) = (ti as f64, phr as f64, tr as f64);
+                    match inst.measure(ti, phr, tr).await.unwrap() {
+                        PointOutcome::Measured(q) => {
+                            let truth = m.q(ti, phr, tr);
+                            assert!(
+                                (q / truth - 1.0).abs() < 1e-6,
+                                "({ti}, {phr}, {tr}): {q} journaled against {truth}"
+                            );
+                            measured += 1;
+                        }
+                        PointOutcome::Unreachable(_) => {}
+                        other => panic!("{other:?}"),
+                    }
+                }
+            }
+        }
+        let flipped = device.lock().unwrap().faults.counts.flipped;
+        assert!(measured >= 2000, "{measured}");
+        assert!(flipped > 200, "only {flipped} flips");
+    }
+
+    /// Issue 27, item 9: under the default settings, a device that answers nothing at
+    /// connection is given up within 60 s (it took 605 s: every attempt's resynchronisation
+    /// waited the 120 s motion ceiling); one garbled reply in 20 costs seconds, not minutes;
+    /// a link that drops every other line fails the run with its cause within 60 s.
+    #[tokio::test(start_paused = true)]
+    async fn hostile_devices_end_within_a_minute_under_default_settings() {
+        let defaults = || DriverSettings::default();
+        let t0 = tokio::time::Instant::now();
+        let mut inst = Instrument::new(sim("drop=1"), defaults(), CancellationToken::new());
+        let e = inst.connect().await.unwrap_err();
+        assert!(matches!(e, DriverError::NoResponse { .. }), "{e}");
+        assert!(t0.elapsed() < Duration::from_secs(60), "{:?}", t0.elapsed());
+
+        let t0 = tokio::time::Instant::now();
+        let mut inst = Instrument::new(sim("garble=0.05"), defaults(), CancellationToken::new());
+        inst.connect().await.unwrap();
+        for i in 0..100 {
+            let o = inst
+                .measure(30.0, (i % 18 * 10) as f64, 50.0)
+                .await
+                .unwrap();
+            assert!(matches!(o, PointOutcome::Measured(_)), "{o:?}");
+        }
+        assert!(inst.recovery.retries > 10, "{:?}", inst.recovery);
+        assert!(t0.elapsed() < Duration::from_secs(60), "{:?}", t0.elapsed());
+
+        let t0 = tokio::time::Instant::now();
+        let mut inst = Instrument::new(sim("disconnect=0.5"), defaults(), CancellationToken::new());
+        let mut ended = None;
+        match inst.connect().await {
+            Err(e) => ended = Some(e),
+            Ok(_) => {
+                for i in 0..1000 {
+                    if let Err(e) = inst.measure(30.0, (i % 18 * 10) as f64, 50.0).await {
+                        ended = Some(e);
+                        break;
+                    }
+                }
+            }
+        }
+        let e = ended.expect("the run ends");
+        assert!(
+            matches!(e, DriverError::Failing { .. }),
+            "ends for its cause: {e}"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(60), "{:?}", t0.elapsed());
     }
 }

@@ -9,6 +9,9 @@ pub const MAX_LINE: usize = 256;
 /// SCPI's not-a-number: the instrument's reply for a value it could not produce.
 pub const SCPI_NAN: f64 = 9.91e37;
 
+/// SCPI's "Undefined header": also what a device without an optional query (`FETC?`) queues.
+pub const UNDEFINED_HEADER: i32 = -113;
+
 /// An entry of the instrument's error queue.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct DeviceError {

@@ -1,4 +1,6 @@
-//! Opening the instrument's serial port: 115200 8N1, exclusive.
+//! Opening the instrument's serial port: 115200 baud, 8 data bits, 1 stop bit, no parity by
+//! default (8E1 or 8O1 on request: the UART then drops a byte with one flipped bit, which the
+//! host sees as a garbled line), exclusive.
 //!
 //! Exclusivity is the serial crate's: TIOCEXCL plus an exclusive `flock` on the device, so a
 //! second gonio (even as root, where TIOCEXCL alone does not stop it) is refused at once.
@@ -34,14 +36,31 @@ impl OpenError {
     }
 }
 
+/// The serial line's parity bit (`parity = "none" | "even" | "odd"` in an instrument's config).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LineParity {
+    /// 8N1, the protocol's default.
+    #[default]
+    None,
+    /// 8E1.
+    Even,
+    /// 8O1.
+    Odd,
+}
+
 /// Opens `path` for the instrument.
-pub fn open(path: &Path) -> Result<SerialStream, OpenError> {
+pub fn open(path: &Path, parity: LineParity) -> Result<SerialStream, OpenError> {
     if !path.exists() {
         return Err(OpenError::Missing(path.to_path_buf()));
     }
     tokio_serial::new(path.to_string_lossy(), 115_200)
         .data_bits(DataBits::Eight)
-        .parity(Parity::None)
+        .parity(match parity {
+            LineParity::None => Parity::None,
+            LineParity::Even => Parity::Even,
+            LineParity::Odd => Parity::Odd,
+        })
         .stop_bits(StopBits::One)
         .flow_control(FlowControl::None)
         .open_native_async()

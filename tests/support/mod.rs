@@ -66,6 +66,15 @@ pub struct Script {
     pub silent_after: Option<usize>,
     /// The link is hung up on every move command.
     pub hang_up_on_move: bool,
+    /// The device knows `FETC?` (the last measurement's reply again); without it `FETC?` is an
+    /// undefined header (-113, no reply), as on an instrument that predates it.
+    pub fetch: bool,
+    /// Once this many measurements were taken (0: from the start), every reply is line noise
+    /// (printable, never parsing).
+    pub garbage_after: Option<usize>,
+    /// Once this many measurements were taken (0: from the start), replies are sent without
+    /// their LF.
+    pub no_newline_after: Option<usize>,
 }
 
 impl Default for Script {
@@ -78,6 +87,9 @@ impl Default for Script {
             drop_opc: Vec::new(),
             silent_after: None,
             hang_up_on_move: false,
+            fetch: true,
+            garbage_after: None,
+            no_newline_after: None,
         }
     }
 }
@@ -101,6 +113,8 @@ pub struct State {
     move_done: Option<tokio::time::Instant>,
     errors: Vec<(i32, &'static str)>,
     silent: bool,
+    /// The last `MEAS:LUM?` reply, for `FETC?`.
+    last: Option<String>,
 }
 
 /// The device behind a connector: every `open` gives a fresh duplex link to the same device.
@@ -120,6 +134,7 @@ impl ScriptedDevice {
                 move_done: None,
                 errors: Vec::new(),
                 silent: false,
+                last: None,
             })),
         }
     }
@@ -135,14 +150,27 @@ impl ScriptedDevice {
         let wr = Arc::new(tokio::sync::Mutex::new(wr));
         let mut lines = BufReader::new(rd).lines();
         let profile = MotionProfile::default();
+        let measured = {
+            let seen = seen.clone();
+            move || seen.lock().unwrap().measured
+        };
         let send = |text: String, delay: Duration| {
             let wr = wr.clone();
+            let n = measured();
+            let garbage = script.garbage_after.is_some_and(|k| n >= k);
+            let newline = script.no_newline_after.is_none_or(|k| n < k);
             async move {
                 if !delay.is_zero() {
                     tokio::time::sleep(delay).await;
                 }
+                let text = if garbage {
+                    "#?!~ noise ~!?#".to_string()
+                } else {
+                    text
+                };
+                let end = if newline { "\n" } else { "" };
                 let mut w = wr.lock().await;
-                let _ = w.write_all(format!("{text}\n").as_bytes()).await;
+                let _ = w.write_all(format!("{text}{end}").as_bytes()).await;
                 let _ = w.flush().await;
             }
         };
@@ -245,10 +273,13 @@ impl ScriptedDevice {
                         state.lock().unwrap().silent = true;
                         None
                     } else {
-                        let p = state.lock().unwrap().pos;
-                        Some((script.lum)(p))
+                        let mut st = state.lock().unwrap();
+                        let r = (script.lum)(st.pos);
+                        st.last = Some(r.clone());
+                        Some(r)
                     }
                 }
+                "FETC?" if script.fetch => state.lock().unwrap().last.clone(),
                 _ => {
                     state
                         .lock()

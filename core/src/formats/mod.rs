@@ -44,10 +44,63 @@ pub fn read_table_with_u(
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("bsdf"))
     {
-        bsdf::read(path).map(|f| (f.table, None))
+        let f = bsdf::read(path)?;
+        if let Some(((i, j, k), &q)) = f
+            .table
+            .q
+            .indexed_iter()
+            .find(|(_, &q)| check_value(path, None, q).is_err())
+        {
+            let t = &f.table;
+            return Err(format_err(
+                path,
+                None,
+                format!(
+                    "at (θi, φr, θr) = ({}, {}, {}): {}",
+                    t.ti[i],
+                    t.phr[j],
+                    t.tr[k],
+                    check_value(path, None, q).unwrap_err().message
+                ),
+            ));
+        }
+        Ok((f.table, None))
     } else {
         tsv::read_with_u(path)
     }
+}
+
+/// A table value as the raw reader would take it: 0 or of magnitude
+/// [`crate::raw::Q_SMALLEST`] … [`crate::raw::Q_LARGEST`] (sr⁻¹). Negative values pass: the
+/// paper's method writes them in the grazing corner, and `gonio rtable` refuses them where it
+/// reads. 5e-324 everywhere read as a class R1 surface, one cell at 1e308 as Qd = inf.
+pub(crate) fn check_value(path: &Path, line: Option<usize>, q: f64) -> Result<(), FormatError> {
+    use crate::raw::{Q_LARGEST, Q_SMALLEST};
+    if q == 0.0 || (Q_SMALLEST..=Q_LARGEST).contains(&q.abs()) {
+        return Ok(());
+    }
+    Err(format_err(
+        path,
+        line,
+        format!(
+            "q = {q:e} is no luminance coefficient (0, or {Q_SMALLEST:e} to {Q_LARGEST:e} sr⁻¹)"
+        ),
+    ))
+}
+
+/// Largest uncertainty of ln q a table may state (k = 1): e^50 is far past any meaning.
+pub const U_LARGEST: f64 = 50.0;
+
+/// An uncertainty `u` of ln q: finite, 0 … [`U_LARGEST`].
+pub(crate) fn check_u(path: &Path, line: Option<usize>, u: f64) -> Result<(), FormatError> {
+    if (0.0..=U_LARGEST).contains(&u) {
+        return Ok(());
+    }
+    Err(format_err(
+        path,
+        line,
+        format!("u = {u} is no standard uncertainty of ln q (0 to {U_LARGEST})"),
+    ))
 }
 
 /// Significant digits of the q and TIS values written to the table files. Eight digits hold
@@ -431,8 +484,11 @@ pub(crate) fn format_err(
     }
 }
 
+/// A table's text, without a leading byte order mark.
 pub(crate) fn read_text(path: &Path) -> Result<String, FormatError> {
-    std::fs::read_to_string(path).map_err(|e| format_err(path, None, format!("cannot read: {e}")))
+    std::fs::read_to_string(path)
+        .map(|t| crate::raw::strip_bom(&t).to_string())
+        .map_err(|e| format_err(path, None, format!("cannot read: {e}")))
 }
 
 pub(crate) fn parse_f64(path: &Path, line: usize, s: &str) -> Result<f64, FormatError> {

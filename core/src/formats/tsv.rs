@@ -174,7 +174,21 @@ pub fn read_with_u(path: &Path) -> Result<(BrdfTable, Option<BrdfTable>), Format
             .iter()
             .map(|s| parse_f64(path, lineno, s.trim()))
             .collect::<Result<_, _>>()?;
+        super::check_value(path, Some(lineno), v[3])?;
+        if let Some(&u) = v.get(4) {
+            super::check_u(path, Some(lineno), u)?;
+        }
         rows.push((lineno, v));
+    }
+    // gonio ends every table with a newline: a last row without one was cut (mid-number,
+    // perhaps: `0.0123` cut to `0.01` still reads as a number).
+    if !text.is_empty() && !text.ends_with('\n') {
+        return Err(format_err(
+            path,
+            Some(text.lines().count()),
+            "the last row has no line end: the file was cut short (a copy or a write that did \
+             not finish)",
+        ));
     }
     if rows.is_empty() {
         return Err(format_err(path, None, "no rows"));

@@ -11,7 +11,8 @@
 //! (`running`, `interrupted` or `acquired`) is queued to resume. Then each campaign's
 //! `<output>/<campaign>/schedule.json` (the last fire time taken) is compared with the
 //! schedule: a time missed while the daemon was down is run once if `catch_up = true`, else
-//! logged and skipped.
+//! logged and skipped. A fire the daemon took but whose run never started (it waited in a busy
+//! instrument's queue when the daemon died) is pending in that file, and is treated the same.
 //!
 //! Signals (wired by [`serve`]): SIGTERM/SIGINT stop taking jobs, cancel the current runs (the
 //! driver abandons the wait of the current point; the run is marked interrupted and resumes on
@@ -219,21 +220,29 @@ pub enum Control {
     Stop,
 }
 
-/// `schedule.json`: the last fire time the daemon took for a campaign.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// `schedule.json`: the last fire time the daemon took for a campaign, and the fire it took
+/// that has no run directory yet.
+///
+/// `last_due` moves on as soon as a fire is taken, so that a restart does not take it again;
+/// `pending` keeps the fire until its run exists, so that a fire waiting in a busy
+/// instrument's queue when the daemon dies (kill -9, power loss) is not lost with the queue:
+/// the next start runs it (as a catch-up) unless a run directory started after it exists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 struct ScheduleMark {
     last_due: Timestamp,
+    /// The latest fire taken whose run directory is not known to exist (absent in the files
+    /// of older versions: nothing pending).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pending: Option<Timestamp>,
 }
 
-fn read_mark(campaign_dir: &Path) -> Option<Timestamp> {
+fn read_mark(campaign_dir: &Path) -> Option<ScheduleMark> {
     let text = std::fs::read_to_string(campaign_dir.join(SCHEDULE_FILE)).ok()?;
-    serde_json::from_str::<ScheduleMark>(&text)
-        .ok()
-        .map(|m| m.last_due)
+    serde_json::from_str::<ScheduleMark>(&text).ok()
 }
 
-fn write_mark(campaign_dir: &Path, last_due: Timestamp) {
-    let text = serde_json::to_string(&ScheduleMark { last_due }).expect("serializable");
+fn write_mark(campaign_dir: &Path, mark: ScheduleMark) {
+    let text = serde_json::to_string(&mark).expect("serializable");
     let r = std::fs::create_dir_all(campaign_dir)
         .and_then(|_| crate::atomic::write(&campaign_dir.join(SCHEDULE_FILE), text.as_bytes()));
     if let Err(e) = r {
@@ -242,6 +251,15 @@ fn write_mark(campaign_dir: &Path, last_due: Timestamp) {
             campaign_dir.display()
         );
     }
+}
+
+/// Whether a run directory of the campaign started at or after `t` (the run of a fire at `t`
+/// starts after it).
+fn has_run_since(campaign_dir: &Path, t: Timestamp) -> bool {
+    rundir::runs(campaign_dir)
+        .iter()
+        .rev()
+        .any(|d| rundir::read_state(d).is_ok_and(|s| s.started >= t))
 }
 
 /// The scheduler's state.
@@ -325,29 +343,71 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                 continue;
             };
             let dir = self.campaign_dir(&c.name);
-            match (read_mark(&dir), schedule.last_at_or_before(now)) {
-                (Some(mark), Some(missed)) if missed > mark => {
-                    if c.catch_up {
-                        tracing::info!(
-                            campaign = %c.name,
-                            "missed {} while down: running it once now (catch_up = true)",
-                            schedule.show(missed)
-                        );
-                        self.enqueue(Job {
-                            campaign: c.name.clone(),
-                            kind: JobKind::CatchUp(missed),
-                        });
-                    } else {
-                        tracing::info!(
-                            campaign = %c.name,
-                            "missed {} while down: skipped (catch_up = false)",
-                            schedule.show(missed)
-                        );
-                    }
-                    write_mark(&dir, missed);
+            let Some(old) = read_mark(&dir) else {
+                write_mark(
+                    &dir,
+                    ScheduleMark {
+                        last_due: now,
+                        pending: None,
+                    },
+                );
+                self.plan_next(c, now);
+                continue;
+            };
+            let mut mark = old;
+            // A fire taken before the daemon stopped whose run never started (it waited in a
+            // busy instrument's queue): the queue died with the daemon, the mark did not.
+            if let Some(p) = mark.pending {
+                if has_run_since(&dir, p) {
+                    // Its run exists (and was queued above to resume if unfinished).
+                    mark.pending = None;
+                } else if c.catch_up {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "{} was due but its run never started (the daemon stopped while it \
+                         waited): running it once now (catch_up = true)",
+                        schedule.show(p)
+                    );
+                    self.enqueue(Job {
+                        campaign: c.name.clone(),
+                        kind: JobKind::CatchUp(p),
+                    });
+                } else {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "{} was due but its run never started (the daemon stopped while it \
+                         waited): skipped (catch_up = false)",
+                        schedule.show(p)
+                    );
+                    mark.pending = None;
                 }
-                (None, _) => write_mark(&dir, now),
-                _ => {}
+            }
+            if let Some(missed) = schedule
+                .last_at_or_before(now)
+                .filter(|&m| m > mark.last_due)
+            {
+                if c.catch_up {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "missed {} while down: running it once now (catch_up = true)",
+                        schedule.show(missed)
+                    );
+                    self.enqueue(Job {
+                        campaign: c.name.clone(),
+                        kind: JobKind::CatchUp(missed),
+                    });
+                    mark.pending = Some(missed);
+                } else {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "missed {} while down: skipped (catch_up = false)",
+                        schedule.show(missed)
+                    );
+                }
+                mark.last_due = missed;
+            }
+            if mark != old {
+                write_mark(&dir, mark);
             }
             self.plan_next(c, now);
         }
@@ -383,7 +443,13 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
             return;
         };
         let queue = self.queues.entry(inst.clone()).or_default();
-        if queue.iter().any(|j| j.campaign == job.campaign) {
+        // A fire merges with a new run of the campaign already waiting, not with a resumption
+        // waiting: that continues an old run, and the fire asks for a new one.
+        let new_run = |k: JobKind| k != JobKind::Resume;
+        if queue
+            .iter()
+            .any(|j| j.campaign == job.campaign && new_run(j.kind) == new_run(job.kind))
+        {
             tracing::info!(
                 campaign = %job.campaign,
                 "already waiting for instrument '{inst}': this fire merges with the queued run"
@@ -414,7 +480,14 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                 self.next.remove(&name);
                 continue;
             };
-            write_mark(&self.campaign_dir(&name), t);
+            // Taken, and pending until its run exists.
+            write_mark(
+                &self.campaign_dir(&name),
+                ScheduleMark {
+                    last_due: t,
+                    pending: Some(t),
+                },
+            );
             self.enqueue(Job {
                 campaign: name,
                 kind: JobKind::Scheduled(t),
@@ -426,10 +499,13 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
     /// The queued job an idle instrument takes next: resumptions first, then the campaign
     /// that started a run least recently (never first), then the order of the queue — so
     /// campaigns that keep their instrument busy take turns instead of one of them hogging it.
+    /// A campaign already running (on another instrument, after a reload moved it) waits: one
+    /// sample is never measured twice at once.
     fn pick(&self, queue: &VecDeque<Job>) -> Option<usize> {
         queue
             .iter()
             .enumerate()
+            .filter(|(_, j)| !self.busy.values().any(|c| *c == j.campaign))
             .min_by_key(|(i, j)| {
                 (
                     j.kind != JobKind::Resume,
@@ -488,6 +564,9 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
 
     fn finished(&mut self, inst: String, job: Job, end: RunEnd) {
         self.busy.remove(&inst);
+        if matches!(job.kind, JobKind::Scheduled(_) | JobKind::CatchUp(_)) {
+            self.settle_pending(&job.campaign);
+        }
         if end.completed {
             tracing::info!(campaign = %job.campaign, "{}", end.message);
         } else if end.interrupted {
@@ -497,6 +576,22 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
             );
         } else {
             tracing::error!(campaign = %job.campaign, "run ended without a table: {}", end.message);
+        }
+    }
+
+    /// A new run of `campaign` ended (its run directory exists, or it failed before making
+    /// one, which is its outcome too): the pending fire it ran is no longer pending. A fire
+    /// taken after the run started stays pending (it waits in the queue).
+    fn settle_pending(&mut self, campaign: &str) {
+        let Some(started) = self.last_started.get(campaign).copied() else {
+            return;
+        };
+        let dir = self.campaign_dir(campaign);
+        if let Some(mut mark) = read_mark(&dir) {
+            if mark.pending.is_some_and(|p| p <= started) {
+                mark.pending = None;
+                write_mark(&dir, mark);
+            }
         }
     }
 
@@ -610,7 +705,13 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
         }
         for (inst, q) in &self.queues {
             if !q.is_empty() {
-                tracing::info!("instrument '{inst}': {} queued run(s) dropped", q.len());
+                // Their fires stay pending in schedule.json: the next start runs them if the
+                // campaign has catch_up = true.
+                tracing::info!(
+                    "instrument '{inst}': {} queued run(s) dropped (run on the next start with \
+                     catch_up = true)",
+                    q.len()
+                );
             }
         }
         self.queues.clear();
@@ -730,12 +831,15 @@ mod tests {
         took: BTreeMap<String, u64>,
         log: Arc<Mutex<Vec<Ran>>>,
         clock: Option<TokioClock>,
+        /// Also keep run directories as `campaign::run` does: a new run makes one (state
+        /// `running`) when it starts, and a run that ends marks it completed.
+        dirs: bool,
     }
 
     impl Runner for Recorder {
         fn run(
             &self,
-            _cfg: Arc<Config>,
+            cfg: Arc<Config>,
             campaign: Campaign,
             job: Job,
             cancel: CancellationToken,
@@ -743,11 +847,28 @@ mod tests {
             let secs = self.took.get(&campaign.name).copied().unwrap_or(1);
             let log = self.log.clone();
             let clock = self.clock.expect("a clock");
+            let dirs = self.dirs.then(|| cfg.campaign_dir(&campaign));
             Box::pin(async move {
                 let t0 = clock.now();
+                let run = dirs.as_ref().and_then(|cd| match job.kind {
+                    JobKind::Resume => rundir::newest_unfinished(cd),
+                    _ => {
+                        let id = rundir::new_run_id(cd, t0);
+                        let dir = cd.join(&id);
+                        std::fs::create_dir_all(&dir).unwrap();
+                        let state = rundir::RunState::new(&campaign.name, "s", &id, 1, t0);
+                        rundir::write_state(&dir, &state, true).unwrap();
+                        Some(dir)
+                    }
+                });
                 tokio::select! {
                     _ = tokio::time::sleep(Duration::from_secs(secs)) => {}
                     _ = cancel.cancelled() => {}
+                }
+                if let Some(dir) = run {
+                    let mut state = rundir::read_state(&dir).unwrap();
+                    state.status = Status::Completed;
+                    rundir::write_state(&dir, &state, true).unwrap();
                 }
                 log.lock()
                     .unwrap()
@@ -772,21 +893,31 @@ mod tests {
 
     /// Runs the daemon in paused time for `secs` seconds; returns the runs.
     async fn run_for(cfg: Config, took: &[(&str, u64)], secs: u64) -> Vec<Ran> {
-        let start: Timestamp = START.parse().unwrap();
         let rec = Recorder {
             took: took.iter().map(|(n, s)| (n.to_string(), *s)).collect(),
-            log: Default::default(),
-            clock: Some(TokioClock::starting_at(start)),
+            clock: Some(TokioClock::starting_at(START.parse().unwrap())),
+            ..Default::default()
         };
-        let log = rec.log.clone();
+        run_daemon(cfg, rec, secs).await
+    }
+
+    /// Runs a daemon with `rec` for `secs` seconds from now (tokio's clock goes on from where
+    /// an earlier daemon of the test left it); returns everything `rec` recorded.
+    async fn run_daemon(cfg: Config, rec: Recorder, secs: u64) -> Vec<Ran> {
         let (tx, rx) = mpsc::channel(1);
-        let d = Daemon::new(cfg, rec.clone(), rec.clock.unwrap());
-        let h = tokio::spawn(d.run(rx));
+        let h = tokio::spawn(Daemon::new(cfg, rec.clone(), rec.clock.unwrap()).run(rx));
         tokio::time::sleep(Duration::from_secs(secs)).await;
         tx.send(Control::Stop).await.unwrap();
         h.await.unwrap().expect("a clean stop");
-        let v = log.lock().unwrap().clone();
+        let v = rec.log.lock().unwrap().clone();
         v
+    }
+
+    fn mark(last_due: &str, pending: Option<&str>) -> ScheduleMark {
+        ScheduleMark {
+            last_due: last_due.parse().unwrap(),
+            pending: pending.map(|p| p.parse().unwrap()),
+        }
     }
 
     /// A run that panics, as a bug in a run would.
@@ -978,14 +1109,8 @@ schedule = "*/10 * * * * *"
             );
             // The daemon last took a's time two days ago: two nights were missed.
             let cfg = config(d.path(), &body);
-            write_mark(
-                &cfg.output.join("a"),
-                "2026-12-11T03:00:00Z".parse().unwrap(),
-            );
-            write_mark(
-                &cfg.output.join("b"),
-                "2026-12-11T04:00:00Z".parse().unwrap(),
-            );
+            write_mark(&cfg.output.join("a"), mark("2026-12-11T03:00:00Z", None));
+            write_mark(&cfg.output.join("b"), mark("2026-12-11T04:00:00Z", None));
             let runs = run_for(cfg.clone(), &[], 10).await;
             // Only b has catch_up set (the line follows it); it runs once, for the last time.
             if catch_up {
@@ -1000,11 +1125,93 @@ schedule = "*/10 * * * * *"
             }
             // Either way the missed time is taken: a restart does not run it again.
             assert_eq!(
-                read_mark(&cfg.output.join("b")),
+                read_mark(&cfg.output.join("b")).map(|m| m.last_due),
                 Some("2026-12-12T04:00:00Z".parse().unwrap())
             );
             assert!(run_for(cfg, &[], 10).await.is_empty());
         }
+    }
+
+    /// The daemon dies (kill -9: no stop, nothing written on the way out) while a's run
+    /// measures and b's fire waits in the instrument's queue. The next start resumes a's run
+    /// and runs b's lost fire, once; a's fire, whose run exists, is not run again.
+    #[tokio::test(start_paused = true)]
+    async fn a_fire_waiting_behind_a_busy_instrument_survives_kill_9() {
+        let d = tempfile::tempdir().unwrap();
+        // Daily, 5 s apart: nothing else falls due during the test.
+        let body = format!(
+            "{INSTRUMENT}{}catch_up = true\n{}catch_up = true\n",
+            campaign("a", "5 0 0 * * *"),
+            campaign("b", "10 0 0 * * *")
+        );
+        let cfg = config(d.path(), &body);
+        let clock = TokioClock::starting_at(START.parse().unwrap());
+        let rec = Recorder {
+            took: [("a".to_string(), 100), ("b".to_string(), 1)]
+                .into_iter()
+                .collect(),
+            clock: Some(clock),
+            dirs: true,
+            ..Default::default()
+        };
+        let (_tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(Daemon::new(cfg.clone(), rec.clone(), clock).run(rx));
+        tokio::time::sleep(Duration::from_secs(20)).await;
+        h.abort();
+        assert!(h.await.unwrap_err().is_cancelled());
+        assert!(rec.log.lock().unwrap().is_empty(), "nothing ended");
+
+        let at = |s: &str| -> Timestamp { s.parse().unwrap() };
+        let runs = run_daemon(cfg.clone(), rec.clone(), 300).await;
+        let kinds: Vec<(&str, JobKind)> = runs.iter().map(|r| (r.0.as_str(), r.1)).collect();
+        assert_eq!(
+            kinds,
+            [
+                ("a", JobKind::Resume),
+                ("b", JobKind::CatchUp(at("2026-12-13T00:00:10Z")))
+            ],
+            "{runs:?}"
+        );
+        // Settled: a third start has nothing to do.
+        for c in ["a", "b"] {
+            assert_eq!(read_mark(&cfg.output.join(c)).unwrap().pending, None, "{c}");
+        }
+        rec.log.lock().unwrap().clear();
+        assert!(run_daemon(cfg, rec.clone(), 10).await.is_empty());
+    }
+
+    /// A resumption waiting does not swallow a fire of its campaign: the fire asks for a new
+    /// run, the resumption continues an old one; both run, the resumption first.
+    #[tokio::test(start_paused = true)]
+    async fn a_resumption_and_a_catch_up_of_one_campaign_both_run() {
+        let d = tempfile::tempdir().unwrap();
+        let body = format!(
+            "{INSTRUMENT}{}catch_up = true\n",
+            campaign("a", "0 3 * * *")
+        );
+        let cfg = config(d.path(), &body);
+        write_mark(&cfg.output.join("a"), mark("2026-12-11T03:00:00Z", None));
+        let run = cfg.output.join("a").join("20261211T030000Z");
+        std::fs::create_dir_all(&run).unwrap();
+        let mut state = rundir::RunState::new(
+            "a",
+            "s",
+            "20261211T030000Z",
+            1,
+            "2026-12-11T03:00:00Z".parse().unwrap(),
+        );
+        state.status = Status::Interrupted;
+        rundir::write_state(&run, &state, true).unwrap();
+        let runs = run_for(cfg, &[], 10).await;
+        let kinds: Vec<JobKind> = runs.iter().map(|r| r.1).collect();
+        assert_eq!(
+            kinds,
+            [
+                JobKind::Resume,
+                JobKind::CatchUp("2026-12-12T03:00:00Z".parse().unwrap())
+            ],
+            "{runs:?}"
+        );
     }
 
     #[tokio::test(start_paused = true)]

@@ -343,8 +343,94 @@ fn sighup_reloads_and_keeps_the_old_config_when_the_new_is_bad() {
     assert!(log.contains("schedule"), "{log}");
 }
 
-/// Whether the newest daemon log in the config's directory contains `s`.
-fn daemon_log_has(cfg: &Path, s: &str) -> bool {
+/// A reload is checked as a start is: a config without a schedule, or with an output that
+/// cannot be written, is refused (logged) and the old one kept. A reload to a new output takes
+/// the daemon's lock there, so a second daemon on that output is refused instead of running
+/// every fire a second time, and the old output is free.
+#[test]
+fn sighup_runs_the_startup_checks_and_moves_the_daemon_lock() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(d.path(), "instant", &[("c", "0 0 1 1 *")]);
+    let good = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(d.path().join("not-a-dir"), "").unwrap();
+    let mut daemon = Daemon::start(&cfg);
+    daemon.wait(20, "the start", || daemon_log_has(&cfg, "next run at"));
+    let refusals = || daemon_log_count(&cfg, "keeping the old configuration");
+    for (i, bad) in [
+        good.replace("schedule = \"0 0 1 1 *\"\n", ""),
+        good.replace("output = \"runs\"", "output = \"not-a-dir/runs\""),
+    ]
+    .iter()
+    .enumerate()
+    {
+        std::fs::write(&cfg, bad).unwrap();
+        daemon.signal("HUP");
+        daemon.wait(20, "the reload's refusal", || refusals() > i);
+    }
+    let runs2 = d.path().join("runs2");
+    let moved = good
+        .replace("output = \"runs\"", "output = \"runs2\"")
+        .replace("0 0 1 1 *", "*/2 * * * * *");
+    std::fs::write(&cfg, &moved).unwrap();
+    daemon.signal("HUP");
+    daemon.wait(60, "a run in the new output", || {
+        completed(&runs2, "c") >= 1
+    });
+    assert!(
+        gonio::daemon::running_daemon(&d.path().join("runs")).is_none(),
+        "the old output's lock is let go"
+    );
+    // A second daemon on the new output (its config elsewhere, absolute paths) is refused.
+    let elsewhere = d.path().join("elsewhere");
+    std::fs::create_dir(&elsewhere).unwrap();
+    let second = elsewhere.join("second.toml");
+    let text = moved
+        .replace(
+            "output = \"runs2\"",
+            &format!("output = \"{}\"", runs2.display()),
+        )
+        .replace(
+            "plan = \"plan.txt\"",
+            &format!("plan = \"{}\"", d.path().join("plan.txt").display()),
+        );
+    std::fs::write(&second, text).unwrap();
+    let mut other = Daemon::start(&second);
+    let t = Instant::now();
+    let status = loop {
+        if let Some(s) = other.child.try_wait().unwrap() {
+            break s;
+        }
+        if t.elapsed() > Duration::from_secs(10) {
+            other.child.kill().unwrap();
+            other.child.wait().unwrap();
+            panic!(
+                "a second daemon runs on {}\n{}",
+                runs2.display(),
+                other.log()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let err = other.log();
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("another daemon already runs"), "{err}");
+    let log = daemon.stop();
+    assert!(log.contains("lock moves with it"), "{log}");
+}
+
+/// How many times the newest daemon log in the config's directory contains `s`.
+fn daemon_log_count(cfg: &Path, s: &str) -> usize {
+    newest_log(cfg)
+        .map(|l| {
+            std::fs::read_to_string(l)
+                .unwrap_or_default()
+                .matches(s)
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+fn newest_log(cfg: &Path) -> Option<PathBuf> {
     let dir = cfg.parent().unwrap();
     let mut logs: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap()
@@ -352,9 +438,12 @@ fn daemon_log_has(cfg: &Path, s: &str) -> bool {
         .filter(|p| p.extension().is_some_and(|e| e == "log"))
         .collect();
     logs.sort();
-    logs.last()
-        .map(|l| std::fs::read_to_string(l).unwrap_or_default().contains(s))
-        .unwrap_or(false)
+    logs.pop()
+}
+
+/// Whether the newest daemon log in the config's directory contains `s`.
+fn daemon_log_has(cfg: &Path, s: &str) -> bool {
+    daemon_log_count(cfg, s) > 0
 }
 
 #[test]

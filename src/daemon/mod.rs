@@ -16,8 +16,9 @@
 //!
 //! Signals (wired by [`serve`]): SIGTERM/SIGINT stop taking jobs, cancel the current runs (the
 //! driver abandons the wait of the current point; the run is marked interrupted and resumes on
-//! the next start) and return; SIGHUP reloads the config, keeping the old one if the new one is
-//! invalid.
+//! the next start) and return; SIGHUP reloads the config, keeping the old one if the new one
+//! fails any check a start makes (the daemon lock of a new output included, which it then
+//! holds instead of the old one's). Queued jobs follow their campaign to its new instrument.
 //!
 //! Time: fire times come from a [`Clock`]; sleeps are at most a minute long, so a wall clock
 //! that jumps (NTP, suspend) is noticed within a minute. Tests use [`TokioClock`], wall time
@@ -279,6 +280,9 @@ pub struct Daemon<R: Runner, C: Clock> {
     /// Task id → instrument, to free the right one if a run task panics.
     task_instrument: BTreeMap<tokio::task::Id, String>,
     cancel: CancellationToken,
+    /// The output directory's lock ([`lock`]), when the daemon holds it: a reload to another
+    /// output moves it there.
+    lock: Option<Lock>,
 }
 
 impl<R: Runner, C: Clock> Daemon<R, C> {
@@ -295,7 +299,15 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
             tasks: JoinSet::new(),
             task_instrument: BTreeMap::new(),
             cancel: CancellationToken::new(),
+            lock: None,
         }
+    }
+
+    /// The daemon holds `lock`, its output directory's: a reload that changes the output
+    /// takes the new one's lock first and lets this one go.
+    pub fn holding(mut self, lock: Lock) -> Self {
+        self.lock = Some(lock);
+        self
     }
 
     fn campaign_dir(&self, name: &str) -> PathBuf {
@@ -595,13 +607,79 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
         }
     }
 
+    /// SIGHUP: the new config if it passes every start-up check ([`check_startup`], and the
+    /// lock of its output when that moves), else the old one stays, logged — a reload never
+    /// accepts what a start would refuse. A daemon whose output moved holds the new output's
+    /// lock, taken before the old one is let go, so that a second daemon started on the new
+    /// output is refused instead of running every fire a second time.
     fn reload(&mut self, cfg: Config) {
+        let keep = |why: String| tracing::error!("SIGHUP: keeping the old configuration: {why}");
+        if let Err(e) = check_startup(&cfg) {
+            return keep(e.to_string());
+        }
+        if self.lock.is_some() && !same_dir(&cfg.output, &self.cfg.output) {
+            match lock(&cfg) {
+                Ok(new) => {
+                    tracing::info!(
+                        "output moved from {} to {}: the daemon's lock moves with it",
+                        self.cfg.output.display(),
+                        cfg.output.display()
+                    );
+                    self.lock = Some(new);
+                }
+                Err(e) => {
+                    return keep(format!(
+                        "cannot take the new output's lock ({e}); this daemon keeps {}",
+                        self.cfg.output.display()
+                    ))
+                }
+            }
+        }
         tracing::info!("configuration reloaded from {}", cfg.source.display());
-        self.cfg = Arc::new(cfg);
+        let old = std::mem::replace(&mut self.cfg, Arc::new(cfg));
+        self.requeue(&old);
         let now = self.clock.now();
         self.next.clear();
         for c in self.cfg.campaigns.clone() {
             self.plan_next(&c, now);
+        }
+    }
+
+    /// After a reload, each queued job waits for its campaign's instrument in the new config
+    /// (a campaign moved to another instrument takes its jobs along); the jobs of a campaign
+    /// no longer in the config are dropped, and their fires with them (no catch-up later).
+    fn requeue(&mut self, old: &Config) {
+        for (inst, queue) in std::mem::take(&mut self.queues) {
+            for job in queue {
+                let Some(c) = self.cfg.campaigns.iter().find(|c| c.name == job.campaign) else {
+                    tracing::warn!(
+                        campaign = %job.campaign,
+                        "no longer in the configuration: its queued run ({}) is dropped",
+                        job.kind.describe(&self.cfg.time_zone())
+                    );
+                    if let Some(c) = old.campaigns.iter().find(|c| c.name == job.campaign) {
+                        let dir = old.campaign_dir(c);
+                        if let Some(mark) = read_mark(&dir).filter(|m| m.pending.is_some()) {
+                            write_mark(
+                                &dir,
+                                ScheduleMark {
+                                    pending: None,
+                                    ..mark
+                                },
+                            );
+                        }
+                    }
+                    continue;
+                };
+                let to = self.cfg.instrument_of(c).0.to_string();
+                if to != inst {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "now on instrument '{to}': its queued run moves there from '{inst}'"
+                    );
+                }
+                self.queues.entry(to).or_default().push_back(job);
+            }
         }
     }
 
@@ -720,6 +798,13 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
     }
 }
 
+/// Whether two output paths name one directory (a reload to another spelling of the same
+/// directory keeps its lock: taking it again would find it held, by this very daemon).
+fn same_dir(a: &Path, b: &Path) -> bool {
+    let real = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    real(a) == real(b)
+}
+
 /// Checks what the config cannot say by itself: at least one campaign is scheduled, and the
 /// output directory can be written. Errors name the key.
 pub fn check_startup(cfg: &Config) -> Result<(), ConfigError> {
@@ -766,7 +851,7 @@ pub enum Failure {
 pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
     let cfg = Config::load(config_path)?;
     check_startup(&cfg)?;
-    let _lock = lock(&cfg).map_err(|e| ConfigError::new(&cfg.source, None, e.to_string()))?;
+    let held = lock(&cfg).map_err(|e| ConfigError::new(&cfg.source, None, e.to_string()))?;
     // The handlers are in place before the daemon says it started: a signal sent on that line
     // must not find the default action (death without a word, SIGHUP included).
     use tokio::signal::unix::{signal, SignalKind};
@@ -806,7 +891,10 @@ pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
         tracing::warn!("signal received: no new runs; interrupting the current ones");
         let _ = tx.send(Control::Stop).await;
     });
-    let ran = Daemon::new(cfg, CampaignRunner, SystemClock).run(rx).await;
+    let ran = Daemon::new(cfg, CampaignRunner, SystemClock)
+        .holding(held)
+        .run(rx)
+        .await;
     signals.abort();
     match ran {
         Ok(()) => {
@@ -1256,6 +1344,136 @@ schedule = "*/10 * * * * *"
             runs.len() >= 2 && runs.iter().all(|r| r.0 == "a"),
             "{runs:?}"
         );
+    }
+
+    /// Instruments `one` and `two`; a takes `one` for 100 s from 00:00:05, b and c fire at
+    /// 00:00:10 and wait for it. At 00:00:20 a reload moves b to `two` and removes c: b starts
+    /// on `two` at once, c's queued run is dropped.
+    #[tokio::test(start_paused = true)]
+    async fn a_reload_moves_queued_runs_to_their_campaigns_new_instrument() {
+        let d = tempfile::tempdir().unwrap();
+        let on = |name: &str, inst: &str, schedule: &str| {
+            campaign(name, schedule).replace(
+                "[[campaign]]\n",
+                &format!("[[campaign]]\ninstrument = \"{inst}\"\n"),
+            )
+        };
+        let insts = "[instruments.one]\nport = \"sim\"\n[instruments.two]\nport = \"sim\"\n";
+        let before = format!(
+            "{insts}{}{}{}",
+            on("a", "one", "5 0 0 * * *"),
+            on("b", "one", "10 0 0 * * *"),
+            on("c", "one", "10 0 0 * * *")
+        );
+        let after = format!(
+            "{insts}{}{}",
+            on("a", "one", "5 0 0 * * *"),
+            on("b", "two", "10 0 0 * * *")
+        );
+        let cfg = config(d.path(), &before);
+        let state_file = cfg.output.join(STATE_FILE);
+        let clock = TokioClock::starting_at(START.parse().unwrap());
+        let rec = Recorder {
+            took: [("a".to_string(), 100)].into_iter().collect(),
+            clock: Some(clock),
+            ..Default::default()
+        };
+        let (tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(Daemon::new(cfg, rec.clone(), clock).run(rx));
+        tokio::time::sleep(Duration::from_secs(20)).await;
+        let state = |path: &Path| -> DaemonState {
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+        };
+        assert_eq!(state(&state_file).queued.len(), 2);
+        tx.send(Control::Reload(Box::new(config(d.path(), &after))))
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let now = state(&state_file);
+        let running: Vec<(&str, &str)> = now
+            .running
+            .iter()
+            .map(|(i, c, _)| (i.as_str(), c.as_str()))
+            .collect();
+        assert_eq!(running, [("one", "a"), ("two", "b")], "{now:?}");
+        assert!(now.queued.is_empty(), "c's run is dropped: {now:?}");
+        tokio::time::sleep(Duration::from_secs(200)).await;
+        tx.send(Control::Stop).await.unwrap();
+        h.await.unwrap().expect("a clean stop");
+        let runs = rec.log.lock().unwrap().clone();
+        let names: Vec<&str> = runs.iter().map(|r| r.0.as_str()).collect();
+        assert_eq!(names, ["b", "a"], "b ends first, c never runs: {runs:?}");
+    }
+
+    /// A reload is checked as a start is: a config without a schedule, an output that cannot
+    /// be written, or an output whose lock another daemon holds is refused and the old config
+    /// kept (its schedule still fires, its lock still held); a good config with a new output
+    /// moves the lock there.
+    #[tokio::test(start_paused = true)]
+    async fn a_reload_runs_the_startup_checks_and_moves_the_lock() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::write(d.path().join("a-file"), "").unwrap();
+        let body = |output: &str, schedule: Option<&str>| {
+            let c = campaign("a", schedule.unwrap_or("-"));
+            let c = match schedule {
+                Some(_) => c,
+                None => c.replace("schedule = \"-\"\n", ""),
+            };
+            format!("output = \"{output}\"\n{INSTRUMENT}{c}")
+        };
+        let first = config(d.path(), &body("runs", Some("0 0 1 1 *")));
+        let rec = Recorder {
+            clock: Some(TokioClock::starting_at(START.parse().unwrap())),
+            ..Default::default()
+        };
+        check_startup(&first).unwrap();
+        let held = lock(&first).unwrap();
+        let (tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(
+            Daemon::new(first.clone(), rec.clone(), rec.clock.unwrap())
+                .holding(held)
+                .run(rx),
+        );
+        let reload = |text: String| {
+            let cfg = config(d.path(), &text);
+            let tx = tx.clone();
+            async move {
+                tx.send(Control::Reload(Box::new(cfg))).await.unwrap();
+                // Long enough for two runs on a 2-s schedule.
+                tokio::time::sleep(Duration::from_secs(7)).await;
+            }
+        };
+        let ran = || rec.log.lock().unwrap().len();
+        // A good reload to another output: its schedule fires, the lock moves.
+        reload(body("runs2", Some("*/2 * * * * *"))).await;
+        let second = d.path().join("runs2");
+        assert!(ran() >= 2, "{:?}", rec.log.lock().unwrap());
+        assert_eq!(
+            running_daemon(&second).map(|i| i.pid),
+            Some(std::process::id())
+        );
+        assert!(
+            running_daemon(&first.output).is_none(),
+            "the old lock is let go"
+        );
+        // Refused: no schedule, an output that cannot be written, an output held by another
+        // daemon. Each time the schedule still fires, and the lock stays on runs2.
+        let other = config(d.path(), &body("runs3", Some("0 0 1 1 *")));
+        check_startup(&other).unwrap();
+        let _other_daemon = lock(&other).unwrap();
+        for bad in [
+            body("runs2", None),
+            body("a-file/runs", Some("0 0 1 1 *")),
+            body("runs3", Some("0 0 1 1 *")),
+        ] {
+            let n = ran();
+            reload(bad.clone()).await;
+            assert!(ran() >= n + 2, "the old schedule fires on: {bad}");
+            assert!(running_daemon(&second).is_some(), "{bad}");
+        }
+        tx.send(Control::Stop).await.unwrap();
+        h.await.unwrap().expect("a clean stop");
+        assert!(running_daemon(&second).is_none(), "let go at the stop");
     }
 
     #[test]

@@ -55,3 +55,30 @@ pub fn take(path: &Path, holder: &str) -> Result<File, TakeError> {
     file.sync_all().map_err(io)?;
     Ok(file)
 }
+
+/// Whether a live process holds the lock on `path` (a missing file: nobody does). Read-only:
+/// the file is neither created nor written, and the probe's shared lock goes with the probe.
+/// For `gonio status`, which tells a run whose process died from one still measuring.
+pub fn is_held(path: &Path) -> bool {
+    match File::open(path) {
+        Ok(file) => file.try_lock_shared().is_err(),
+        Err(_) => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn held_while_taken_free_once_let_go() {
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join("x.lock");
+        assert!(!is_held(&path), "no file, no holder");
+        let held = take(&path, "me").unwrap();
+        assert!(is_held(&path));
+        drop(held);
+        assert!(!is_held(&path), "the file stays, the lock goes");
+        assert!(path.exists());
+    }
+}

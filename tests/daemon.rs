@@ -285,6 +285,12 @@ fn kill_9_mid_run_then_restart_resumes_and_completes() {
     daemon.child.wait().unwrap();
     let before = std::fs::read_to_string(run.join("raw.txt")).unwrap();
     assert_eq!(read_state(&run).unwrap().status, Status::Running);
+    // `gonio status` does not take the state's word for it: the run's process died.
+    let text = String::from_utf8(gonio().arg("status").arg(&cfg).output().unwrap().stdout).unwrap();
+    assert!(
+        text.contains(" stopped ") && text.contains("process running it died"),
+        "{text}"
+    );
     // Restart with a schedule that does not fire during the test: only the resume runs.
     let text = std::fs::read_to_string(&cfg)
         .unwrap()

@@ -78,8 +78,7 @@ pub fn lock(cfg: &Config) -> Result<Lock, LockError> {
 /// The daemon that holds the output directory's lock now, if any.
 pub fn running_daemon(output: &Path) -> Option<LockInfo> {
     let path = output.join(LOCK_FILE);
-    let file = std::fs::File::open(&path).ok()?;
-    if file.try_lock_shared().is_ok() {
+    if !crate::lockfile::is_held(&path) {
         return None;
     }
     let text = std::fs::read_to_string(&path).ok()?;

@@ -73,9 +73,18 @@ pub fn status(cfg: &Config, last: usize) -> String {
             match rundir::read_state(dir) {
                 Ok(s) => {
                     let settled = s.done + s.failed + s.skipped;
+                    // `running` is what the process wrote; a kill -9 or a power cut leaves it
+                    // there. The run's lock, which the kernel lets go when the process dies,
+                    // tells the two apart.
+                    let died = s.status == rundir::Status::Running
+                        && !crate::lockfile::is_held(&dir.join(rundir::files::LOCK));
+                    let shown = if died {
+                        "stopped"
+                    } else {
+                        rundir::status_name(s.status)
+                    };
                     let mut line = format!(
-                        "  {id}  {:<11} {settled}/{} points ({} measured, {} failed, {} skipped)",
-                        rundir::status_name(s.status),
+                        "  {id}  {shown:<11} {settled}/{} points ({} measured, {} failed, {} skipped)",
                         s.planned,
                         s.done,
                         s.failed,
@@ -89,6 +98,12 @@ pub fn status(cfg: &Config, last: usize) -> String {
                             show(s.updated)
                         ),
                     });
+                    if died {
+                        line.push_str(
+                            "\n      the process running it died (its lock is free): it resumes \
+                             on the daemon's next start or with `gonio run --resume`",
+                        );
+                    }
                     if let Some(a) = &s.active {
                         line.push_str(&format!("\n      active: {}", a.summary()));
                     }
@@ -103,4 +118,41 @@ pub fn status(cfg: &Config, last: usize) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run left `running` by a process that died shows as stopped; while a process holds its
+    /// lock it shows as running.
+    #[test]
+    fn a_run_whose_process_died_is_not_shown_running() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::write(d.path().join("plan.txt"), "# plan\n10 180 10\n").unwrap();
+        let path = d.path().join("c.toml");
+        std::fs::write(
+            &path,
+            "[instruments.sim]\nport = \"sim\"\n[[campaign]]\nname = \"a\"\nsample = \"s\"\n\
+             plan = \"plan.txt\"\n",
+        )
+        .unwrap();
+        let cfg = Config::load(&path).unwrap();
+        let id = "20261213T000000Z";
+        let dir = cfg.output.join("a").join(id);
+        std::fs::create_dir_all(&dir).unwrap();
+        let state = rundir::RunState::new("a", "s", id, 1, Timestamp::now());
+        rundir::write_state(&dir, &state, true).unwrap();
+        let line = |text: &str| text.lines().find(|l| l.contains(id)).unwrap().to_string();
+
+        let text = status(&cfg, 5);
+        assert!(line(&text).contains(" stopped "), "{text}");
+        assert!(text.contains("process running it died"), "{text}");
+        assert!(text.contains("gonio run --resume"), "{text}");
+
+        let _held = rundir::lock(&dir).unwrap();
+        let text = status(&cfg, 5);
+        assert!(line(&text).contains(" running "), "{text}");
+        assert!(!text.contains("died"), "{text}");
+    }
 }

@@ -174,7 +174,7 @@ pub struct PlanArgs {
     /// road-marking RL 30 m geometry and the Qd observer).
     #[arg(long, conflicts_with_all = ["budget", "hours"], value_parser = ["rtable", "rl30m"])]
     pub scene: Option<String>,
-    /// Integration time per point (s), for the instrument-time estimate.
+    /// Integration time per point (s, 0.01 to 10), for the instrument-time estimate.
     #[arg(long, default_value_t = 1.0)]
     pub integration: f64,
     /// Plan file to write (default: standard output).

@@ -437,8 +437,18 @@ impl Config {
                 *out = normalize(&base.join(&*out));
             }
             if let Some(pattern) = &c.schedule {
-                crate::schedule::Schedule::parse(pattern, tz.clone())
+                let s = crate::schedule::Schedule::parse(pattern, tz.clone())
                     .map_err(|e| at(format!("{key}.schedule"), e.to_string()))?;
+                if s.next_within_horizon(jiff::Timestamp::now()).is_none() {
+                    return Err(at(
+                        format!("{key}.schedule"),
+                        format!(
+                            "'{pattern}' has no fire time in the next {} years (a date no \
+                             month has?): the daemon would never run this campaign",
+                            crate::schedule::HORIZON_DAYS / 366
+                        ),
+                    ));
+                }
             }
         }
         Ok(cfg)
@@ -614,6 +624,34 @@ plan = "plan.txt"
                     "plan = \"plan.txt\"\nschedule = \"61 * * * *\"",
                 ),
                 "schedule",
+            ),
+            (
+                GOOD.replace(
+                    "plan = \"plan.txt\"",
+                    "plan = \"plan.txt\"\nschedule = \"0 0 30 2 *\"",
+                ),
+                "campaign[0] ('a').schedule: '0 0 30 2 *' has no fire time in the next 5 years",
+            ),
+            (
+                GOOD.replace(
+                    "plan = \"plan.txt\"",
+                    "[campaign.planner]\nstrategy = \"adaptive\"\nintegration = 1e-320",
+                ),
+                "campaign[0] ('a').planner: integration: must be 0.01 to 10 s",
+            ),
+            (
+                GOOD.replace(
+                    "port = \"sim\"",
+                    "port = \"sim\"\n[instruments.sim.simulator]\nfaults = \"drop=0.1,drop=0.2\"",
+                ),
+                "instruments.sim.simulator.faults: fault spec 'drop=0.1,drop=0.2': 'drop' is given twice",
+            ),
+            (
+                GOOD.replace(
+                    "port = \"sim\"",
+                    "port = \"sim\"\n[instruments.sim.simulator]\nfaults = \"stall=0.1,stall-secs=1e-320\"",
+                ),
+                "simulator.faults: fault spec 'stall=0.1,stall-secs=1e-320': 'stall-secs' of 1e-320 s is below 0.001 s",
             ),
             (format!("timezone = \"Mars/Olympus\"\n{GOOD}"), "timezone"),
             (

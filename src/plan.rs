@@ -289,10 +289,17 @@ pub enum RequestError {
     Limits,
     /// Integration time outside the protocol's range.
     #[error(
-        "integration: must be a positive number of seconds, at most 10 (the protocol's), got {0}"
+        "integration: must be {INTEGRATION_MIN} to {INTEGRATION_MAX} s (the instrument's range, \
+         docs/protocol.md), got {0}"
     )]
     Integration(f64),
 }
+
+/// Shortest integration time the instrument takes (s, `MEASure:INTegration`, docs/protocol.md):
+/// a plan timed with less (`1e-320`) would promise points the instrument cannot measure.
+pub const INTEGRATION_MIN: f64 = 0.01;
+/// Longest integration time the instrument takes (s).
+pub const INTEGRATION_MAX: f64 = 10.0;
 
 impl Request {
     /// The budget this request means, once every setting is checked (an hour budget against
@@ -317,7 +324,7 @@ impl Request {
             return Err(RequestError::Limits);
         }
         let t = self.integration;
-        if !(t.is_finite() && t > 0.0 && t <= 10.0) {
+        if !(INTEGRATION_MIN..=INTEGRATION_MAX).contains(&t) {
             return Err(RequestError::Integration(t));
         }
         if let Budget::Hours(hours) = budget {
@@ -679,10 +686,16 @@ mod tests {
         ));
         assert_eq!(with(&|r| r.limits.ti_max = 95.0), RequestError::Limits);
         assert_eq!(with(&|r| r.limits.retro_min = -1.0), RequestError::Limits);
-        assert!(matches!(
-            with(&|r| r.integration = 0.0),
-            RequestError::Integration(_)
-        ));
+        for t in [0.0, 1e-320, 0.009, 10.5, f64::NAN] {
+            let e = with(&|r| r.integration = t);
+            assert!(matches!(e, RequestError::Integration(_)), "{t}: {e}");
+            assert!(e.to_string().contains("0.01 to 10 s"), "{e}");
+        }
+        for t in [0.01, 10.0] {
+            let mut r = good;
+            r.integration = t;
+            r.check(&m).unwrap();
+        }
         assert!(with(&|r| r.hours = Some(1e-4))
             .to_string()
             .starts_with("hours: "));

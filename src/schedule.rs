@@ -106,6 +106,16 @@ impl Schedule {
             .map(|n| n.timestamp())
     }
 
+    /// The first fire time after `t` if it comes within [`HORIZON_DAYS`]: a pattern with none
+    /// (`0 0 30 2 *`, a day no month has) would leave its campaign never run, which the config
+    /// check refuses rather than the daemon only warning about it.
+    pub fn next_within_horizon(&self, t: Timestamp) -> Option<Timestamp> {
+        let horizon = t
+            .checked_add(jiff::SignedDuration::from_hours(24 * HORIZON_DAYS))
+            .unwrap_or(Timestamp::MAX);
+        self.next_after(t).filter(|&n| n <= horizon)
+    }
+
     /// The last fire time at or before `t`.
     pub fn last_at_or_before(&self, t: Timestamp) -> Option<Timestamp> {
         let z = t.to_zoned_datetime(self.tz.clone());
@@ -120,6 +130,10 @@ impl Schedule {
         show_in(&self.tz, t)
     }
 }
+
+/// How far ahead a schedule must have a fire time (days): five years, so that a yearly pattern
+/// and a 29 February (every four years) pass.
+pub const HORIZON_DAYS: i64 = 5 * 366;
 
 /// Refuses a step larger than its field's span (`*/61` in the minutes), which `croner` takes
 /// silently as "the first value only". Named weekdays and months have no step here; the parser
@@ -214,6 +228,22 @@ mod tests {
             assert!(matches!(e, ScheduleError::NotCron { .. }), "{bad}: {e}");
             assert!(e.to_string().contains("cron"), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn a_pattern_must_fire_within_five_years() {
+        let now = ts("2026-12-13T12:00:00Z");
+        for never in ["0 0 30 2 *", "0 0 31 4 *", "0 0 0 31 11 *"] {
+            let s = Schedule::parse(never, TimeZone::UTC).unwrap();
+            assert_eq!(s.next_within_horizon(now), None, "{never}");
+        }
+        let leap = Schedule::parse("0 0 29 2 *", TimeZone::UTC).unwrap();
+        assert_eq!(
+            leap.next_within_horizon(now),
+            Some(ts("2028-02-29T00:00:00Z"))
+        );
+        let yearly = Schedule::parse("0 0 1 1 *", TimeZone::UTC).unwrap();
+        assert!(yearly.next_within_horizon(now).is_some());
     }
 
     /// Paris moves to summer time on 2026-03-29 (02:00 → 03:00) and back on 2026-10-25

@@ -482,6 +482,10 @@ fn bad_configs_are_refused_before_anything_runs() {
             "no [[campaign]] has a schedule",
         ),
         (format!("timezone = \"Atlantis\"\n{good}"), "timezone"),
+        (
+            good.replace("*/2 * * * * *", "0 0 30 2 *"),
+            "campaign[0] ('c').schedule: '0 0 30 2 *' has no fire time in the next 5 years",
+        ),
     ];
     for (text, key) in cases {
         std::fs::write(&cfg, &text).unwrap();

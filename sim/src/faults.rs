@@ -10,7 +10,8 @@
 //!   (per received line);
 //! - `exposure`: a measurement fails as over- or under-exposed (per measurement).
 //!
-//! Plus `stall-secs=S` (default 1.5) and `reconnect-secs=S` (default 0.3).
+//! Plus `stall-secs=S` (default 1.5) and `reconnect-secs=S` (default 0.3), each from 1 ms to an
+//! hour. Each kind at most once: a second `drop=` would silently override the first.
 
 use std::time::Duration;
 
@@ -72,6 +73,20 @@ pub enum FaultSpecErrorKind {
         /// The rate.
         rate: f64,
     },
+    /// A kind given twice.
+    #[error("'{kind}' is given twice (each kind at most once)")]
+    Duplicate {
+        /// The kind.
+        kind: String,
+    },
+    /// A stall or outage shorter than [`MIN_FAULT_SECS`].
+    #[error("'{kind}' of {value} s is below {MIN_FAULT_SECS} s (1 ms)")]
+    TooShort {
+        /// The kind (`stall-secs`, `reconnect-secs`).
+        kind: String,
+        /// The duration asked for, as written.
+        value: String,
+    },
     /// A stall or outage longer than [`MAX_FAULT_SECS`].
     #[error("'{kind}' of {secs} s is above {MAX_FAULT_SECS} s (an hour)")]
     TooLong {
@@ -108,14 +123,21 @@ impl FaultSpec {
             why,
         };
         let mut f = FaultSpec::none();
+        let mut seen = std::collections::BTreeSet::new();
         for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
             let (k, v) = item.split_once('=').ok_or_else(|| {
                 fail(FaultSpecErrorKind::NotKindValue {
                     item: item.to_string(),
                 })
             })?;
-            let v: f64 = v
-                .trim()
+            let k = k.trim();
+            if !seen.insert(k) {
+                return Err(fail(FaultSpecErrorKind::Duplicate {
+                    kind: k.to_string(),
+                }));
+            }
+            let text = v.trim();
+            let v: f64 = text
                 .parse()
                 .ok()
                 .filter(|v: &f64| v.is_finite() && *v >= 0.0)
@@ -134,15 +156,15 @@ impl FaultSpec {
                     }))
                 }
             };
-            match k.trim() {
+            match k {
                 "drop" => f.drop = rate(v)?,
                 "garble" => f.garble = rate(v)?,
                 "stall" => f.stall = rate(v)?,
                 "reset" => f.reset = rate(v)?,
                 "disconnect" => f.disconnect = rate(v)?,
                 "exposure" => f.exposure = rate(v)?,
-                "stall-secs" => f.stall_time = duration(k, v).map_err(fail)?,
-                "reconnect-secs" => f.reconnect_time = duration(k, v).map_err(fail)?,
+                "stall-secs" => f.stall_time = duration(k, text, v).map_err(fail)?,
+                "reconnect-secs" => f.reconnect_time = duration(k, text, v).map_err(fail)?,
                 other => {
                     return Err(fail(FaultSpecErrorKind::UnknownKind {
                         kind: other.to_string(),
@@ -158,8 +180,18 @@ impl FaultSpec {
 /// timeout, and keeps the figure inside what a `Duration` holds.
 pub const MAX_FAULT_SECS: f64 = 3600.0;
 
-fn duration(kind: &str, v: f64) -> Result<Duration, FaultSpecErrorKind> {
-    if v <= MAX_FAULT_SECS {
+/// Shortest stall or link outage a spec may ask for (s): below a millisecond it is no fault a
+/// host could notice, and a value such as `1e-320` is a typo, not a test.
+pub const MIN_FAULT_SECS: f64 = 1e-3;
+
+/// `v` seconds, read from `text`.
+fn duration(kind: &str, text: &str, v: f64) -> Result<Duration, FaultSpecErrorKind> {
+    if v < MIN_FAULT_SECS {
+        Err(FaultSpecErrorKind::TooShort {
+            kind: kind.to_string(),
+            value: text.to_string(),
+        })
+    } else if v <= MAX_FAULT_SECS {
         Ok(Duration::from_secs_f64(v))
     } else {
         Err(FaultSpecErrorKind::TooLong {
@@ -306,6 +338,26 @@ mod tests {
         for huge in ["stall-secs=1e20", "reconnect-secs=1e300", "stall-secs=3601"] {
             let e = FaultSpec::parse(huge).unwrap_err().to_string();
             assert!(e.contains("above 3600"), "{huge}: {e}");
+        }
+        for tiny in ["stall-secs=1e-320", "reconnect-secs=0", "stall-secs=0.0009"] {
+            let e = FaultSpec::parse(tiny).unwrap_err().to_string();
+            let key = tiny.split('=').next().unwrap();
+            assert!(
+                e.contains(key) && e.contains("below 0.001 s"),
+                "{tiny}: {e}"
+            );
+        }
+        assert_eq!(
+            FaultSpec::parse("stall-secs=0.001").unwrap().stall_time,
+            Duration::from_millis(1)
+        );
+        for twice in ["drop=0.1,drop=0.2", "stall-secs=1, stall-secs = 2"] {
+            let e = FaultSpec::parse(twice).unwrap_err();
+            assert!(
+                matches!(e.why, FaultSpecErrorKind::Duplicate { .. }),
+                "{twice}: {e}"
+            );
+            assert!(e.to_string().contains("given twice"), "{e}");
         }
         assert_eq!(
             FaultSpec::parse("reconnect-secs=3600")

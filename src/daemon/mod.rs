@@ -1405,6 +1405,39 @@ schedule = "*/10 * * * * *"
         assert_eq!(names, ["b", "a"], "b ends first, c never runs: {runs:?}");
     }
 
+    /// a runs on `one` from 00:00:05 for 100 s; a reload moves it to `two`, where its next fire
+    /// (00:00:40) waits until the run on `one` ends: one sample is never measured twice at
+    /// once.
+    #[tokio::test(start_paused = true)]
+    async fn a_campaign_moved_while_running_does_not_run_twice_at_once() {
+        let d = tempfile::tempdir().unwrap();
+        let insts = "[instruments.one]\nport = \"sim\"\n[instruments.two]\nport = \"sim\"\n";
+        let on = |inst: &str| {
+            format!("{insts}{}", campaign("a", "5,40 0 0 * * *")).replace(
+                "name = \"a\"\n",
+                &format!("name = \"a\"\ninstrument = \"{inst}\"\n"),
+            )
+        };
+        let clock = TokioClock::starting_at(START.parse().unwrap());
+        let rec = Recorder {
+            took: [("a".to_string(), 100)].into_iter().collect(),
+            clock: Some(clock),
+            ..Default::default()
+        };
+        let (tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(Daemon::new(config(d.path(), &on("one")), rec.clone(), clock).run(rx));
+        tokio::time::sleep(Duration::from_secs(20)).await;
+        tx.send(Control::Reload(Box::new(config(d.path(), &on("two")))))
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_secs(300)).await;
+        tx.send(Control::Stop).await.unwrap();
+        h.await.unwrap().expect("a clean stop");
+        let runs = rec.log.lock().unwrap().clone();
+        assert_eq!(runs.len(), 2, "{runs:?}");
+        disjoint(&runs);
+    }
+
     /// A reload is checked as a start is: a config without a schedule, an output that cannot
     /// be written, or an output whose lock another daemon holds is refused and the old config
     /// kept (its schedule still fires, its lock still held); a good config with a new output

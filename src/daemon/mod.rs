@@ -1075,6 +1075,27 @@ mod tests {
         )
     }
 
+    /// Instruments `one` and `two`.
+    const TWO_INSTRUMENTS: &str =
+        "[instruments.one]\nport = \"sim\"\n[instruments.two]\nport = \"sim\"\n";
+
+    /// A campaign of the test configs on instrument `inst`.
+    fn campaign_on(name: &str, inst: &str, schedule: &str) -> String {
+        campaign(name, schedule).replace(
+            "[[campaign]]\n",
+            &format!("[[campaign]]\ninstrument = \"{inst}\"\n"),
+        )
+    }
+
+    /// A recorder on a clock from [`START`] whose campaign a's runs take 100 s, the others 1 s.
+    fn slow_a() -> Recorder {
+        Recorder {
+            took: [("a".to_string(), 100)].into_iter().collect(),
+            clock: Some(TokioClock::starting_at(START.parse().unwrap())),
+            ..Default::default()
+        }
+    }
+
     /// Campaign `a` alone.
     fn one(a: &str) -> String {
         format!("{INSTRUMENT}{}", campaign("a", a))
@@ -1352,34 +1373,22 @@ schedule = "*/10 * * * * *"
     #[tokio::test(start_paused = true)]
     async fn a_reload_moves_queued_runs_to_their_campaigns_new_instrument() {
         let d = tempfile::tempdir().unwrap();
-        let on = |name: &str, inst: &str, schedule: &str| {
-            campaign(name, schedule).replace(
-                "[[campaign]]\n",
-                &format!("[[campaign]]\ninstrument = \"{inst}\"\n"),
-            )
-        };
-        let insts = "[instruments.one]\nport = \"sim\"\n[instruments.two]\nport = \"sim\"\n";
         let before = format!(
-            "{insts}{}{}{}",
-            on("a", "one", "5 0 0 * * *"),
-            on("b", "one", "10 0 0 * * *"),
-            on("c", "one", "10 0 0 * * *")
+            "{TWO_INSTRUMENTS}{}{}{}",
+            campaign_on("a", "one", "5 0 0 * * *"),
+            campaign_on("b", "one", "10 0 0 * * *"),
+            campaign_on("c", "one", "10 0 0 * * *")
         );
         let after = format!(
-            "{insts}{}{}",
-            on("a", "one", "5 0 0 * * *"),
-            on("b", "two", "10 0 0 * * *")
+            "{TWO_INSTRUMENTS}{}{}",
+            campaign_on("a", "one", "5 0 0 * * *"),
+            campaign_on("b", "two", "10 0 0 * * *")
         );
         let cfg = config(d.path(), &before);
         let state_file = cfg.output.join(STATE_FILE);
-        let clock = TokioClock::starting_at(START.parse().unwrap());
-        let rec = Recorder {
-            took: [("a".to_string(), 100)].into_iter().collect(),
-            clock: Some(clock),
-            ..Default::default()
-        };
+        let rec = slow_a();
         let (tx, rx) = mpsc::channel(1);
-        let h = tokio::spawn(Daemon::new(cfg, rec.clone(), clock).run(rx));
+        let h = tokio::spawn(Daemon::new(cfg, rec.clone(), rec.clock.unwrap()).run(rx));
         tokio::time::sleep(Duration::from_secs(20)).await;
         let state = |path: &Path| -> DaemonState {
             serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
@@ -1411,21 +1420,22 @@ schedule = "*/10 * * * * *"
     #[tokio::test(start_paused = true)]
     async fn a_campaign_moved_while_running_does_not_run_twice_at_once() {
         let d = tempfile::tempdir().unwrap();
-        let insts = "[instruments.one]\nport = \"sim\"\n[instruments.two]\nport = \"sim\"\n";
         let on = |inst: &str| {
-            format!("{insts}{}", campaign("a", "5,40 0 0 * * *")).replace(
-                "name = \"a\"\n",
-                &format!("name = \"a\"\ninstrument = \"{inst}\"\n"),
+            format!(
+                "{TWO_INSTRUMENTS}{}",
+                campaign_on("a", inst, "5,40 0 0 * * *")
             )
         };
-        let clock = TokioClock::starting_at(START.parse().unwrap());
-        let rec = Recorder {
-            took: [("a".to_string(), 100)].into_iter().collect(),
-            clock: Some(clock),
-            ..Default::default()
-        };
+        let rec = slow_a();
         let (tx, rx) = mpsc::channel(1);
-        let h = tokio::spawn(Daemon::new(config(d.path(), &on("one")), rec.clone(), clock).run(rx));
+        let h = tokio::spawn(
+            Daemon::new(
+                config(d.path(), &on("one")),
+                rec.clone(),
+                rec.clock.unwrap(),
+            )
+            .run(rx),
+        );
         tokio::time::sleep(Duration::from_secs(20)).await;
         tx.send(Control::Reload(Box::new(config(d.path(), &on("two")))))
             .await

@@ -11,12 +11,14 @@
 //! (`running`, `interrupted` or `acquired`) is queued to resume. Then each campaign's
 //! `<output>/<campaign>/schedule.json` (the last fire time taken) is compared with the
 //! schedule: a time missed while the daemon was down is run once if `catch_up = true`, else
-//! logged and skipped.
+//! logged and skipped. A fire the daemon took but whose run never started (it waited in a busy
+//! instrument's queue when the daemon died) is pending in that file, and is treated the same.
 //!
 //! Signals (wired by [`serve`]): SIGTERM/SIGINT stop taking jobs, cancel the current runs (the
 //! driver abandons the wait of the current point; the run is marked interrupted and resumes on
-//! the next start) and return; SIGHUP reloads the config, keeping the old one if the new one is
-//! invalid.
+//! the next start) and return; SIGHUP reloads the config, keeping the old one if the new one
+//! fails any check a start makes (the daemon lock of a new output included, which it then
+//! holds instead of the old one's). Queued jobs follow their campaign to its new instrument.
 //!
 //! Time: fire times come from a [`Clock`]; sleeps are at most a minute long, so a wall clock
 //! that jumps (NTP, suspend) is noticed within a minute. Tests use [`TokioClock`], wall time
@@ -219,21 +221,29 @@ pub enum Control {
     Stop,
 }
 
-/// `schedule.json`: the last fire time the daemon took for a campaign.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// `schedule.json`: the last fire time the daemon took for a campaign, and the fire it took
+/// that has no run directory yet.
+///
+/// `last_due` moves on as soon as a fire is taken, so that a restart does not take it again;
+/// `pending` keeps the fire until its run exists, so that a fire waiting in a busy
+/// instrument's queue when the daemon dies (kill -9, power loss) is not lost with the queue:
+/// the next start runs it (as a catch-up) unless a run directory started after it exists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 struct ScheduleMark {
     last_due: Timestamp,
+    /// The latest fire taken whose run directory is not known to exist (absent in the files
+    /// of older versions: nothing pending).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pending: Option<Timestamp>,
 }
 
-fn read_mark(campaign_dir: &Path) -> Option<Timestamp> {
+fn read_mark(campaign_dir: &Path) -> Option<ScheduleMark> {
     let text = std::fs::read_to_string(campaign_dir.join(SCHEDULE_FILE)).ok()?;
-    serde_json::from_str::<ScheduleMark>(&text)
-        .ok()
-        .map(|m| m.last_due)
+    serde_json::from_str::<ScheduleMark>(&text).ok()
 }
 
-fn write_mark(campaign_dir: &Path, last_due: Timestamp) {
-    let text = serde_json::to_string(&ScheduleMark { last_due }).expect("serializable");
+fn write_mark(campaign_dir: &Path, mark: ScheduleMark) {
+    let text = serde_json::to_string(&mark).expect("serializable");
     let r = std::fs::create_dir_all(campaign_dir)
         .and_then(|_| crate::atomic::write(&campaign_dir.join(SCHEDULE_FILE), text.as_bytes()));
     if let Err(e) = r {
@@ -242,6 +252,15 @@ fn write_mark(campaign_dir: &Path, last_due: Timestamp) {
             campaign_dir.display()
         );
     }
+}
+
+/// Whether a run directory of the campaign started at or after `t` (the run of a fire at `t`
+/// starts after it).
+fn has_run_since(campaign_dir: &Path, t: Timestamp) -> bool {
+    rundir::runs(campaign_dir)
+        .iter()
+        .rev()
+        .any(|d| rundir::read_state(d).is_ok_and(|s| s.started >= t))
 }
 
 /// The scheduler's state.
@@ -261,6 +280,9 @@ pub struct Daemon<R: Runner, C: Clock> {
     /// Task id → instrument, to free the right one if a run task panics.
     task_instrument: BTreeMap<tokio::task::Id, String>,
     cancel: CancellationToken,
+    /// The output directory's lock ([`lock`]), when the daemon holds it: a reload to another
+    /// output moves it there.
+    lock: Option<Lock>,
 }
 
 impl<R: Runner, C: Clock> Daemon<R, C> {
@@ -277,7 +299,15 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
             tasks: JoinSet::new(),
             task_instrument: BTreeMap::new(),
             cancel: CancellationToken::new(),
+            lock: None,
         }
+    }
+
+    /// The daemon holds `lock`, its output directory's: a reload that changes the output
+    /// takes the new one's lock first and lets this one go.
+    pub fn holding(mut self, lock: Lock) -> Self {
+        self.lock = Some(lock);
+        self
     }
 
     fn campaign_dir(&self, name: &str) -> PathBuf {
@@ -318,29 +348,71 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                 continue;
             };
             let dir = self.campaign_dir(&c.name);
-            match (read_mark(&dir), schedule.last_at_or_before(now)) {
-                (Some(mark), Some(missed)) if missed > mark => {
-                    if c.catch_up {
-                        tracing::info!(
-                            campaign = %c.name,
-                            "missed {} while down: running it once now (catch_up = true)",
-                            schedule.show(missed)
-                        );
-                        self.enqueue(Job {
-                            campaign: c.name.clone(),
-                            kind: JobKind::CatchUp(missed),
-                        });
-                    } else {
-                        tracing::info!(
-                            campaign = %c.name,
-                            "missed {} while down: skipped (catch_up = false)",
-                            schedule.show(missed)
-                        );
-                    }
-                    write_mark(&dir, missed);
+            let Some(old) = read_mark(&dir) else {
+                write_mark(
+                    &dir,
+                    ScheduleMark {
+                        last_due: now,
+                        pending: None,
+                    },
+                );
+                self.plan_next(c, now);
+                continue;
+            };
+            let mut mark = old;
+            // A fire taken before the daemon stopped whose run never started (it waited in a
+            // busy instrument's queue): the queue died with the daemon, the mark did not.
+            if let Some(p) = mark.pending {
+                if has_run_since(&dir, p) {
+                    // Its run exists (and was queued above to resume if unfinished).
+                    mark.pending = None;
+                } else if c.catch_up {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "{} was due but its run never started (the daemon stopped while it \
+                         waited): running it once now (catch_up = true)",
+                        schedule.show(p)
+                    );
+                    self.enqueue(Job {
+                        campaign: c.name.clone(),
+                        kind: JobKind::CatchUp(p),
+                    });
+                } else {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "{} was due but its run never started (the daemon stopped while it \
+                         waited): skipped (catch_up = false)",
+                        schedule.show(p)
+                    );
+                    mark.pending = None;
                 }
-                (None, _) => write_mark(&dir, now),
-                _ => {}
+            }
+            if let Some(missed) = schedule
+                .last_at_or_before(now)
+                .filter(|&m| m > mark.last_due)
+            {
+                if c.catch_up {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "missed {} while down: running it once now (catch_up = true)",
+                        schedule.show(missed)
+                    );
+                    self.enqueue(Job {
+                        campaign: c.name.clone(),
+                        kind: JobKind::CatchUp(missed),
+                    });
+                    mark.pending = Some(missed);
+                } else {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "missed {} while down: skipped (catch_up = false)",
+                        schedule.show(missed)
+                    );
+                }
+                mark.last_due = missed;
+            }
+            if mark != old {
+                write_mark(&dir, mark);
             }
             self.plan_next(c, now);
         }
@@ -376,7 +448,13 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
             return;
         };
         let queue = self.queues.entry(inst.clone()).or_default();
-        if queue.iter().any(|j| j.campaign == job.campaign) {
+        // A fire merges with a new run of the campaign already waiting, not with a resumption
+        // waiting: that continues an old run, and the fire asks for a new one.
+        let new_run = |k: JobKind| k != JobKind::Resume;
+        if queue
+            .iter()
+            .any(|j| j.campaign == job.campaign && new_run(j.kind) == new_run(job.kind))
+        {
             tracing::info!(
                 campaign = %job.campaign,
                 "already waiting for instrument '{inst}': this fire merges with the queued run"
@@ -407,7 +485,14 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                 self.next.remove(&name);
                 continue;
             };
-            write_mark(&self.campaign_dir(&name), t);
+            // Taken, and pending until its run exists.
+            write_mark(
+                &self.campaign_dir(&name),
+                ScheduleMark {
+                    last_due: t,
+                    pending: Some(t),
+                },
+            );
             self.enqueue(Job {
                 campaign: name,
                 kind: JobKind::Scheduled(t),
@@ -419,10 +504,13 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
     /// The queued job an idle instrument takes next: resumptions first, then the campaign
     /// that started a run least recently (never first), then the order of the queue — so
     /// campaigns that keep their instrument busy take turns instead of one of them hogging it.
+    /// A campaign already running (on another instrument, after a reload moved it) waits: one
+    /// sample is never measured twice at once.
     fn pick(&self, queue: &VecDeque<Job>) -> Option<usize> {
         queue
             .iter()
             .enumerate()
+            .filter(|(_, j)| !self.busy.values().any(|c| *c == j.campaign))
             .min_by_key(|(i, j)| {
                 (
                     j.kind != JobKind::Resume,
@@ -481,6 +569,9 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
 
     fn finished(&mut self, inst: String, job: Job, end: RunEnd) {
         self.busy.remove(&inst);
+        if matches!(job.kind, JobKind::Scheduled(_) | JobKind::CatchUp(_)) {
+            self.settle_pending(&job.campaign);
+        }
         if end.completed {
             tracing::info!(campaign = %job.campaign, "{}", end.message);
         } else if end.interrupted {
@@ -493,13 +584,95 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
         }
     }
 
+    /// A new run of `campaign` ended (its run directory exists, or it failed before making
+    /// one, which is its outcome too): the pending fire it ran is no longer pending. A fire
+    /// taken after the run started stays pending (it waits in the queue).
+    fn settle_pending(&mut self, campaign: &str) {
+        let Some(started) = self.last_started.get(campaign).copied() else {
+            return;
+        };
+        let dir = self.campaign_dir(campaign);
+        if let Some(mut mark) = read_mark(&dir) {
+            if mark.pending.is_some_and(|p| p <= started) {
+                mark.pending = None;
+                write_mark(&dir, mark);
+            }
+        }
+    }
+
+    /// SIGHUP: the new config if it passes every start-up check ([`check_startup`], and the
+    /// lock of its output when that moves), else the old one stays, logged — a reload never
+    /// accepts what a start would refuse. A daemon whose output moved holds the new output's
+    /// lock, taken before the old one is let go, so that a second daemon started on the new
+    /// output is refused instead of running every fire a second time.
     fn reload(&mut self, cfg: Config) {
+        let keep = |why: String| tracing::error!("SIGHUP: keeping the old configuration: {why}");
+        if let Err(e) = check_startup(&cfg) {
+            return keep(e.to_string());
+        }
+        if self.lock.is_some() && !same_dir(&cfg.output, &self.cfg.output) {
+            match lock(&cfg) {
+                Ok(new) => {
+                    tracing::info!(
+                        "output moved from {} to {}: the daemon's lock moves with it",
+                        self.cfg.output.display(),
+                        cfg.output.display()
+                    );
+                    self.lock = Some(new);
+                }
+                Err(e) => {
+                    return keep(format!(
+                        "cannot take the new output's lock ({e}); this daemon keeps {}",
+                        self.cfg.output.display()
+                    ))
+                }
+            }
+        }
         tracing::info!("configuration reloaded from {}", cfg.source.display());
-        self.cfg = Arc::new(cfg);
+        let old = std::mem::replace(&mut self.cfg, Arc::new(cfg));
+        self.requeue(&old);
         let now = self.clock.now();
         self.next.clear();
         for c in self.cfg.campaigns.clone() {
             self.plan_next(&c, now);
+        }
+    }
+
+    /// After a reload, each queued job waits for its campaign's instrument in the new config
+    /// (a campaign moved to another instrument takes its jobs along); the jobs of a campaign
+    /// no longer in the config are dropped, and their fires with them (no catch-up later).
+    fn requeue(&mut self, old: &Config) {
+        for (inst, queue) in std::mem::take(&mut self.queues) {
+            for job in queue {
+                let Some(c) = self.cfg.campaigns.iter().find(|c| c.name == job.campaign) else {
+                    tracing::warn!(
+                        campaign = %job.campaign,
+                        "no longer in the configuration: its queued run ({}) is dropped",
+                        job.kind.describe(&self.cfg.time_zone())
+                    );
+                    if let Some(c) = old.campaigns.iter().find(|c| c.name == job.campaign) {
+                        let dir = old.campaign_dir(c);
+                        if let Some(mark) = read_mark(&dir).filter(|m| m.pending.is_some()) {
+                            write_mark(
+                                &dir,
+                                ScheduleMark {
+                                    pending: None,
+                                    ..mark
+                                },
+                            );
+                        }
+                    }
+                    continue;
+                };
+                let to = self.cfg.instrument_of(c).0.to_string();
+                if to != inst {
+                    tracing::info!(
+                        campaign = %c.name,
+                        "now on instrument '{to}': its queued run moves there from '{inst}'"
+                    );
+                }
+                self.queues.entry(to).or_default().push_back(job);
+            }
         }
     }
 
@@ -603,13 +776,26 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
         }
         for (inst, q) in &self.queues {
             if !q.is_empty() {
-                tracing::info!("instrument '{inst}': {} queued run(s) dropped", q.len());
+                // Their fires stay pending in schedule.json: the next start runs them if the
+                // campaign has catch_up = true.
+                tracing::info!(
+                    "instrument '{inst}': {} queued run(s) dropped (run on the next start with \
+                     catch_up = true)",
+                    q.len()
+                );
             }
         }
         self.queues.clear();
         self.write_state();
         failure.map_or(Ok(()), Err)
     }
+}
+
+/// Whether two output paths name one directory (a reload to another spelling of the same
+/// directory keeps its lock: taking it again would find it held, by this very daemon).
+fn same_dir(a: &Path, b: &Path) -> bool {
+    let real = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    real(a) == real(b)
 }
 
 /// Checks what the config cannot say by itself: at least one campaign is scheduled, and the
@@ -658,7 +844,7 @@ pub enum Failure {
 pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
     let cfg = Config::load(config_path)?;
     check_startup(&cfg)?;
-    let _lock = lock(&cfg).map_err(|e| ConfigError::new(&cfg.source, None, e.to_string()))?;
+    let held = lock(&cfg).map_err(|e| ConfigError::new(&cfg.source, None, e.to_string()))?;
     // The handlers are in place before the daemon says it started: a signal sent on that line
     // must not find the default action (death without a word, SIGHUP included).
     use tokio::signal::unix::{signal, SignalKind};
@@ -698,7 +884,10 @@ pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
         tracing::warn!("signal received: no new runs; interrupting the current ones");
         let _ = tx.send(Control::Stop).await;
     });
-    let ran = Daemon::new(cfg, CampaignRunner, SystemClock).run(rx).await;
+    let ran = Daemon::new(cfg, CampaignRunner, SystemClock)
+        .holding(held)
+        .run(rx)
+        .await;
     signals.abort();
     match ran {
         Ok(()) => {
@@ -723,12 +912,15 @@ mod tests {
         took: BTreeMap<String, u64>,
         log: Arc<Mutex<Vec<Ran>>>,
         clock: Option<TokioClock>,
+        /// Also keep run directories as `campaign::run` does: a new run makes one (state
+        /// `running`) when it starts, and a run that ends marks it completed.
+        dirs: bool,
     }
 
     impl Runner for Recorder {
         fn run(
             &self,
-            _cfg: Arc<Config>,
+            cfg: Arc<Config>,
             campaign: Campaign,
             job: Job,
             cancel: CancellationToken,
@@ -736,11 +928,28 @@ mod tests {
             let secs = self.took.get(&campaign.name).copied().unwrap_or(1);
             let log = self.log.clone();
             let clock = self.clock.expect("a clock");
+            let dirs = self.dirs.then(|| cfg.campaign_dir(&campaign));
             Box::pin(async move {
                 let t0 = clock.now();
+                let run = dirs.as_ref().and_then(|cd| match job.kind {
+                    JobKind::Resume => rundir::newest_unfinished(cd),
+                    _ => {
+                        let id = rundir::new_run_id(cd, t0);
+                        let dir = cd.join(&id);
+                        std::fs::create_dir_all(&dir).unwrap();
+                        let state = rundir::RunState::new(&campaign.name, "s", &id, 1, t0);
+                        rundir::write_state(&dir, &state, true).unwrap();
+                        Some(dir)
+                    }
+                });
                 tokio::select! {
                     _ = tokio::time::sleep(Duration::from_secs(secs)) => {}
                     _ = cancel.cancelled() => {}
+                }
+                if let Some(dir) = run {
+                    let mut state = rundir::read_state(&dir).unwrap();
+                    state.status = Status::Completed;
+                    rundir::write_state(&dir, &state, true).unwrap();
                 }
                 log.lock()
                     .unwrap()
@@ -765,21 +974,31 @@ mod tests {
 
     /// Runs the daemon in paused time for `secs` seconds; returns the runs.
     async fn run_for(cfg: Config, took: &[(&str, u64)], secs: u64) -> Vec<Ran> {
-        let start: Timestamp = START.parse().unwrap();
         let rec = Recorder {
             took: took.iter().map(|(n, s)| (n.to_string(), *s)).collect(),
-            log: Default::default(),
-            clock: Some(TokioClock::starting_at(start)),
+            clock: Some(TokioClock::starting_at(START.parse().unwrap())),
+            ..Default::default()
         };
-        let log = rec.log.clone();
+        run_daemon(cfg, rec, secs).await
+    }
+
+    /// Runs a daemon with `rec` for `secs` seconds from now (tokio's clock goes on from where
+    /// an earlier daemon of the test left it); returns everything `rec` recorded.
+    async fn run_daemon(cfg: Config, rec: Recorder, secs: u64) -> Vec<Ran> {
         let (tx, rx) = mpsc::channel(1);
-        let d = Daemon::new(cfg, rec.clone(), rec.clock.unwrap());
-        let h = tokio::spawn(d.run(rx));
+        let h = tokio::spawn(Daemon::new(cfg, rec.clone(), rec.clock.unwrap()).run(rx));
         tokio::time::sleep(Duration::from_secs(secs)).await;
         tx.send(Control::Stop).await.unwrap();
         h.await.unwrap().expect("a clean stop");
-        let v = log.lock().unwrap().clone();
+        let v = rec.log.lock().unwrap().clone();
         v
+    }
+
+    fn mark(last_due: &str, pending: Option<&str>) -> ScheduleMark {
+        ScheduleMark {
+            last_due: last_due.parse().unwrap(),
+            pending: pending.map(|p| p.parse().unwrap()),
+        }
     }
 
     /// A run that panics, as a bug in a run would.
@@ -847,6 +1066,27 @@ mod tests {
         format!(
             "[[campaign]]\nname = \"{name}\"\nsample = \"s\"\nplan = \"plan.txt\"\nschedule = \"{schedule}\"\n"
         )
+    }
+
+    /// Instruments `one` and `two`.
+    const TWO_INSTRUMENTS: &str =
+        "[instruments.one]\nport = \"sim\"\n[instruments.two]\nport = \"sim\"\n";
+
+    /// A campaign of the test configs on instrument `inst`.
+    fn campaign_on(name: &str, inst: &str, schedule: &str) -> String {
+        campaign(name, schedule).replace(
+            "[[campaign]]\n",
+            &format!("[[campaign]]\ninstrument = \"{inst}\"\n"),
+        )
+    }
+
+    /// A recorder on a clock from [`START`] whose campaign a's runs take 100 s, the others 1 s.
+    fn slow_a() -> Recorder {
+        Recorder {
+            took: [("a".to_string(), 100)].into_iter().collect(),
+            clock: Some(TokioClock::starting_at(START.parse().unwrap())),
+            ..Default::default()
+        }
     }
 
     /// Campaign `a` alone.
@@ -971,14 +1211,8 @@ schedule = "*/10 * * * * *"
             );
             // The daemon last took a's time two days ago: two nights were missed.
             let cfg = config(d.path(), &body);
-            write_mark(
-                &cfg.output.join("a"),
-                "2026-12-11T03:00:00Z".parse().unwrap(),
-            );
-            write_mark(
-                &cfg.output.join("b"),
-                "2026-12-11T04:00:00Z".parse().unwrap(),
-            );
+            write_mark(&cfg.output.join("a"), mark("2026-12-11T03:00:00Z", None));
+            write_mark(&cfg.output.join("b"), mark("2026-12-11T04:00:00Z", None));
             let runs = run_for(cfg.clone(), &[], 10).await;
             // Only b has catch_up set (the line follows it); it runs once, for the last time.
             if catch_up {
@@ -993,11 +1227,93 @@ schedule = "*/10 * * * * *"
             }
             // Either way the missed time is taken: a restart does not run it again.
             assert_eq!(
-                read_mark(&cfg.output.join("b")),
+                read_mark(&cfg.output.join("b")).map(|m| m.last_due),
                 Some("2026-12-12T04:00:00Z".parse().unwrap())
             );
             assert!(run_for(cfg, &[], 10).await.is_empty());
         }
+    }
+
+    /// The daemon dies (kill -9: no stop, nothing written on the way out) while a's run
+    /// measures and b's fire waits in the instrument's queue. The next start resumes a's run
+    /// and runs b's lost fire, once; a's fire, whose run exists, is not run again.
+    #[tokio::test(start_paused = true)]
+    async fn a_fire_waiting_behind_a_busy_instrument_survives_kill_9() {
+        let d = tempfile::tempdir().unwrap();
+        // Daily, 5 s apart: nothing else falls due during the test.
+        let body = format!(
+            "{INSTRUMENT}{}catch_up = true\n{}catch_up = true\n",
+            campaign("a", "5 0 0 * * *"),
+            campaign("b", "10 0 0 * * *")
+        );
+        let cfg = config(d.path(), &body);
+        let clock = TokioClock::starting_at(START.parse().unwrap());
+        let rec = Recorder {
+            took: [("a".to_string(), 100), ("b".to_string(), 1)]
+                .into_iter()
+                .collect(),
+            clock: Some(clock),
+            dirs: true,
+            ..Default::default()
+        };
+        let (_tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(Daemon::new(cfg.clone(), rec.clone(), clock).run(rx));
+        tokio::time::sleep(Duration::from_secs(20)).await;
+        h.abort();
+        assert!(h.await.unwrap_err().is_cancelled());
+        assert!(rec.log.lock().unwrap().is_empty(), "nothing ended");
+
+        let at = |s: &str| -> Timestamp { s.parse().unwrap() };
+        let runs = run_daemon(cfg.clone(), rec.clone(), 300).await;
+        let kinds: Vec<(&str, JobKind)> = runs.iter().map(|r| (r.0.as_str(), r.1)).collect();
+        assert_eq!(
+            kinds,
+            [
+                ("a", JobKind::Resume),
+                ("b", JobKind::CatchUp(at("2026-12-13T00:00:10Z")))
+            ],
+            "{runs:?}"
+        );
+        // Settled: a third start has nothing to do.
+        for c in ["a", "b"] {
+            assert_eq!(read_mark(&cfg.output.join(c)).unwrap().pending, None, "{c}");
+        }
+        rec.log.lock().unwrap().clear();
+        assert!(run_daemon(cfg, rec.clone(), 10).await.is_empty());
+    }
+
+    /// A resumption waiting does not swallow a fire of its campaign: the fire asks for a new
+    /// run, the resumption continues an old one; both run, the resumption first.
+    #[tokio::test(start_paused = true)]
+    async fn a_resumption_and_a_catch_up_of_one_campaign_both_run() {
+        let d = tempfile::tempdir().unwrap();
+        let body = format!(
+            "{INSTRUMENT}{}catch_up = true\n",
+            campaign("a", "0 3 * * *")
+        );
+        let cfg = config(d.path(), &body);
+        write_mark(&cfg.output.join("a"), mark("2026-12-11T03:00:00Z", None));
+        let run = cfg.output.join("a").join("20261211T030000Z");
+        std::fs::create_dir_all(&run).unwrap();
+        let mut state = rundir::RunState::new(
+            "a",
+            "s",
+            "20261211T030000Z",
+            1,
+            "2026-12-11T03:00:00Z".parse().unwrap(),
+        );
+        state.status = Status::Interrupted;
+        rundir::write_state(&run, &state, true).unwrap();
+        let runs = run_for(cfg, &[], 10).await;
+        let kinds: Vec<JobKind> = runs.iter().map(|r| r.1).collect();
+        assert_eq!(
+            kinds,
+            [
+                JobKind::Resume,
+                JobKind::CatchUp("2026-12-12T03:00:00Z".parse().unwrap())
+            ],
+            "{runs:?}"
+        );
     }
 
     #[tokio::test(start_paused = true)]
@@ -1042,6 +1358,158 @@ schedule = "*/10 * * * * *"
             runs.len() >= 2 && runs.iter().all(|r| r.0 == "a"),
             "{runs:?}"
         );
+    }
+
+    /// Instruments `one` and `two`; a takes `one` for 100 s from 00:00:05, b and c fire at
+    /// 00:00:10 and wait for it. At 00:00:20 a reload moves b to `two` and removes c: b starts
+    /// on `two` at once, c's queued run is dropped.
+    #[tokio::test(start_paused = true)]
+    async fn a_reload_moves_queued_runs_to_their_campaigns_new_instrument() {
+        let d = tempfile::tempdir().unwrap();
+        let before = format!(
+            "{TWO_INSTRUMENTS}{}{}{}",
+            campaign_on("a", "one", "5 0 0 * * *"),
+            campaign_on("b", "one", "10 0 0 * * *"),
+            campaign_on("c", "one", "10 0 0 * * *")
+        );
+        let after = format!(
+            "{TWO_INSTRUMENTS}{}{}",
+            campaign_on("a", "one", "5 0 0 * * *"),
+            campaign_on("b", "two", "10 0 0 * * *")
+        );
+        let cfg = config(d.path(), &before);
+        let state_file = cfg.output.join(STATE_FILE);
+        let rec = slow_a();
+        let (tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(Daemon::new(cfg, rec.clone(), rec.clock.unwrap()).run(rx));
+        tokio::time::sleep(Duration::from_secs(20)).await;
+        let state = |path: &Path| -> DaemonState {
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+        };
+        assert_eq!(state(&state_file).queued.len(), 2);
+        tx.send(Control::Reload(Box::new(config(d.path(), &after))))
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let now = state(&state_file);
+        let running: Vec<(&str, &str)> = now
+            .running
+            .iter()
+            .map(|(i, c, _)| (i.as_str(), c.as_str()))
+            .collect();
+        assert_eq!(running, [("one", "a"), ("two", "b")], "{now:?}");
+        assert!(now.queued.is_empty(), "c's run is dropped: {now:?}");
+        tokio::time::sleep(Duration::from_secs(200)).await;
+        tx.send(Control::Stop).await.unwrap();
+        h.await.unwrap().expect("a clean stop");
+        let runs = rec.log.lock().unwrap().clone();
+        let names: Vec<&str> = runs.iter().map(|r| r.0.as_str()).collect();
+        assert_eq!(names, ["b", "a"], "b ends first, c never runs: {runs:?}");
+    }
+
+    /// a runs on `one` from 00:00:05 for 100 s; a reload moves it to `two`, where its next fire
+    /// (00:00:40) waits until the run on `one` ends: one sample is never measured twice at
+    /// once.
+    #[tokio::test(start_paused = true)]
+    async fn a_campaign_moved_while_running_does_not_run_twice_at_once() {
+        let d = tempfile::tempdir().unwrap();
+        let on = |inst: &str| {
+            format!(
+                "{TWO_INSTRUMENTS}{}",
+                campaign_on("a", inst, "5,40 0 0 * * *")
+            )
+        };
+        let rec = slow_a();
+        let (tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(
+            Daemon::new(
+                config(d.path(), &on("one")),
+                rec.clone(),
+                rec.clock.unwrap(),
+            )
+            .run(rx),
+        );
+        tokio::time::sleep(Duration::from_secs(20)).await;
+        tx.send(Control::Reload(Box::new(config(d.path(), &on("two")))))
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_secs(300)).await;
+        tx.send(Control::Stop).await.unwrap();
+        h.await.unwrap().expect("a clean stop");
+        let runs = rec.log.lock().unwrap().clone();
+        assert_eq!(runs.len(), 2, "{runs:?}");
+        disjoint(&runs);
+    }
+
+    /// A reload is checked as a start is: a config without a schedule, an output that cannot
+    /// be written, or an output whose lock another daemon holds is refused and the old config
+    /// kept (its schedule still fires, its lock still held); a good config with a new output
+    /// moves the lock there.
+    #[tokio::test(start_paused = true)]
+    async fn a_reload_runs_the_startup_checks_and_moves_the_lock() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::write(d.path().join("a-file"), "").unwrap();
+        let body = |output: &str, schedule: Option<&str>| {
+            let c = campaign("a", schedule.unwrap_or("-"));
+            let c = match schedule {
+                Some(_) => c,
+                None => c.replace("schedule = \"-\"\n", ""),
+            };
+            format!("output = \"{output}\"\n{INSTRUMENT}{c}")
+        };
+        let first = config(d.path(), &body("runs", Some("0 0 1 1 *")));
+        let rec = Recorder {
+            clock: Some(TokioClock::starting_at(START.parse().unwrap())),
+            ..Default::default()
+        };
+        check_startup(&first).unwrap();
+        let held = lock(&first).unwrap();
+        let (tx, rx) = mpsc::channel(1);
+        let h = tokio::spawn(
+            Daemon::new(first.clone(), rec.clone(), rec.clock.unwrap())
+                .holding(held)
+                .run(rx),
+        );
+        let reload = |text: String| {
+            let cfg = config(d.path(), &text);
+            let tx = tx.clone();
+            async move {
+                tx.send(Control::Reload(Box::new(cfg))).await.unwrap();
+                // Long enough for two runs on a 2-s schedule.
+                tokio::time::sleep(Duration::from_secs(7)).await;
+            }
+        };
+        let ran = || rec.log.lock().unwrap().len();
+        // A good reload to another output: its schedule fires, the lock moves.
+        reload(body("runs2", Some("*/2 * * * * *"))).await;
+        let second = d.path().join("runs2");
+        assert!(ran() >= 2, "{:?}", rec.log.lock().unwrap());
+        assert_eq!(
+            running_daemon(&second).map(|i| i.pid),
+            Some(std::process::id())
+        );
+        assert!(
+            running_daemon(&first.output).is_none(),
+            "the old lock is let go"
+        );
+        // Refused: no schedule, an output that cannot be written, an output held by another
+        // daemon. Each time the schedule still fires, and the lock stays on runs2.
+        let other = config(d.path(), &body("runs3", Some("0 0 1 1 *")));
+        check_startup(&other).unwrap();
+        let _other_daemon = lock(&other).unwrap();
+        for bad in [
+            body("runs2", None),
+            body("a-file/runs", Some("0 0 1 1 *")),
+            body("runs3", Some("0 0 1 1 *")),
+        ] {
+            let n = ran();
+            reload(bad.clone()).await;
+            assert!(ran() >= n + 2, "the old schedule fires on: {bad}");
+            assert!(running_daemon(&second).is_some(), "{bad}");
+        }
+        tx.send(Control::Stop).await.unwrap();
+        h.await.unwrap().expect("a clean stop");
+        assert!(running_daemon(&second).is_none(), "let go at the stop");
     }
 
     #[test]

@@ -932,7 +932,7 @@ mod tests {
             Box::pin(async move {
                 let t0 = clock.now();
                 let run = dirs.as_ref().and_then(|cd| match job.kind {
-                    JobKind::Resume => rundir::newest_unfinished(cd),
+                    JobKind::Resume => rundir::to_resume(cd).map(|(d, _)| d),
                     _ => {
                         let id = rundir::new_run_id(cd, t0);
                         let dir = cd.join(&id);
@@ -948,7 +948,11 @@ mod tests {
                 }
                 if let Some(dir) = run {
                     let mut state = rundir::read_state(&dir).unwrap();
-                    state.status = Status::Completed;
+                    state.status = rundir::Status::Completed;
+                    // A completed run has its outputs (else it is finished again on resume).
+                    for f in rundir::REQUIRED_OUTPUTS {
+                        std::fs::write(dir.join(f), "").unwrap();
+                    }
                     rundir::write_state(&dir, &state, true).unwrap();
                 }
                 log.lock()
@@ -1302,7 +1306,7 @@ schedule = "*/10 * * * * *"
             1,
             "2026-12-11T03:00:00Z".parse().unwrap(),
         );
-        state.status = Status::Interrupted;
+        state.status = rundir::Status::Interrupted;
         rundir::write_state(&run, &state, true).unwrap();
         let runs = run_for(cfg, &[], 10).await;
         let kinds: Vec<JobKind> = runs.iter().map(|r| r.1).collect();

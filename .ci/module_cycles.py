@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Import circles between modules, by hand (not part of CI): `python3 .ci/module_cycles.py`.
+"""Import circles between modules (run by .ci/run; by hand: `python3 .ci/module_cycles.py`).
 
 Crates: gonio-core (core/src), the gonio library (src/), its binary (src/main.rs, src/cli.rs),
 gonio-sim (sim/src). In each, every module's code is read without its `#[cfg(test)]` items,

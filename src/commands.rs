@@ -108,6 +108,10 @@ fn same_file(a: &Path, b: &Path) -> bool {
 /// Refuses outputs that would overwrite an input or one another: a completion written over
 /// its raw measurements would lose them.
 fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandError> {
+    // A missing input is named first, by its reader.
+    if inputs.iter().all(|p| p.exists()) {
+        outputs_have_a_directory(outputs)?;
+    }
     // An input that is missing is the reader's error to name; an output that is no regular
     // file (`/dev/null`, a pipe, `/dev/stdout`) is written in place and replaces nothing.
     let inputs: Vec<&Path> = inputs.iter().copied().filter(|p| p.exists()).collect();
@@ -128,6 +132,26 @@ fn distinct_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), CommandEr
             return Err(CommandError::Usage(format!(
                 "{} is named for two outputs (give each its own file)",
                 other.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Every output's directory must exist, checked before anything is computed: the write would
+/// fail only after the whole work (exit 1, naming a temporary file), where a wrong path is the
+/// user's to mend (exit 2).
+fn outputs_have_a_directory(outputs: &[&Path]) -> Result<(), CommandError> {
+    for o in outputs {
+        let dir = match o.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        if !dir.is_dir() {
+            return Err(CommandError::Usage(format!(
+                "cannot write {}: the directory {} does not exist",
+                o.display(),
+                dir.display()
             )));
         }
     }
@@ -370,6 +394,7 @@ pub struct PlanOutput {
 pub fn plan_file(job: &PlanJob) -> Result<PlanOutput, CommandError> {
     use crate::plan::{self, Strategy};
     let usage = |m: String| CommandError::Usage(m);
+    outputs_have_a_directory(&job.output.iter().map(PathBuf::as_path).collect::<Vec<_>>())?;
     // The syntax here; the ranges in `plan::Request::check`.
     let limits = match crate::instrument::protocol::parse_limits(&job.limits) {
         Ok(l) => l,
@@ -544,10 +569,10 @@ pub fn plot_file(
 pub fn run_campaign(
     cfg: &crate::config::Config,
     campaign: &crate::config::Campaign,
-    opts: crate::campaign::RunOptions,
+    opts: crate::run::RunOptions,
     bar: bool,
-) -> Result<crate::campaign::RunOutcome, crate::campaign::RunError> {
-    let rt = tokio::runtime::Runtime::new().map_err(|source| crate::campaign::RunError::Io {
+) -> Result<crate::run::RunOutcome, crate::run::RunError> {
+    let rt = tokio::runtime::Runtime::new().map_err(|source| crate::run::RunError::Io {
         path: PathBuf::from("tokio runtime"),
         source,
     })?;
@@ -558,7 +583,7 @@ pub fn run_campaign(
         // Caught from here, not from whenever the task below first runs.
         let caught =
             signal(SignalKind::terminate()).and_then(|t| Ok((t, signal(SignalKind::interrupt())?)));
-        let (mut term, mut int) = caught.map_err(|source| crate::campaign::RunError::Io {
+        let (mut term, mut int) = caught.map_err(|source| crate::run::RunError::Io {
             path: PathBuf::from("signal handlers"),
             source,
         })?;
@@ -578,6 +603,6 @@ pub fn run_campaign(
         } else {
             Box::new(crate::progress::Log::new())
         };
-        crate::campaign::run(cfg, campaign, opts, cancel, progress.as_mut()).await
+        crate::run::run(cfg, campaign, opts, cancel, progress.as_mut()).await
     })
 }

@@ -41,8 +41,9 @@ pub struct Journal {
 /// What reopening a journal found.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recovered {
-    /// The lines' contents (data lines only).
-    pub lines: Vec<String>,
+    /// The data lines (comments and blank lines left out), each with its 1-based line number
+    /// in the file, for errors that point at the right line.
+    pub lines: Vec<(usize, String)>,
     /// A torn last line that was cut off (kept in `<journal>.torn`).
     pub torn: Option<String>,
 }
@@ -100,9 +101,10 @@ impl Journal {
         let text = String::from_utf8_lossy(&bytes[..good_len]);
         rec.lines = text
             .lines()
+            .enumerate()
             .skip(1)
-            .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
-            .map(str::to_string)
+            .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'))
+            .map(|(i, l)| (i + 1, l.to_string()))
             .collect();
         let file = OpenOptions::new().append(true).open(path).map_err(&e)?;
         Ok((
@@ -160,28 +162,28 @@ pub fn failed_line(p: &PlanPoint, status: NoValue, reason: &str) -> String {
     )
 }
 
-/// Parses `raw.txt` lines recovered from a journal.
-pub fn parse_samples(path: &Path, lines: &[String]) -> Result<Vec<Sample>, JournalError> {
-    if lines.is_empty() {
-        return Ok(Vec::new());
+/// Parses `raw.txt` lines recovered from a journal (errors name each line's own number).
+pub fn parse_samples(path: &Path, lines: &[(usize, String)]) -> Result<Vec<Sample>, JournalError> {
+    let mut out = Vec::with_capacity(lines.len());
+    for (n, l) in lines {
+        let one = raw::parse_raw(&format!("#\n{l}\n"), path, Layout::Paper)
+            .map_err(|e| raw::ParseError::new(path, e.line.map(|_| *n), e.message))?;
+        out.extend(one);
     }
-    let text = format!("#\n{}\n", lines.join("\n"));
-    Ok(raw::parse_raw(&text, path, Layout::Paper)?)
+    Ok(out)
 }
 
 /// Parses `failed.txt` lines: the points and their status.
 pub fn parse_failed(
     path: &Path,
-    lines: &[String],
+    lines: &[(usize, String)],
 ) -> Result<Vec<(PlanPoint, NoValue)>, JournalError> {
     lines
         .iter()
-        .enumerate()
-        .map(|(i, l)| {
+        .map(|(n, l)| {
             let f: Vec<&str> = l.splitn(5, '\t').collect();
-            let bad = || {
-                raw::ParseError::new(path, Some(i + 2), format!("not a failed-point line: '{l}'"))
-            };
+            let bad =
+                || raw::ParseError::new(path, Some(*n), format!("not a failed-point line: '{l}'"));
             if f.len() < 4 {
                 return Err(bad().into());
             }
@@ -218,7 +220,7 @@ mod tests {
         f.write_all(b"20\t0\t3").unwrap();
         drop(f);
         let (mut j, rec) = Journal::reopen(&p).unwrap();
-        assert_eq!(rec.lines, vec!["10\t0\t20\t1e-2"]);
+        assert_eq!(rec.lines, vec![(2, "10\t0\t20\t1e-2".to_string())]);
         assert_eq!(rec.torn.as_deref(), Some("20\t0\t3"));
         assert_eq!(
             std::fs::read_to_string(d.path().join("raw.txt.torn")).unwrap(),
@@ -243,8 +245,35 @@ mod tests {
             NoValue::Skipped,
             "101,\"Position inside the retroreflection cone\"",
         );
-        let back = parse_failed(Path::new("f"), &[l]).unwrap();
+        let back = parse_failed(Path::new("f"), &[(2, l)]).unwrap();
         assert_eq!(back, vec![(p, NoValue::Skipped)]);
-        assert!(parse_failed(Path::new("f"), &["x".into()]).is_err());
+        assert!(parse_failed(Path::new("f"), &[(2, "x".into())]).is_err());
+    }
+
+    /// Issue 28: errors named the line counted among data lines only (comment and blank lines
+    /// left out), so a bad line after a comment was pointed at one line too early.
+    #[test]
+    fn errors_name_the_journal_line_past_comments_and_blanks() {
+        let d = tempfile::tempdir().unwrap();
+        for (name, body) in [
+            (
+                "raw.txt",
+                "# raw\n10\t0\t20\t1e-2\n# a note\n\n20\t0\t30\tx\n",
+            ),
+            (
+                "failed.txt",
+                "# failed\n10\t0\t20\tskipped\twhy\n# a note\n\nbad line\n",
+            ),
+        ] {
+            let p = d.path().join(name);
+            std::fs::write(&p, body).unwrap();
+            let (_, rec) = Journal::reopen(&p).unwrap();
+            let e = if name == "raw.txt" {
+                parse_samples(&p, &rec.lines).unwrap_err()
+            } else {
+                parse_failed(&p, &rec.lines).unwrap_err()
+            };
+            assert!(e.to_string().contains(&format!("{name}:5:")), "{e}");
+        }
     }
 }

@@ -11,7 +11,7 @@
 //! - [`active`]: closed-loop acquisition: the next round's points from the table's uncertainty.
 //! - [`config`]: campaign configuration (TOML), validated; [`setting`]: a bad setting.
 //! - [`embedded_sim`]: the simulated instrument behind `port = "sim"`, on a PTY.
-//! - [`campaign`]: one acquisition run: plan, journals, completion, report.
+//! - [`run`]: one acquisition run: plan, journals, completion, report (one file per concern).
 //! - [`journal`]: append-only fsynced journals, torn-line recovery.
 //! - [`rundir`]: run directories, their lock and their state file.
 //! - [`lockfile`]: flock'd lock files naming their holder (daemon, run directories).
@@ -23,13 +23,13 @@
 #![deny(missing_docs)]
 
 // The processing core, under the paths the rest of gonio (and its users) know.
+/// Closed-loop acquisition (the planner's rounds), at the path the acquisition side knows.
+pub use gonio_core::plan::active;
 pub use gonio_core::{
-    angles, atomic, complete, formats, hemisphere, interp, raw, road, scene, table, tabulate,
-    ParseNameError,
+    angles, atomic, complete, formats, hemisphere, interp, plan, raw, road, scene, setting, table,
+    tabulate, ParseNameError,
 };
 
-pub mod active;
-pub mod campaign;
 pub mod commands;
 pub mod config;
 pub mod daemon;
@@ -37,9 +37,8 @@ pub mod embedded_sim;
 pub mod instrument;
 pub mod journal;
 pub mod lockfile;
-pub mod plan;
 pub mod plot;
 pub mod progress;
+pub mod run;
 pub mod rundir;
 pub mod schedule;
-pub mod setting;

@@ -43,17 +43,29 @@ pub fn take(path: &Path, holder: &str) -> Result<File, TakeError> {
         .truncate(false)
         .open(path)
         .map_err(io)?;
-    if file.try_lock().is_err() {
-        return Err(TakeError::Held {
-            path: path.to_path_buf(),
-            holder: std::fs::read_to_string(path).unwrap_or_default(),
-        });
-    }
+    refusal(path, file.try_lock())?;
     file.set_len(0).map_err(io)?;
     file.rewind().map_err(io)?;
     file.write_all(holder.as_bytes()).map_err(io)?;
     file.sync_all().map_err(io)?;
     Ok(file)
+}
+
+/// What a failed `try_lock` means: only `WouldBlock` is another holder; any other error (ENOLCK
+/// on a network share that has no locks, say) is the file system's, and naming a holder then
+/// (whatever stale pid the file holds) would send the user after a process that is not there.
+fn refusal(path: &Path, r: Result<(), std::fs::TryLockError>) -> Result<(), TakeError> {
+    match r {
+        Ok(()) => Ok(()),
+        Err(std::fs::TryLockError::WouldBlock) => Err(TakeError::Held {
+            path: path.to_path_buf(),
+            holder: std::fs::read_to_string(path).unwrap_or_default(),
+        }),
+        Err(std::fs::TryLockError::Error(source)) => Err(TakeError::Io {
+            path: path.to_path_buf(),
+            source,
+        }),
+    }
 }
 
 /// Whether a live process holds the lock on `path` (a missing file: nobody does). Read-only:
@@ -69,6 +81,21 @@ pub fn is_held(path: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 28: any lock error read as "held by another process", naming a stale pid.
+    #[test]
+    fn a_lock_error_is_not_taken_for_a_holder() {
+        let p = Path::new("/x/run.lock");
+        let enolck = std::io::Error::from_raw_os_error(37);
+        match refusal(p, Err(std::fs::TryLockError::Error(enolck))) {
+            Err(TakeError::Io { source, .. }) => assert_eq!(source.raw_os_error(), Some(37)),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            refusal(p, Err(std::fs::TryLockError::WouldBlock)),
+            Err(TakeError::Held { .. })
+        ));
+    }
 
     #[test]
     fn held_while_taken_free_once_let_go() {

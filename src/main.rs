@@ -4,9 +4,9 @@ use std::io::IsTerminal;
 use std::process::ExitCode;
 
 use clap::Parser;
-use gonio::campaign::RunOptions;
 use gonio::commands;
 use gonio::config::Config;
+use gonio::run::RunOptions;
 
 mod cli;
 use cli::{Cli, Command, LogFormat};

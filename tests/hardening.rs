@@ -749,3 +749,64 @@ fn kill_9_across_the_end_of_a_run_leaves_it_complete_or_resumable() {
     );
     assert!(resumed > 0, "no kill landed before the end");
 }
+
+/// Item 12: an output in a directory that does not exist failed after the whole work, exit 1,
+/// naming a `.gonio-tmp-…` file; now it is refused at once, exit 2, naming the output and its
+/// directory.
+#[test]
+fn an_output_in_a_missing_directory_is_refused_up_front() {
+    let d = tempfile::tempdir().unwrap();
+    let missing = d.path().join("no-such-dir");
+    for args in [
+        vec![
+            "complete".to_string(),
+            "tests/fixtures/paper/raw.txt".into(),
+            "-o".into(),
+            missing.join("t.bsdf").display().to_string(),
+        ],
+        vec![
+            "plan".into(),
+            "--budget".into(),
+            "100".into(),
+            "-o".into(),
+            missing.join("p.txt").display().to_string(),
+        ],
+    ] {
+        let out = gonio().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("does not exist")
+                && err.contains("no-such-dir")
+                && !err.contains("gonio-tmp"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
+/// Issue 28: the instrument time was lost after a device power cycle (`SYST:TIME?` counts from
+/// power-on, and `(t - t0).max(0)` then read the new, small count as the whole run's).
+#[test]
+fn instrument_time_survives_a_device_power_cycle() {
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let dev = support::ScriptedDevice::new(support::Script {
+        power_cycle_after: Some(20),
+        ..Default::default()
+    });
+    let (_slave, path) = dev.serve_on_pty(&rt);
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(
+        d.path(),
+        &format!("port = \"{}\"", path.display()),
+        "plan = \"plan.txt\"",
+    );
+    run_ok(&cfg, &[]);
+    let state = read_state(&run_dirs(d.path())[0]).unwrap();
+    // 2 s per measurement: 72 s in all, of which at most the ten points between the last
+    // reading before the cycle and the cycle go unseen.
+    assert!(
+        (2.0 * 26.0..=72.0).contains(&state.instrument_secs),
+        "{}",
+        state.instrument_secs
+    );
+}

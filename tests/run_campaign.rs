@@ -512,18 +512,18 @@ fn a_missing_port_fails_at_once_with_its_name() {
     );
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/dev/ttyNOPE7 does not exist"));
-    // The next plain run names the failed run's state and cause, not only "unfinished".
+    // A run that failed before its first point leaves no directory (issue 27): the next plain
+    // run is not blocked by it, and fails for the same cause.
+    assert!(run_dirs(&d.path().join("runs").join("a")).is_empty());
     let out = gonio()
         .arg("run")
         .arg(d.path().join("lab.toml"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("(failed: ") && err.contains("/dev/ttyNOPE7 does not exist"),
-        "{err}"
-    );
+    assert!(!out.status.success());
+    assert!(err.contains("/dev/ttyNOPE7 does not exist"), "{err}");
+    assert!(!err.contains("unfinished"), "{err}");
 }
 
 #[test]

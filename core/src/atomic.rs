@@ -106,10 +106,19 @@ impl AtomicFile {
         // A temporary file is private (0600) by default; the result is a normal output file,
         // so it gets the mode any new file gets here (0666 less the umask), readable by the
         // lab's tools.
+        // The temporary file's name means nothing to the user: an error names the target.
         let tmp = tempfile::Builder::new()
             .prefix(TMP_PREFIX)
             .permissions(std::fs::Permissions::from_mode(0o666))
-            .tempfile_in(dir)?;
+            .tempfile_in(dir)
+            .map_err(|e| {
+                let why = if dir.is_dir() {
+                    std::io::Error::from(e.kind()).to_string()
+                } else {
+                    format!("the directory {} does not exist", dir.display())
+                };
+                std::io::Error::new(e.kind(), why)
+            })?;
         Ok(Self {
             inner: Inner::Temp {
                 tmp,

@@ -26,9 +26,11 @@ pub mod formats;
 /// The default completion method, at its old path (it lives in [`complete::hemisphere`]).
 pub use complete::hemisphere;
 pub mod interp;
+pub mod plan;
 pub mod raw;
 pub mod road;
 pub mod scene;
+pub mod setting;
 pub mod table;
 pub mod tabulate;
 

@@ -96,16 +96,20 @@ pub struct Classes {
 }
 
 impl Classes {
-    /// The classes of a surface with specular factor `s1`.
-    pub fn of(s1: f64) -> Classes {
+    /// The classes of a surface with specular factor `s1`; none when S1 is not a number ≥ 0
+    /// (a table zero or negative where S1 is read: `NaN` used to fall into R1 / N1 / C1).
+    pub fn of(s1: f64) -> Option<Classes> {
+        if !(s1.is_finite() && s1 >= 0.0) {
+            return None;
+        }
         let pick = |limits: &[f64], names: &[&'static str]| {
             names[limits.iter().take_while(|&&l| s1 >= l).count()]
         };
-        Classes {
+        Some(Classes {
             r: pick(&[0.42, 0.85, 1.35], &["R1", "R2", "R3", "R4"]),
             n: pick(&[0.28, 0.60, 1.30], &["N1", "N2", "N3", "N4"]),
             c: pick(&[0.40], &["C1", "C2"]),
-        }
+        })
     }
 }
 
@@ -119,8 +123,8 @@ pub struct Indicators {
     pub s1: f64,
     /// Q0 / r(0, 0).
     pub s2: f64,
-    /// The surface's classes by S1.
-    pub classes: Classes,
+    /// The surface's classes by S1 (none when S1 is undefined).
+    pub classes: Option<Classes>,
     /// Luminance coefficient under diffuse illumination, observer at 2.29° (mcd·m⁻²·lx⁻¹).
     pub qd: f64,
     /// Retroreflected luminance coefficient at the 30 m geometry (illumination 1.24°,
@@ -259,7 +263,7 @@ impl Indicators {
              | Q0 (average luminance coefficient, sr⁻¹) | {:.4}{} |\n\
              | S1 (specular factor) | {:.3}{} |\n\
              | S2 (Q0 / r(0,0)) | {:.3} |\n\
-             | class (R / N / C systems) | {} / {} / {} |\n\
+             | class (R / N / C systems) | {} |\n\
              | Qd (diffuse, observer 2.29°, mcd·m⁻²·lx⁻¹) | {:.1}{} |\n\
              | RL (30 m geometry, mcd·m⁻²·lx⁻¹) | {:.1}{} |\n",
             self.q0,
@@ -267,9 +271,10 @@ impl Indicators {
             self.s1,
             pm(u.map(|u| u.s1)),
             self.s2,
-            self.classes.r,
-            self.classes.n,
-            self.classes.c,
+            self.classes.as_ref().map_or_else(
+                || "undefined (S1 is not a number)".to_string(),
+                |c| format!("{} / {} / {}", c.r, c.n, c.c)
+            ),
             self.qd,
             pm(u.map(|u| u.qd)),
             self.rl,
@@ -337,7 +342,8 @@ mod tests {
         assert!((i.s2 - 1.0).abs() < 1e-12);
         // S1 = cos³(atan 2) = 0.089: below every system's first limit (CIE 144: R 0.42,
         // N 0.28, C 0.40).
-        assert_eq!((i.classes.r, i.classes.n, i.classes.c), ("R1", "N1", "C1"));
+        let c = i.classes.unwrap();
+        assert_eq!((c.r, c.n, c.c), ("R1", "N1", "C1"));
         // Qd of a Lambertian surface is ρ/π, in mcd.
         assert!((i.qd - rho / std::f64::consts::PI * 1e3).abs() < 1e-9 * i.qd);
         let t = RTable::of(&q);
@@ -357,7 +363,11 @@ mod tests {
             (1.31, "R3", "N4", "C2"),
             (2.0, "R4", "N4", "C2"),
         ] {
-            assert_eq!(Classes::of(s1), Classes { r, n, c }, "S1 = {s1}");
+            assert_eq!(Classes::of(s1), Some(Classes { r, n, c }), "S1 = {s1}");
+        }
+        // Issue 28: NaN read as R1 / N1 / C1.
+        for s1 in [f64::NAN, f64::INFINITY, -0.5] {
+            assert_eq!(Classes::of(s1), None, "S1 = {s1}");
         }
     }
 
@@ -378,7 +388,8 @@ mod tests {
             (0.85..1.35).contains(&s1) && (0.60..1.30).contains(&s1),
             "S1 = {s1}"
         );
-        assert_eq!((i.classes.r, i.classes.n, i.classes.c), ("R3", "N3", "C2"));
+        let c = i.classes.unwrap();
+        assert_eq!((c.r, c.n, c.c), ("R3", "N3", "C2"));
         assert!((0.05..0.10).contains(&i.q0));
         // The beaded marking retroreflects: RL far above the plain asphalt's.
         let marking = Model::preset("marking").unwrap();

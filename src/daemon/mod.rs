@@ -43,8 +43,8 @@ mod status;
 pub use lock::{lock, running_daemon, Lock, LockError, LockInfo};
 pub use status::status;
 
-use crate::campaign::{self, RunOptions};
 use crate::config::{Campaign, Config, ConfigError};
+use crate::run::{self, RunOptions};
 use crate::rundir;
 
 /// The longest sleep between two looks at the wall clock.
@@ -164,7 +164,7 @@ pub trait Runner: Send + Sync + 'static {
     ) -> BoxFuture<'static, RunEnd>;
 }
 
-/// Runs jobs as `gonio run` does: [`campaign::run`], progress as log lines.
+/// Runs jobs as `gonio run` does: [`run::run`], progress as log lines.
 pub struct CampaignRunner;
 
 impl Runner for CampaignRunner {
@@ -189,7 +189,7 @@ impl Runner for CampaignRunner {
                 },
             };
             let mut progress = crate::progress::Log::new();
-            match campaign::run(&cfg, &campaign, opts, cancel, &mut progress).await {
+            match run::run(&cfg, &campaign, opts, cancel, &mut progress).await {
                 Ok(out) => RunEnd {
                     completed: true,
                     interrupted: false,
@@ -204,7 +204,7 @@ impl Runner for CampaignRunner {
                 },
                 Err(e) => RunEnd {
                     completed: false,
-                    interrupted: matches!(e, campaign::RunError::Interrupted { .. }),
+                    interrupted: matches!(e, run::RunError::Interrupted { .. }),
                     message: e.to_string(),
                 },
             }
@@ -912,7 +912,7 @@ mod tests {
         took: BTreeMap<String, u64>,
         log: Arc<Mutex<Vec<Ran>>>,
         clock: Option<TokioClock>,
-        /// Also keep run directories as `campaign::run` does: a new run makes one (state
+        /// Also keep run directories as `run::run` does: a new run makes one (state
         /// `running`) when it starts, and a run that ends marks it completed.
         dirs: bool,
     }

@@ -8,6 +8,7 @@
 
 pub mod connection;
 pub mod driver;
-pub mod profile;
+/// The host's model of the axes' pace (planning data, in `gonio-core`).
+pub use gonio_core::plan::motion as profile;
 pub mod protocol;
 pub mod serial;

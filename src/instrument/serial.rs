@@ -64,16 +64,41 @@ pub fn open(path: &Path, parity: LineParity) -> Result<SerialStream, OpenError> 
         .stop_bits(StopBits::One)
         .flow_control(FlowControl::None)
         .open_native_async()
-        .map_err(|e| {
-            if e.description.contains("exclusive lock") {
-                OpenError::Busy(path.to_path_buf())
-            } else if matches!(e.kind, tokio_serial::ErrorKind::NoDevice) || !path.exists() {
-                OpenError::Missing(path.to_path_buf())
-            } else {
-                OpenError::Other {
-                    path: path.to_path_buf(),
-                    why: e.to_string(),
-                }
-            }
-        })
+        .map_err(|e| classify(path, path.exists(), &e))
+}
+
+/// What an open error means. The serial crate reports EBUSY (another program holding the port
+/// with TIOCEXCL) as `NoDevice`, with the system's "Device or resource busy" as its text: a
+/// port that is there but busy must not read as missing (and be waited for as if it would come
+/// back), so the text decides before the kind does.
+fn classify(path: &Path, exists: bool, e: &tokio_serial::Error) -> OpenError {
+    let text = e.description.to_ascii_lowercase();
+    if text.contains("exclusive lock") || (exists && text.contains("busy")) {
+        OpenError::Busy(path.to_path_buf())
+    } else if matches!(e.kind, tokio_serial::ErrorKind::NoDevice) || !exists {
+        OpenError::Missing(path.to_path_buf())
+    } else {
+        OpenError::Other {
+            path: path.to_path_buf(),
+            why: e.to_string(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 28: EBUSY came back as `NoDevice` and read as "does not exist" (retried as
+    /// transient); only "exclusive lock" was recognised as busy.
+    #[test]
+    fn a_busy_port_is_not_reported_missing() {
+        let p = Path::new("/dev/ttyUSB0");
+        let busy =
+            tokio_serial::Error::new(tokio_serial::ErrorKind::NoDevice, "Device or resource busy");
+        assert!(matches!(classify(p, true, &busy), OpenError::Busy(_)));
+        assert!(!classify(p, true, &busy).is_transient());
+        let gone = tokio_serial::Error::new(tokio_serial::ErrorKind::NoDevice, "No such device");
+        assert!(matches!(classify(p, false, &gone), OpenError::Missing(_)));
+    }
 }

@@ -75,6 +75,10 @@ pub struct Script {
     /// Once this many measurements were taken (0: from the start), replies are sent without
     /// their LF.
     pub no_newline_after: Option<usize>,
+    /// `SYST:TIME?` counts 2 s per measurement (else it reports 0: a device without a time
+    /// count); after this many it restarts from 0, as a device's power-on count does when it
+    /// is power-cycled.
+    pub power_cycle_after: Option<usize>,
 }
 
 impl Default for Script {
@@ -90,6 +94,7 @@ impl Default for Script {
             fetch: true,
             garbage_after: None,
             no_newline_after: None,
+            power_cycle_after: None,
         }
     }
 }
@@ -203,7 +208,16 @@ impl ScriptedDevice {
                         format!("{c},\"{m}\"")
                     })
                 }
-                "SYST:TIME?" => Some("0.000".into()),
+                // No instrument time (0), unless the script counts one.
+                "SYST:TIME?" => {
+                    let n = seen.lock().unwrap().measured;
+                    let since = match script.power_cycle_after {
+                        Some(k) if n > k => n - k,
+                        Some(_) => n,
+                        None => 0,
+                    };
+                    Some(format!("{:.3}", 2.0 * since as f64))
+                }
                 "GONI:LIM?" => Some("85,89,2.5".into()),
                 "MEAS:INT?" => Some("1".into()),
                 "GONI:ANGL?" => {

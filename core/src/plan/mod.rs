@@ -10,179 +10,21 @@
 //! ([`MotionProfile`], the lab instrument's figures unless a config says otherwise): per point
 //! the move (slowest axis of three trapezoids, then settling) and the integration.
 
-use crate::instrument::profile::MotionProfile;
+pub mod active;
+mod grid;
+mod limits;
+pub mod motion;
+mod order;
+mod scene;
 
-use crate::instrument::protocol::Limits;
 use crate::raw::PlanPoint;
 use crate::ParseNameError;
-
-/// The paper's grid: θi 0…80 step 10; φr 0…180 step 10 plus 2 and 5; θr 0…85 step 5 plus 88
-/// and 89 — the points `limits` can reach, in that nested order.
-pub fn paper_grid(limits: &Limits) -> Vec<PlanPoint> {
-    let phr: Vec<f64> = [0.0, 2.0, 5.0]
-        .into_iter()
-        .chain((1..=18).map(|i| 10.0 * i as f64))
-        .collect();
-    let tr: Vec<f64> = (0..=17)
-        .map(|i| 5.0 * i as f64)
-        .chain([88.0, 89.0])
-        .collect();
-    let mut v = Vec::new();
-    for ti in (0..=8).map(|i| 10.0 * i as f64) {
-        for &p in &phr {
-            for &t in &tr {
-                if limits.reachable(ti, p, t) {
-                    v.push(PlanPoint { ti, phr: p, tr: t });
-                }
-            }
-        }
-    }
-    v
-}
-
-/// The direction at angle `alpha` (degrees) from the unit vector `c`, rotated by `psi` around it,
-/// as (φr, θr) folded into φr ∈ [0, 180] (the mirror image across the lighting plane is the
-/// same point of an isotropic sample).
-pub(crate) fn around(c: [f64; 3], alpha: f64, psi: f64) -> Option<(f64, f64)> {
-    // An orthonormal frame (c, u, v): v normal to c and the surface normal (or y if c is the
-    // normal itself), u completing it.
-    use crate::angles::{cross, dot, normalize};
-    let v0 = cross(c, [0.0, 0.0, 1.0]);
-    let v = if dot(v0, v0).sqrt() < 1e-9 {
-        [0.0, 1.0, 0.0]
-    } else {
-        normalize(v0)
-    };
-    let u = cross(v, c);
-    let (a, p) = (alpha.to_radians(), psi.to_radians());
-    let d: Vec<f64> = (0..3)
-        .map(|i| a.cos() * c[i] + a.sin() * (p.cos() * u[i] + p.sin() * v[i]))
-        .collect();
-    if d[2] < 0.0 {
-        return None;
-    }
-    let tr = d[2].clamp(-1.0, 1.0).acos().to_degrees();
-    let phr = d[1].atan2(d[0]).to_degrees().abs();
-    Some((phr, tr))
-}
-
-/// The θi levels of [`adaptive`]: every 10° to 70°, then every 5° to the limit, and the limit.
-pub fn adaptive_levels(limits: &Limits) -> Vec<f64> {
-    let mut levels: Vec<f64> = [
-        0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 75.0, 80.0, 85.0,
-    ]
-    .into_iter()
-    .filter(|&t| t <= limits.ti_max)
-    .collect();
-    if limits.ti_max > 0.0 && !levels.contains(&limits.ti_max) {
-        levels.push(limits.ti_max);
-    }
-    levels
-}
-
-/// A plan of about `budget` reachable points, denser where the completion needs data: on the
-/// rim of the retroreflection cone (several distances and azimuths around it, so the lobe's
-/// shape can be told), around the specular direction, toward grazing (θi up to the limit, θr
-/// up to 89°), near the road-marking 30 m geometry, and a coarse background elsewhere.
-/// Reciprocity is used: of a point and its mirror (θi ↔ θr) on the plan's θi levels, only one is
-/// kept; at θi = 0 or θr = 0 three azimuths (the azimuth means nothing there: the plan used to
-/// spend 166 of the 40 % plan's 1495 points on thirteen repeats of each direction at θi = 0,
-/// now 55). With a budget below the full candidate set, each kind of point is thinned evenly,
-/// the background least.
-pub fn adaptive(limits: &Limits, budget: usize) -> Vec<PlanPoint> {
-    let levels = adaptive_levels(limits);
-    // (priority, point): 3 rim and RL, 2 specular, 1 background.
-    let mut cand: Vec<(u8, PlanPoint)> = Vec::new();
-    for &ti in &levels {
-        let l = crate::angles::light_dir(ti);
-        let mirror = [-l[0], -l[1], l[2]];
-        for alpha in [limits.retro_min + 0.1, 3.0, 3.5, 4.5, 6.0, 8.0, 11.0] {
-            for psi in [0.0, 45.0, 90.0, 135.0, 180.0] {
-                if let Some((phr, tr)) = around(l, alpha, psi) {
-                    cand.push((3, PlanPoint { ti, phr, tr }));
-                }
-            }
-        }
-        for sigma in [0.0, 3.0, 6.0, 10.0, 15.0, 22.0, 30.0] {
-            for psi in [0.0, 60.0, 120.0, 180.0] {
-                if let Some((phr, tr)) = around(mirror, sigma, psi) {
-                    cand.push((2, PlanPoint { ti, phr, tr }));
-                }
-            }
-        }
-        for phr in [
-            0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0, 105.0, 120.0, 135.0, 150.0, 165.0, 180.0,
-        ] {
-            for tr in [
-                0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 65.0, 70.0, 75.0, 80.0, 84.0, 87.0, 89.0,
-            ] {
-                cand.push((1, PlanPoint { ti, phr, tr }));
-            }
-        }
-    }
-    // Closest reachable points to the 30 m road-marking geometry.
-    let top = levels.last().copied().unwrap_or(0.0);
-    for tr in [86.0, 87.0, 88.0, 89.0] {
-        for phr in [0.0, 3.0, 6.0, 10.0, 20.0] {
-            cand.push((3, PlanPoint { ti: top, phr, tr }));
-        }
-    }
-    // Reachable, rounded to 0.01°, unique; of two reciprocal points, the one with θi ≥ θr.
-    let mut seen = std::collections::BTreeSet::new();
-    let round = |v: f64| (v * 100.0).round() / 100.0;
-    let mut groups: [Vec<PlanPoint>; 3] = Default::default();
-    for (prio, p) in cand {
-        let mut p = PlanPoint {
-            ti: round(p.ti),
-            phr: round(p.phr).min(180.0),
-            tr: round(p.tr).min(limits.tr_max),
-        };
-        // With the light or the detector along the normal the azimuth means nothing: every φr
-        // is the same geometry (the completion averages them at θi = 0). Three azimuths are
-        // kept, folded onto 0, 90 and 180, rather than one, so that such a slice still spans
-        // two dimensions for the per-θi interpolants of (φr, θr).
-        if p.ti == 0.0 || p.tr == 0.0 {
-            p.phr = (p.phr / 90.0).round() * 90.0;
-        }
-        if !limits.reachable(p.ti, p.phr, p.tr) {
-            continue;
-        }
-        let k =
-            |a: f64, b: f64, c: f64| ((a * 100.0) as i64, (b * 100.0) as i64, (c * 100.0) as i64);
-        let partner_on_plan = levels.iter().any(|&l| (l - p.tr).abs() < 1e-9);
-        let key = if partner_on_plan && p.tr > p.ti {
-            k(p.tr, p.phr, p.ti)
-        } else {
-            k(p.ti, p.phr, p.tr)
-        };
-        if seen.insert(key) {
-            groups[(prio - 1) as usize].push(p);
-        }
-    }
-    // Thin to the budget: keep fractions f, f^1.5, f^1.5 of background, specular and rim, with
-    // f found by bisection so that the total meets the budget. The rim and specular groups
-    // are thinned faster: at 25 % of the paper's count they still see the lobes (planner
-    // harness), while the background carries the interior and the grazing corner.
-    let kept = |f: f64| -> [usize; 3] {
-        let share = [f, f.powf(1.5), f.powf(1.5)];
-        [0, 1, 2]
-            .map(|i| ((groups[i].len() as f64 * share[i]).round() as usize).min(groups[i].len()))
-    };
-    let (mut lo, mut hi) = (0.0, 1.0);
-    for _ in 0..50 {
-        let mid = 0.5 * (lo + hi);
-        if kept(mid).iter().sum::<usize>() <= budget {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let mut out = Vec::new();
-    for (g, keep) in groups.iter().zip(kept(lo)) {
-        out.extend((0..keep).map(|i| g[i * g.len() / keep.max(1)]));
-    }
-    out
-}
+pub(crate) use grid::around;
+pub use grid::{adaptive, adaptive_levels, paper_grid};
+pub use limits::Limits;
+pub use motion::MotionProfile;
+pub use order::{instrument_time, lower_bound, order};
+pub use scene::for_scene;
 
 /// How to choose the points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
@@ -193,7 +35,7 @@ pub enum Strategy {
     /// [`adaptive`].
     #[default]
     Adaptive,
-    /// Closed loop ([`crate::active`]): a seed plan (the adaptive plan of a share of the
+    /// Closed loop ([`active`]): a seed plan (the adaptive plan of a share of the
     /// hours), then rounds chosen from the completed table's uncertainty during the run.
     /// Needs an hour budget; as a plan alone it is the seed.
     Active,
@@ -330,7 +172,7 @@ impl Request {
         if let Budget::Hours(hours) = budget {
             // An active run's seed takes a share of the hours.
             let share = match self.strategy {
-                Strategy::Active => crate::active::SEED_SHARE,
+                Strategy::Active => SEED_SHARE,
                 _ => 1.0,
             };
             let least = smallest_plan_secs(self.strategy, l, motors, t) / share;
@@ -354,6 +196,13 @@ impl Request {
     }
 }
 
+/// Share of an active run's hours its seed plan (the adaptive plan) takes; the rounds
+/// ([`active`]) share the rest. Chosen on the tuning zoo (planner harness, 1 h): 0.4
+/// left the interior and grazing thinner than the one-shot plan of the same hours (interior
+/// median up to 1.4 %, grazing p95 up to 21 %); 0.65 kept them near it (1.2 %, 14.5 %) with the
+/// rounds' gain in RL 30 m and the retro hole.
+pub const SEED_SHARE: f64 = 0.65;
+
 /// A plan by `strategy` within `limits` and `budget`, ordered to save motor time.
 ///
 /// A point budget thins the adaptive plan (see [`adaptive`]) or keeps an even subset of the
@@ -369,7 +218,7 @@ pub fn make(
     if strategy == Strategy::Active {
         // The seed of a closed-loop run; its later rounds are chosen while it runs.
         let seed = match budget {
-            Budget::Hours(h) => Budget::Hours(h * crate::active::SEED_SHARE),
+            Budget::Hours(h) => Budget::Hours(h * SEED_SHARE),
             other => other,
         };
         return make(Strategy::Adaptive, limits, seed, motors, integration);
@@ -425,201 +274,6 @@ pub fn smallest_plan_secs(
 ) -> f64 {
     let one = make(strategy, limits, Budget::Points(1), motors, integration);
     instrument_time(&one, motors, integration)
-}
-
-/// A plan for what a built-in scene needs (`rtable` or `rl30m`, see [`crate::scene`]), and
-/// the lines saying what the completion will have to extrapolate; `None` for another name.
-///
-/// - `rtable`: the r-table's own directions, observer at θr = 89° — every tan γ (θi = atan tan γ)
-///   and every β (φr = 180 − β) — where the limits reach them directly or through
-///   reciprocity (θi ↔ θr); the θr = 88° row too, so that the completion sees the slope toward
-///   grazing.
-/// - `rl30m`: the closest reachable points to the RL 30 m geometry (θi at its limit, θr 86–89°,
-///   φr near 0) and the Qd observer's row (θr = 87.71°, every θi, φr every 15°).
-pub fn for_scene(name: &str, limits: &Limits) -> Option<(Vec<PlanPoint>, Vec<String>)> {
-    let mut points = Vec::new();
-    let mut notes = Vec::new();
-    let push = |ti: f64, phr: f64, tr: f64, points: &mut Vec<PlanPoint>| -> bool {
-        let r = |v: f64| (v * 100.0).round() / 100.0;
-        let (ti, phr, tr) = (r(ti), r(phr), r(tr));
-        if limits.reachable(ti, phr, tr) {
-            points.push(PlanPoint { ti, phr, tr });
-            true
-        } else if limits.reachable(tr, phr, ti) {
-            points.push(PlanPoint {
-                ti: tr,
-                phr,
-                tr: ti,
-            });
-            true
-        } else {
-            false
-        }
-    };
-    match name {
-        "rtable" => {
-            let mut missing = Vec::new();
-            for t in crate::road::tan_gamma() {
-                let gamma = t.atan().to_degrees();
-                for b in crate::road::BETA {
-                    if !push(gamma, 180.0 - b, crate::road::OBSERVER_TR, &mut points) {
-                        missing.push((t, b));
-                    }
-                    push(gamma, 180.0 - b, 88.0, &mut points);
-                }
-            }
-            if !missing.is_empty() {
-                let rows: std::collections::BTreeSet<String> =
-                    missing.iter().map(|(t, _)| format!("{t}")).collect();
-                notes.push(format!(
-                    "{} r-table directions are beyond the limits even through reciprocity \
-                     (tan γ = {}): the completion extrapolates them from θi = {}",
-                    missing.len(),
-                    rows.into_iter().collect::<Vec<_>>().join(", "),
-                    limits.ti_max
-                ));
-            }
-        }
-        "rl30m" => {
-            let top = limits.ti_max;
-            for tr in [86.0, 86.5, 87.0, 87.71, 88.0, 88.5, 89.0] {
-                for phr in [0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0] {
-                    push(top, phr, tr, &mut points);
-                }
-            }
-            for ti in (0..=17).map(|i| 5.0 * i as f64).filter(|&t| t <= top) {
-                for phr in (0..=12).map(|i| 15.0 * i as f64) {
-                    push(ti, phr, crate::road::QD_TR, &mut points);
-                }
-            }
-            if crate::angles::RL30_TI > top {
-                notes.push(format!(
-                    "the RL 30 m geometry (θi {}, θr {}, φr 0) is beyond θi ≤ {top} directly and \
-                     through reciprocity: the completion extrapolates θi from {top} to {} along \
-                     the measured θr 86–89 rows",
-                    crate::angles::RL30_TI,
-                    crate::angles::RL30_TR,
-                    crate::angles::RL30_TI
-                ));
-            }
-        }
-        _ => return None,
-    }
-    // Unique points (reciprocity may map two directions onto one).
-    points.sort_by(|a, b| {
-        a.ti.total_cmp(&b.ti)
-            .then(a.phr.total_cmp(&b.phr))
-            .then(a.tr.total_cmp(&b.tr))
-    });
-    points.dedup();
-    Some((points, notes))
-}
-
-fn at(p: &PlanPoint) -> [f64; 3] {
-    [p.ti, p.phr, p.tr]
-}
-
-/// Instrument time (s) of measuring `points` in this order from home (`motors.home`), with `integration`
-/// seconds per measurement.
-pub fn instrument_time(points: &[PlanPoint], motors: &MotionProfile, integration: f64) -> f64 {
-    let mut from = motors.home;
-    let mut t = 0.0;
-    for p in points {
-        t += motors.move_time(from, at(p)) + integration;
-        from = at(p);
-    }
-    t
-}
-
-/// A time no order can beat: in any order every point is reached by one move, from home or
-/// from another point of the plan, so each point costs at least its integration plus the
-/// cheapest move into it from any of those (settling included). Much tighter than counting
-/// settle and integration alone, since on a plan's grid the cheapest move still turns an axis
-/// by a grid step. O(n²) move-time evaluations.
-pub fn lower_bound(points: &[PlanPoint], motors: &MotionProfile, integration: f64) -> f64 {
-    points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let cheapest = points
-                .iter()
-                .enumerate()
-                .filter(|&(j, q)| j != i && at(q) != at(p))
-                .map(|(_, q)| motors.move_time(at(q), at(p)))
-                .fold(motors.move_time(motors.home, at(p)), f64::min);
-            cheapest + integration
-        })
-        .sum()
-}
-
-/// Groups by θi, then sweeps θr back and forth while φr steps (alternating too).
-fn boustrophedon(points: &[PlanPoint]) -> Vec<PlanPoint> {
-    let mut v = points.to_vec();
-    v.sort_by(|a, b| {
-        a.ti.total_cmp(&b.ti)
-            .then(a.phr.total_cmp(&b.phr))
-            .then(a.tr.total_cmp(&b.tr))
-    });
-    let mut out = Vec::with_capacity(v.len());
-    let mut forward_phr = true;
-    let mut forward_tr = true;
-    let mut i = 0;
-    while i < v.len() {
-        let ti = v[i].ti;
-        let j = i + v[i..].iter().take_while(|p| p.ti == ti).count();
-        let mut block = v[i..j].to_vec();
-        // Rows of equal φr within the θi block.
-        let mut rows: Vec<Vec<PlanPoint>> = Vec::new();
-        for p in block.drain(..) {
-            match rows.last_mut() {
-                Some(r) if r[0].phr == p.phr => r.push(p),
-                _ => rows.push(vec![p]),
-            }
-        }
-        if !forward_phr {
-            rows.reverse();
-        }
-        for mut row in rows {
-            if !forward_tr {
-                row.reverse();
-            }
-            out.extend(row);
-            forward_tr = !forward_tr;
-        }
-        forward_phr = !forward_phr;
-        i = j;
-    }
-    out
-}
-
-/// Greedy tour: from the current position, always the unvisited point of cheapest move.
-fn nearest_neighbour(points: &[PlanPoint], motors: &MotionProfile) -> Vec<PlanPoint> {
-    let mut left: Vec<PlanPoint> = points.to_vec();
-    let mut out = Vec::with_capacity(left.len());
-    let mut from = motors.home;
-    while !left.is_empty() {
-        let (k, _) = left
-            .iter()
-            .enumerate()
-            .map(|(k, p)| (k, motors.move_time(from, at(p))))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .expect("not empty");
-        let p = left.swap_remove(k);
-        from = at(&p);
-        out.push(p);
-    }
-    out
-}
-
-/// The cheaper of the two orders, in instrument time.
-pub fn order(points: &[PlanPoint], motors: &MotionProfile, integration: f64) -> Vec<PlanPoint> {
-    let a = boustrophedon(points);
-    let b = nearest_neighbour(points, motors);
-    if instrument_time(&a, motors, integration) <= instrument_time(&b, motors, integration) {
-        a
-    } else {
-        b
-    }
 }
 
 /// A plan file's text: one comment line, then `θi φr θr` per line.

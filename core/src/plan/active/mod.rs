@@ -49,19 +49,14 @@
 use serde::{Deserialize, Serialize};
 
 use crate::angles::{retro_angle, view_dir, RL30_PHR, RL30_TI, RL30_TR};
-use crate::instrument::profile::MotionProfile;
-use crate::instrument::protocol::Limits;
 use crate::plan;
+use crate::plan::{Limits, MotionProfile};
 use crate::raw::PlanPoint;
 use crate::road::OBSERVER_TR;
 use crate::table::BrdfTable;
 use crate::tabulate;
 
-/// Share of the budget the seed plan (the adaptive plan) takes. Chosen on the tuning zoo
-/// (planner harness, 1 h): 0.4 left the interior and grazing thinner than the one-shot plan
-/// of the same hours (interior median up to 1.4 %, grazing p95 up to 21 %); 0.65 kept them
-/// near it (1.2 %, 14.5 %) with the rounds' gain in RL 30 m and the retro hole.
-pub const SEED_SHARE: f64 = 0.65;
+pub use crate::plan::SEED_SHARE;
 /// Share of the remaining budget a round schedules.
 pub const ROUND_SHARE: f64 = 0.35;
 /// A round shorter than this (s of instrument time) is not worth its completion: the run
@@ -296,8 +291,9 @@ fn median(v: &mut [f64]) -> f64 {
     *v.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
-/// The seed plan of an active campaign of `hours`: the adaptive plan of [`SEED_SHARE`] of
-/// them, ordered for motor time.
+/// The seed plan of an active campaign of `hours`: what the planner makes for the active
+/// strategy (the adaptive plan of [`SEED_SHARE`] of them, ordered for motor time), the very
+/// plan a run starts with.
 pub fn seed(
     limits: &Limits,
     hours: f64,
@@ -305,9 +301,9 @@ pub fn seed(
     integration: f64,
 ) -> Vec<PlanPoint> {
     plan::make(
-        plan::Strategy::Adaptive,
+        plan::Strategy::Active,
         limits,
-        plan::Budget::Hours(hours * SEED_SHARE),
+        plan::Budget::Hours(hours),
         motors,
         integration,
     )

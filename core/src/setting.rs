@@ -1,6 +1,6 @@
 //! A setting that cannot be used, as the validators below the config report it: the key
 //! (relative to the table it was read from) and what is wrong with its value. The config adds
-//! the file and the key's full path ([`crate::config::ConfigError`]).
+//! the file and the key's full path (the gonio crate's `config::ConfigError`).
 
 /// A setting that cannot be used.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -26,7 +26,9 @@ struct Args {
     link: Option<PathBuf>,
     /// Sample preset: asphalt, marking, marking-cusp, lambert, glossy-asphalt, concrete,
     /// marking-lorentz, marking-narrowing, wet-asphalt, hapke-asphalt, hg-asphalt, marking-beads, marking-double,
-    /// marking-worn (gonio_sim::models::Model::PRESETS; the last six are held out from tuning).
+    /// marking-worn, ts-asphalt, aged-asphalt, damp-asphalt, concrete-slab, marking-thermo,
+    /// marking-spray (gonio_sim::models::Model::PRESETS; wet-asphalt to marking-worn are held out
+    /// from tuning, the last six are the fresh held-out set).
     #[arg(long, default_value = "asphalt")]
     sample: String,
     /// Speed: `instant`, or a factor on real time (1 = real time).

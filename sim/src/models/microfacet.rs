@@ -64,6 +64,14 @@ pub fn beckmann(cos_h: f64, m: f64) -> f64 {
     (-t2).exp() / (PI * m * m * c2 * c2)
 }
 
+/// [`beckmann`] at `g`'s half vector, with cos θh and cos θd: `(D, cos θh, cos θd)`, or `None`
+/// where D vanishes (no half vector, or facets too steep for f64) so a lobe is 0.
+pub fn beckmann_half(g: &Geometry, m: f64) -> Option<(f64, f64, f64)> {
+    let (cos_h, cos_d) = g.half()?;
+    let d = beckmann(cos_h, m);
+    (d > 0.0).then_some((d, cos_h, cos_d))
+}
+
 /// Smith's masking for Beckmann, Walter et al.'s rational approximation (eq. 27), divided by
 /// cos θ: with a = 1/(m tan θ), G1 = (3.535 a + 2.181 a²)/(1 + 2.276 a + 2.577 a²) for a < 1.6,
 /// 1 above. Since a/cos θ = 1/(m sin θ), G1/cos θ is finite at θ = 90°.
@@ -95,13 +103,9 @@ pub struct CookTorrance {
 impl CookTorrance {
     /// q (sr⁻¹).
     pub fn q(&self, g: &Geometry) -> f64 {
-        let Some((cos_h, cos_d)) = g.half() else {
+        let Some((d, _, cos_d)) = beckmann_half(g, self.m) else {
             return 0.0;
         };
-        let d = beckmann(cos_h, self.m);
-        if d == 0.0 {
-            return 0.0;
-        }
         self.ks
             * d
             * fresnel_dielectric(cos_d, self.n)

@@ -11,6 +11,7 @@
 //!   (1982) with Beckmann's distribution, Smith masking and the full dielectric Fresnel factor;
 //! - [`hapke`]: Hapke's bidirectional reflectance (1981) with the Henyey–Greenstein phase
 //!   function and the shadow-hiding opposition effect (1986);
+//! - [`fresh`]: the fresh held-out set's terms (see [`Model::FRESH`]);
 //! - [`retro`]: retroreflective lobes on the phase angle α between the lighting and viewing
 //!   directions: the exponential lobe the completion method was designed on, a generalised
 //!   Cauchy lobe whose width and strength vary with incidence, a narrow-over-broad double lobe,
@@ -35,13 +36,19 @@
 //!   retroreflective asphalt, worn and beaded markings). Headline accuracy numbers come from
 //!   `HELD_OUT` only.
 //!
-//! `lambert` is in neither list: a trivial check surface.
+//! - [`Model::FRESH`]: a second held-out set (issue 29), written by a helper from published
+//!   formulas ([`fresh`]: Torrance–Sparrow, Ashikhmin–Shirley, Lafortune lobes with a
+//!   retroreflective one, a rough dielectric on a Fresnel-coupled base, a Gaussian bead lobe)
+//!   and not read by the method's developer before it was scored.
+//!
+//! `lambert` is in none of the lists: a trivial check surface.
 //!
 //! The original presets land in the usual classes (tested): `asphalt` has Q0 ≈ 0.07 and S1 ≈ 0.9
 //! (a CIE R2/R3-like dry asphalt); `marking` (white beaded paint) has ρd = 0.5 and q ≈ 7 sr⁻¹ at
 //! the RL 30 m geometry (RL = q·cos θi ≈ 150 mcd·m⁻²·lx⁻¹).
 
 pub mod diffuse;
+pub mod fresh;
 pub mod hapke;
 pub mod microfacet;
 mod presets;
@@ -167,6 +174,16 @@ pub enum Term {
     CoherentBackscatter(retro::CoherentBackscatter),
     /// Henyey–Greenstein backscatter lobe.
     HgBackscatter(retro::HgBackscatter),
+    /// Torrance–Sparrow V-groove microfacets (fresh set).
+    TorranceSparrow(fresh::TorranceSparrow),
+    /// Ashikhmin–Shirley isotropic Phong with its coupled diffuse term (fresh set).
+    AshikhminShirley(fresh::AshikhminShirley),
+    /// One Lafortune generalised cosine lobe (fresh set).
+    CosineLobe(fresh::CosineLobe),
+    /// Walter et al.'s rough dielectric over a Fresnel-coupled diffuse substrate (fresh set).
+    RoughDielectric(fresh::RoughDielectric),
+    /// Energy-normalised Gaussian bead lobe widening toward grazing (fresh set).
+    BeadGaussian(fresh::BeadGaussian),
 }
 
 impl Term {
@@ -184,6 +201,11 @@ impl Term {
             Term::TwoScaleRetro(t) => t.q(g),
             Term::CoherentBackscatter(t) => t.q(g),
             Term::HgBackscatter(t) => t.q(g),
+            Term::TorranceSparrow(t) => t.q(g),
+            Term::AshikhminShirley(t) => t.q(g),
+            Term::CosineLobe(t) => t.q(g),
+            Term::RoughDielectric(t) => t.q(g),
+            Term::BeadGaussian(t) => t.q(g),
         }
     }
 }
@@ -211,7 +233,7 @@ impl Model {
     }
 
     /// Names of all the presets.
-    pub const PRESETS: [&'static str; 14] = [
+    pub const PRESETS: [&'static str; 20] = [
         "asphalt",
         "marking",
         "marking-cusp",
@@ -226,6 +248,12 @@ impl Model {
         "marking-beads",
         "marking-double",
         "marking-worn",
+        "ts-asphalt",
+        "aged-asphalt",
+        "damp-asphalt",
+        "concrete-slab",
+        "marking-thermo",
+        "marking-spray",
     ];
 
     /// Presets a method developer may tune on: the three original materials and a few new ones.
@@ -248,6 +276,19 @@ impl Model {
         "marking-beads",
         "marking-double",
         "marking-worn",
+    ];
+
+    /// The fresh held-out set (issue 29): surfaces written by a helper from published formulas
+    /// and not read by the method's developer before it was scored. Families none of the other
+    /// lists use (Torrance–Sparrow, Ashikhmin–Shirley, Lafortune lobes, a rough dielectric on a
+    /// Fresnel-coupled base, a Gaussian bead lobe; [`fresh`]).
+    pub const FRESH: &'static [&'static str] = &[
+        "ts-asphalt",
+        "aged-asphalt",
+        "damp-asphalt",
+        "concrete-slab",
+        "marking-thermo",
+        "marking-spray",
     ];
 
     /// The luminance coefficient q (sr⁻¹) at `(ti, phr, tr)` in degrees.

@@ -5,6 +5,7 @@
 //! θr = 87.71°), weakly retroreflective asphalts below 1 sr⁻¹ there.
 
 use super::diffuse::{Lambert, Minnaert, OrenNayar};
+use super::fresh::{AshikhminShirley, BeadGaussian, CosineLobe, RoughDielectric, TorranceSparrow};
 use super::hapke::Hapke;
 use super::microfacet::{CookTorrance, Ggx};
 use super::retro::{
@@ -21,6 +22,10 @@ fn lambert(rho: f64) -> Term {
 
 fn ggx(ks: f64, roughness: f64, f0: f64) -> Term {
     Term::Ggx(Ggx { ks, roughness, f0 })
+}
+
+fn lobe(k: f64, cxy: f64, cz: f64, n: f64) -> Term {
+    Term::CosineLobe(CosineLobe { k, cxy, cz, n })
 }
 
 fn retro(kr: f64, width: f64, shape: RetroShape, grazing: f64) -> Term {
@@ -209,6 +214,82 @@ pub(super) fn build(name: &str) -> Option<(&'static str, Vec<Term>)> {
                     k: 0.3,
                     hc: 0.02,
                     p: 1.0,
+                }),
+            ],
+        ),
+
+        // --- The fresh set (issue 29), written by a helper from published formulas; not to be
+        // read by the method's developer before it is scored. ---
+        // Dry dense asphalt: a dark binder with bitumen-like V-groove facets.
+        "ts-asphalt" => (
+            "lambert+torrance-sparrow",
+            vec![
+                lambert(0.10),
+                Term::TorranceSparrow(TorranceSparrow {
+                    ks: 0.35,
+                    m: 0.5,
+                    n: 1.5,
+                }),
+            ],
+        ),
+        // Aged, polished asphalt: Ashikhmin–Shirley with a low exponent over a matte fraction
+        // (the model's own diffuse part goes dark toward a grazing observer).
+        "aged-asphalt" => (
+            "lambert+ashikhmin-shirley",
+            vec![
+                lambert(0.09),
+                Term::AshikhminShirley(AshikhminShirley {
+                    rd: 0.12,
+                    rs: 0.035,
+                    n: 4.0,
+                }),
+            ],
+        ),
+        // Damp asphalt: a rough water film over a dark substrate, with dry matte patches.
+        "damp-asphalt" => (
+            "lambert+walter-dielectric",
+            vec![
+                lambert(0.06),
+                Term::RoughDielectric(RoughDielectric {
+                    roughness: 0.4,
+                    n: 1.33,
+                    rho_d: 0.12,
+                }),
+            ],
+        ),
+        // Brushed cement concrete: Lafortune lobes (diffuse, off-specular forward, weak retro).
+        "concrete-slab" => (
+            "lambert+lafortune",
+            vec![
+                lambert(0.28),
+                lobe(0.1, -1.0, 0.9, 4.0),
+                lobe(0.05, 1.0, 1.0, 30.0),
+            ],
+        ),
+        // Thermoplastic marking: Lafortune lobes only, a narrow retro lobe strengthening
+        // toward grazing (Cxy a little above Cz).
+        "marking-thermo" => (
+            "lafortune",
+            vec![
+                lobe(0.16, 0.0, 1.0, 0.1),
+                lobe(0.15, -1.0, 1.0, 8.0),
+                lobe(4.0, 1.0008, 1.0, 1500.0),
+            ],
+        ),
+        // Spray paint with drop-on beads: Ashikhmin–Shirley paint, a Gaussian bead lobe.
+        "marking-spray" => (
+            "ashikhmin-shirley+bead-gaussian",
+            vec![
+                Term::AshikhminShirley(AshikhminShirley {
+                    rd: 0.55,
+                    rs: 0.05,
+                    n: 6.0,
+                }),
+                Term::BeadGaussian(BeadGaussian {
+                    eta: 0.009,
+                    w0: 1.0,
+                    b: 2.0,
+                    x0: 0.05,
                 }),
             ],
         ),

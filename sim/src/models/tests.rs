@@ -196,21 +196,27 @@ fn print_presets() {
             "tuning"
         } else if Model::HELD_OUT.contains(&m.name.as_str()) {
             "held-out"
+        } else if Model::FRESH.contains(&m.name.as_str()) {
+            "fresh"
         } else {
             "-"
         };
+        let rho_max = (0..=90).map(|t| m.rho(t as f64)).fold(0.0, f64::max);
         println!(
-            "{:16} {:9} {:34} q(RL30) = {:8.4}  ρ(0) = {:.3}  ρ(85) = {:.3}  ρ(89) = {:.3}  ρ(90) = {:.3}  q(20,90,30) = {:.4}  Q0 = {:.4}",
+            "{:16} {:9} {:34} q(RL30) = {:8.4}  RL = {:6.1}  ρ(0) = {:.3}  ρ(85) = {:.3}  ρ(89) = {:.3}  ρ(90) = {:.3}  max ρ = {:.3}  q(20,90,30) = {:.4}  Q0 = {:.4}  S1 = {:.3}",
             m.name,
             list,
             m.family,
             rl30(&m),
+            1e3 * rl30(&m) * RL30.0.to_radians().cos(),
             m.rho(0.0),
             m.rho(85.0),
             m.rho(89.0),
             m.rho(90.0),
+            rho_max,
             m.q(20.0, 90.0, 30.0),
-            cie::q0(&m)
+            cie::q0(&m),
+            cie::s1(&m)
         );
     }
 }
@@ -256,4 +262,204 @@ fn marking_double_is_its_broad_lobe_alone_wherever_a_plan_reaches() {
     );
     let (a, b) = (rl30(&double), rl30(&twin));
     assert!(b < 0.5 * a, "RL 30 m: {a} and twin {b}");
+}
+
+// --- The fresh held-out set (issue 29). ---
+
+fn fresh() -> impl Iterator<Item = Model> {
+    Model::FRESH.iter().map(|n| Model::preset(n).unwrap())
+}
+
+/// The kind of a term (its variant), to tell the families' building blocks apart.
+fn kind(t: &Term) -> std::mem::Discriminant<Term> {
+    std::mem::discriminant(t)
+}
+
+#[test]
+fn the_fresh_set_is_new() {
+    let all: HashSet<_> = Model::PRESETS.iter().collect();
+    let names: HashSet<_> = Model::FRESH.iter().collect();
+    assert_eq!(names.len(), Model::FRESH.len(), "duplicate fresh preset");
+    assert!(names.is_subset(&all));
+    for other in [Model::TUNING, Model::HELD_OUT] {
+        assert!(other.iter().all(|n| !names.contains(n)), "{other:?}");
+    }
+    assert!((6..=8).contains(&Model::FRESH.len()));
+    // Built from at least four kinds of term none of the older presets uses, and every fresh
+    // preset has at least one of them.
+    let old: HashSet<_> = Model::PRESETS
+        .iter()
+        .filter(|n| !names.contains(n))
+        .flat_map(|n| Model::preset(n).unwrap().terms)
+        .map(|t| kind(&t))
+        .collect();
+    let mut new = HashSet::new();
+    for m in fresh() {
+        let own: Vec<_> = m
+            .terms
+            .iter()
+            .map(kind)
+            .filter(|k| !old.contains(k))
+            .collect();
+        assert!(!own.is_empty(), "{} has no new term", m.name);
+        new.extend(own);
+    }
+    assert!(new.len() >= 4, "{} new kinds of term", new.len());
+    // Its families are not the other lists' families.
+    let old_families: HashSet<_> = Model::TUNING
+        .iter()
+        .chain(Model::HELD_OUT)
+        .map(|n| Model::preset(n).unwrap().family)
+        .collect();
+    for m in fresh() {
+        assert!(!old_families.contains(m.family), "{}: {}", m.name, m.family);
+    }
+}
+
+/// Every fresh term and preset: q(θi, φr, θr) and q(θr, φr, θi) are the same bits, ≥ 0 and
+/// finite, at random angles and on a grid of the domain's edges (θ = 0, 90 and just inside,
+/// φr = 0, 180 and just inside, the RL 30 m angles), at exact retroreflection and exactly on
+/// the mirror direction.
+#[test]
+fn the_fresh_surfaces_are_reciprocal_to_the_bit_and_finite() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
+    let edges = [
+        0.0,
+        1e-9,
+        0.5,
+        45.0,
+        87.71,
+        88.76,
+        89.999,
+        90.0 - 1e-9,
+        90.0,
+    ];
+    let phis = [0.0, 1e-9, 1.0, 90.0, 179.0, 180.0 - 1e-9, 180.0];
+    for m in fresh() {
+        let check = |ti: f64, phr: f64, tr: f64| {
+            let (a, b) = (m.q(ti, phr, tr), m.q(tr, phr, ti));
+            assert!(
+                a.is_finite() && a >= 0.0,
+                "{} q({ti},{phr},{tr}) = {a}",
+                m.name
+            );
+            assert_eq!(a.to_bits(), b.to_bits(), "{} at ({ti},{phr},{tr})", m.name);
+            for t in &m.terms {
+                let (ga, gb) = (Geometry::new(ti, phr, tr), Geometry::new(tr, phr, ti));
+                let (x, y) = (t.q(&ga), t.q(&gb));
+                assert!(x.is_finite() && x >= 0.0, "{} {t:?}: {x}", m.name);
+                assert_eq!(
+                    x.to_bits(),
+                    y.to_bits(),
+                    "{} {t:?} at ({ti},{phr},{tr})",
+                    m.name
+                );
+            }
+        };
+        for _ in 0..20_000 {
+            check(
+                rng.gen_range(0.0..=90.0),
+                rng.gen_range(0.0..=180.0),
+                rng.gen_range(0.0..=90.0),
+            );
+        }
+        for &ti in &edges {
+            for &phr in &phis {
+                for &tr in &edges {
+                    check(ti, phr, tr);
+                }
+            }
+        }
+        for i in 0..=180 {
+            let t = 0.5 * i as f64;
+            check(t, 0.0, t);
+            check(t, 180.0, t);
+        }
+    }
+}
+
+/// ρ(θi) ≤ 1 (and > 0) from normal incidence to grazing, on a step of 5° and close to 90°.
+#[test]
+fn the_fresh_surfaces_conserve_energy() {
+    let angles = (0..=17)
+        .map(|i| 5.0 * i as f64)
+        .chain([87.0, 88.76, 89.5, 89.9, 90.0]);
+    for ti in angles {
+        for m in fresh() {
+            let r = m.rho(ti);
+            assert!(r > 0.0 && r <= 1.0, "{}: ρ({ti}) = {r}", m.name);
+        }
+    }
+}
+
+/// The stated road ranges: dry and damp asphalts Q0 0.05–0.12 sr⁻¹ and S1 0.2–3; the concrete
+/// bright and little specular (Q0 0.06–0.15, S1 below C2's 0.4); the markings RL 30 m 50–600
+/// mcd·m⁻²·lx⁻¹, far above every fresh road surface's.
+#[test]
+fn the_fresh_presets_are_in_their_road_ranges() {
+    let mut markings = 0;
+    let mut roads_rl: f64 = 0.0;
+    for m in fresh() {
+        let (q0, s1) = (cie::q0(&m), cie::s1(&m));
+        let rl = 1e3 * rl30(&m) * RL30.0.to_radians().cos();
+        if m.name.ends_with("asphalt") {
+            assert!((0.05..=0.12).contains(&q0), "{}: Q0 = {q0}", m.name);
+            assert!((0.2..=3.0).contains(&s1), "{}: S1 = {s1}", m.name);
+            roads_rl = roads_rl.max(rl);
+        } else if m.name.starts_with("concrete") {
+            assert!((0.06..=0.15).contains(&q0), "{}: Q0 = {q0}", m.name);
+            assert!(s1 < 0.4, "{}: S1 = {s1}", m.name);
+            roads_rl = roads_rl.max(rl);
+        } else {
+            assert!(m.name.starts_with("marking"), "{}: unclassified", m.name);
+            assert!((50.0..=600.0).contains(&rl), "{}: RL = {rl}", m.name);
+            markings += 1;
+        }
+    }
+    assert!(markings >= 2);
+    assert!(
+        roads_rl < 20.0,
+        "a road surface retroreflects: RL = {roads_rl}"
+    );
+    // At least two asphalts.
+    assert!(
+        Model::FRESH
+            .iter()
+            .filter(|n| n.ends_with("asphalt"))
+            .count()
+            >= 2
+    );
+}
+
+/// The Lafortune marking's retro lobe: a peak at retroreflection that strengthens toward
+/// grazing, and the bead marking's lobe widening toward grazing (its half width at half
+/// maximum at θi = θr, found by bisection in α).
+#[test]
+fn the_fresh_markings_retroreflect_as_designed() {
+    let hwhm = |m: &Model, t: f64| {
+        let peak = m.q(t, 0.0, t);
+        let (mut lo, mut hi) = (0.0, 20.0);
+        for _ in 0..50 {
+            let mid = (lo + hi) / 2.0;
+            if m.q(t, phr_at_alpha(t, mid), t) > peak / 2.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    };
+    for m in fresh().filter(|m| m.name.starts_with("marking")) {
+        for t in [20.0, 50.0, 80.0] {
+            let at = m.q(t, 0.0, t);
+            assert!(
+                at > 3.0 * m.q(t, phr_at_alpha(t, 6.0), t),
+                "{} at {t}",
+                m.name
+            );
+        }
+        assert!(m.q(85.0, 0.0, 85.0) > m.q(30.0, 0.0, 30.0), "{}", m.name);
+    }
+    let spray = Model::preset("marking-spray").unwrap();
+    assert!(hwhm(&spray, 80.0) > 1.5 * hwhm(&spray, 10.0));
 }

@@ -1,9 +1,10 @@
 //! Accuracy of the completion on surfaces it was not built on, and whether its stated
 //! uncertainty holds. `cargo bench --bench accuracy` prints the tables of docs/accuracy.md.
 //!
-//! Discipline: the simulator's zoo is split (`Model::TUNING`, `Model::HELD_OUT`). Methods and
-//! their constants (the uncertainty's calibration included) may be tuned on the tuning set
-//! only; the headline numbers are the held-out set's, which no choice was made on.
+//! Discipline: the simulator's zoo is split (`Model::TUNING`, `Model::HELD_OUT`, and the fresh
+//! held-out `Model::FRESH`). Methods and their constants (the uncertainty's calibration
+//! included) may be tuned on the tuning set only; the headline numbers are the held-out sets',
+//! which no choice was made on.
 //!
 //! Data: each surface "measured" (its model, 2 % multiplicative noise) on the paper's plan
 //! (θi 0…80 step 10; θr 0…85 step 5 plus 88, 89; φr 0…180 step 10 plus 2, 5; the 2.5° retro
@@ -14,15 +15,26 @@
 //! software reads it. Coverage: the share of held-out points whose true ln q lies within ±u of
 //! the table's (u read from the uncertainty table the same way; 68 % is ideal).
 //!
-//! Environment: `GONIO_SET=tuning|held-out|all` (default all), `GONIO_DENSE=1` adds the dense
-//! plan (θi every 2.5°, θr every 1°, φr every 2.5°: ~230 k points, one draw), `GONIO_TIMING=1`
-//! the method × grid timing table on the tuning materials.
+//! Road numbers (benches/common/road.rs): after each set's summary, per surface × plan and for
+//! the paper's method and the default, what users take away — the CIE r-table read from the
+//! completed table by trilinear lookup against the model's own (median, p95 and max relative
+//! error over the cells with true r·10⁴ ≥ 1, pooled over the draws), Q0, S1 and RL 30 m
+//! (relative error: median over the draws and the worst draw), and the coverage of the default
+//! method's stated ±u for each (the share of draws whose truth lies within it, in ln); then the
+//! worst surface per plan × method, coverage pooled.
+//!
+//! Environment: `GONIO_SET=tuning|held-out|fresh|all` (default all = held-out and tuning; the
+//! fresh set — `Model::FRESH`, written by a helper and not read by the method's developer —
+//! only when asked for by name), `GONIO_DENSE=1` adds the dense plan (θi every 2.5°, θr every
+//! 1°, φr every 2.5°: ~230 k points, one draw) on the tuning, the fresh or else the held-out
+//! set, `GONIO_TIMING=1` the method × grid timing table on the tuning materials.
 
 use std::time::Instant;
 
 #[path = "common/mod.rs"]
 mod common;
 
+use common::road::{RoadScore, RoadSummary, RoadTruth};
 use common::{quantile, Region};
 use gonio::angles::retro_angle;
 use gonio::complete::{complete, GridSpec, Method, Options};
@@ -153,12 +165,28 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
     let mut worst = vec![vec![vec![0.0f64; regions.len()]; methods.len()]; plans.len()];
     let mut excess = vec![vec![f64::NEG_INFINITY; regions.len()]; plans.len()];
     let mut pooled = vec![vec![(0usize, 0usize); regions.len()]; plans.len()];
+    // The road numbers of the paper's method and the default, from the same completions,
+    // printed after the summary.
+    let mut road_rows = Vec::new();
+    let mut road_summary: Vec<Vec<RoadSummary>> = plans
+        .iter()
+        .map(|_| methods.iter().map(|_| RoadSummary::default()).collect())
+        .collect();
     for name in names {
         let model = Model::preset(name).unwrap();
+        let truth = RoadTruth::of(&model);
         for (p, (pname, points)) in plans.iter().enumerate() {
             let mut headline = vec![vec![0.0; regions.len()]; methods.len()];
             for (m, (mname, method)) in methods.iter().enumerate() {
                 let (done, secs) = completions(&model, points, *method);
+                if matches!(method, Method::Paper | Method::Hemisphere) {
+                    let road = RoadScore::of(&done, &truth);
+                    road_summary[p][m].add(&road);
+                    road_rows.push(format!(
+                        "| {name} | {pname} | {mname} | {} |",
+                        road.cells().join(" | ")
+                    ));
+                }
                 let scores: Vec<RegionScore> = regions
                     .iter()
                     .map(|r| RegionScore::of(&done, &model, r))
@@ -243,6 +271,45 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
                 .collect::<Vec<_>>()
                 .join(" | ")
         );
+    }
+    road_table(set, &road_rows, &plans, &methods, &road_summary);
+}
+
+/// The road numbers of a set (benches/common/road.rs): per surface × plan × method, then the
+/// worst surface per plan × method with the coverage pooled.
+fn road_table(
+    set: &str,
+    rows: &[String],
+    plans: &[(&str, Vec<PlanPoint>)],
+    methods: &[(&str, Method)],
+    summary: &[Vec<RoadSummary>],
+) {
+    println!(
+        "\n### {set} surfaces: the road numbers ({DRAWS} draws, 2 % noise; r-table cells with true r·10⁴ ≥ {})\n",
+        common::road::R_FLOOR
+    );
+    for line in common::road::head() {
+        println!("{line}");
+    }
+    for row in rows {
+        println!("{row}");
+    }
+    println!("\nSummary of the {set} set's road numbers (worst surface; coverage pooled):\n");
+    println!(
+        "| plan | method | r-table p95 | {} median | coverage of ±u: {} |",
+        common::road::INDICATORS.join(" median | "),
+        common::road::INDICATORS.join(" / ")
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (p, (pname, _)) in plans.iter().enumerate() {
+        for (m, (mname, method)) in methods.iter().enumerate() {
+            if matches!(method, Method::Paper | Method::Hemisphere) {
+                println!(
+                    "| {pname} | {mname} | {} |",
+                    summary[p][m].cells().join(" | ")
+                );
+            }
+        }
     }
 }
 
@@ -369,12 +436,17 @@ fn main() {
     if set == "all" || set == "tuning" {
         zoo_table("Tuning", Model::TUNING, &regions);
     }
+    // Not in `all`: regenerating docs/accuracy.md does not print the fresh set before it is
+    // scored.
+    if set == "fresh" {
+        zoo_table("Fresh", Model::FRESH, &regions);
+    }
     if on("GONIO_DENSE") {
         dense(
-            if set == "tuning" {
-                Model::TUNING
-            } else {
-                Model::HELD_OUT
+            match set.as_str() {
+                "tuning" => Model::TUNING,
+                "fresh" => Model::FRESH,
+                _ => Model::HELD_OUT,
             },
             &regions,
         );

@@ -1,5 +1,6 @@
 //! What the accuracy and planner harnesses share: held-out angles by region, and their errors
-//! read from a completed table by trilinear interpolation, as lighting software reads it.
+//! read from a completed table by trilinear interpolation, as lighting software reads it; the
+//! road numbers users take away ([`road`]).
 
 use gonio::angles::retro_angle;
 use gonio::raw::{PlanPoint, Sample};
@@ -7,6 +8,11 @@ use gonio::table::BrdfTable;
 use gonio_sim::models::Model;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+// The accuracy harness's road numbers; the planner includes this module too and does not use
+// them.
+#[allow(dead_code)]
+pub mod road;
 
 /// The plan's points "measured" on `m`: its values with multiplicative noise of relative
 /// standard deviation `noise`, drawn from `seed` ([`Model::measure`]).

@@ -1,0 +1,204 @@
+//! The numbers users take away, scored: a completed table's CIE r-table, Q0, S1 and RL 30 m
+//! against the same quantities computed from the model itself (`gonio::road`'s code on
+//! `Model::q`, never on a table of the model), and whether the default method's stated ±u for
+//! Q0, S1 and RL holds.
+//!
+//! Method: the table is read as lighting software reads it, by trilinear lookup
+//! (`RTable::of(&|a, b, c| table.lookup(a, b, c))`); the r-table is compared cell by cell on the
+//! CIE 29 × 20 grid, over the cells whose true r·10⁴ is at least 1 (smaller values are rounded
+//! to 0 in the r-table files and their relative error means nothing); the indicators use the
+//! quadratures of `gonio::road` on both sides, so the quadrature error (≈ 1e-5) cancels to first
+//! order. Coverage: the share of draws whose true value lies within ±u of the table's in ln
+//! (u from `Indicators::uncertainty_of`, a relative standard uncertainty, k = 1; ~68 % is
+//! ideal). An unbounded u covers trivially and shows as `inf` in the median u.
+
+use gonio::road::{Indicators, RTable};
+use gonio::table::BrdfTable;
+use gonio_sim::models::Model;
+
+use super::quantile;
+
+/// Cells of the r-table whose true r·10⁴ is below this are not scored.
+pub const R_FLOOR: f64 = 1.0;
+
+/// The model's own r-table and indicators.
+pub struct RoadTruth {
+    rtable: RTable,
+    ind: Indicators,
+}
+
+impl RoadTruth {
+    /// From `model.q` directly.
+    pub fn of(model: &Model) -> RoadTruth {
+        let q = |a: f64, b: f64, c: f64| model.q(a, b, c);
+        RoadTruth {
+            rtable: RTable::of(&q),
+            ind: Indicators::of(&q),
+        }
+    }
+}
+
+/// The indicators scored, in table order.
+pub const INDICATORS: [&str; 3] = ["Q0", "S1", "RL 30 m"];
+
+fn of_three(i: &Indicators) -> [f64; 3] {
+    [i.q0, i.s1, i.rl]
+}
+
+/// Road numbers of one surface × plan × method over its completions (one per noise draw).
+pub struct RoadScore {
+    /// Relative errors of the scored r-table cells, pooled over the draws.
+    pub rtable: Vec<f64>,
+    /// Relative error of Q0, S1, RL, one per draw.
+    pub indicators: [Vec<f64>; 3],
+    /// Draws whose truth lies within the stated ±u, and the draws, per indicator; `None` for a
+    /// method that states no u.
+    pub covered: Option<[(usize, usize); 3]>,
+    /// The stated u (relative, e^u − 1), per indicator, one per draw.
+    pub stated: [Vec<f64>; 3],
+}
+
+impl RoadScore {
+    /// Scores `done`, completions (table, optional u table) of the surface whose truth is `t`.
+    pub fn of(done: &[(BrdfTable, Option<BrdfTable>)], t: &RoadTruth) -> RoadScore {
+        let mut s = RoadScore {
+            rtable: Vec::new(),
+            indicators: Default::default(),
+            covered: None,
+            stated: Default::default(),
+        };
+        let truth = of_three(&t.ind);
+        let mut cov = [(0, 0); 3];
+        let mut any_u = false;
+        for (table, u) in done {
+            let read = |a: f64, b: f64, c: f64| table.lookup(a, b, c);
+            let got_r = RTable::of(&read);
+            for (want_row, got_row) in t.rtable.r.iter().zip(&got_r.r) {
+                for (&want, &got) in want_row.iter().zip(got_row) {
+                    if want >= R_FLOOR {
+                        s.rtable.push((got - want).abs() / want);
+                    }
+                }
+            }
+            let got = of_three(&Indicators::of(&read));
+            for k in 0..3 {
+                s.indicators[k].push((got[k] - truth[k]).abs() / truth[k]);
+            }
+            if let Some(u) = u {
+                any_u = true;
+                let u = Indicators::uncertainty_of(table, u);
+                for (k, &uk) in [u.q0, u.s1, u.rl].iter().enumerate() {
+                    cov[k].1 += 1;
+                    if got[k] > 0.0 && (got[k] / truth[k]).ln().abs() <= uk {
+                        cov[k].0 += 1;
+                    }
+                    s.stated[k].push(uk.exp_m1());
+                }
+            }
+        }
+        s.covered = any_u.then_some(cov);
+        s
+    }
+
+    /// The row's cells: r-table median / p95 / max, each indicator's median / worst draw, the
+    /// coverage of each (with the median stated u in brackets).
+    pub fn cells(&self) -> Vec<String> {
+        let pct = |v: f64| format!("{:.1}", 100.0 * v);
+        let mut c = vec![if self.rtable.is_empty() {
+            "–".to_string()
+        } else {
+            format!(
+                "{} / {} / {} %",
+                pct(quantile(&self.rtable, 0.5)),
+                pct(quantile(&self.rtable, 0.95)),
+                pct(quantile(&self.rtable, 1.0))
+            )
+        }];
+        for e in &self.indicators {
+            c.push(format!(
+                "{} / {} %",
+                pct(quantile(e, 0.5)),
+                pct(quantile(e, 1.0))
+            ));
+        }
+        c.push(match self.covered {
+            None => "– / – / –".into(),
+            Some(cov) => cov
+                .iter()
+                .zip(&self.stated)
+                .map(|(&(i, n), u)| {
+                    format!(
+                        "{:.0} ({})",
+                        100.0 * i as f64 / n as f64,
+                        pct(quantile(u, 0.5))
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(" / "),
+        });
+        c
+    }
+}
+
+/// The road table's header and separator lines.
+pub fn head() -> [String; 2] {
+    let ind: Vec<String> = INDICATORS
+        .iter()
+        .map(|n| format!("{n} median / worst"))
+        .collect();
+    [
+        format!(
+            "| surface | plan | method | r-table median / p95 / max | {} | coverage % of ±u (median u %): {} |",
+            ind.join(" | "),
+            INDICATORS.join(" / ")
+        ),
+        format!("|---|---|---|---|{}---|", "---|".repeat(INDICATORS.len())),
+    ]
+}
+
+/// Per plan × method: the worst surface's r-table p95 and indicator medians, and the coverage
+/// pooled over surfaces.
+#[derive(Default)]
+pub struct RoadSummary {
+    /// r-table p95, then the medians of Q0, S1, RL: the worst surface's.
+    pub worst: [f64; 4],
+    /// Pooled (covered, draws) per indicator.
+    pub pooled: Option<[(usize, usize); 3]>,
+}
+
+impl RoadSummary {
+    /// Takes in one surface's score.
+    pub fn add(&mut self, s: &RoadScore) {
+        if !s.rtable.is_empty() {
+            self.worst[0] = self.worst[0].max(quantile(&s.rtable, 0.95));
+        }
+        for k in 0..3 {
+            self.worst[k + 1] = self.worst[k + 1].max(quantile(&s.indicators[k], 0.5));
+        }
+        if let Some(c) = s.covered {
+            let p = self.pooled.get_or_insert([(0, 0); 3]);
+            for k in 0..3 {
+                p[k].0 += c[k].0;
+                p[k].1 += c[k].1;
+            }
+        }
+    }
+
+    /// The summary row's cells after plan and method.
+    pub fn cells(&self) -> Vec<String> {
+        let mut c: Vec<String> = self
+            .worst
+            .iter()
+            .map(|v| format!("{:.1} %", 100.0 * v))
+            .collect();
+        c.push(match self.pooled {
+            None => "–".into(),
+            Some(p) => p
+                .iter()
+                .map(|&(i, n)| format!("{:.0} %", 100.0 * i as f64 / n.max(1) as f64))
+                .collect::<Vec<_>>()
+                .join(" / "),
+        });
+        c
+    }
+}

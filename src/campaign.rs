@@ -907,6 +907,10 @@ fn complete_run(
         crate::formats::zemax::write_with_tis(&zemax, &done.table, "Measured", &rho)
             .map_err(io(dir))?;
     }
+    if campaign.completion.radiance {
+        let xml = dir.join(files::RADIANCE);
+        crate::formats::radiance::write(&xml, &done.table, &campaign.sample).map_err(io(dir))?;
+    }
     state.completion = Some(CompletionSummary {
         method: campaign.completion.method.to_string(),
         cells: done.table.len(),

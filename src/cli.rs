@@ -64,7 +64,8 @@ pub enum Command {
         /// Write the r-table as a DIALux r-table file (.RTB, "RTable.v1"), r·10⁴ and Q0.
         #[arg(long)]
         rtb: Option<PathBuf>,
-        /// The surface name in the .RTB file (default: the table file's name without extension).
+        /// The surface name in the .RTB file (default: the run's sample when TABLE is in a run
+        /// directory, else the table file's name without extension).
         #[arg(long, requires = "rtb")]
         name: Option<String>,
     },
@@ -123,6 +124,14 @@ pub struct CompleteArgs {
     /// ray, as OpticStudio and Radiant's tools read it); -o stays the paper's adapted file.
     #[arg(long)]
     pub zemax: Option<PathBuf>,
+    /// Radiance XML BSDF output (an isotropic tensor tree, for `void BSDF road 6 0 FILE.xml 0 1
+    /// 0 . 0 0`).
+    #[arg(long, value_name = "FILE.xml")]
+    pub radiance: Option<PathBuf>,
+    /// The material name in the Radiance file (default: the run's sample when RAW is in a run
+    /// directory, else RAW's file name without extension).
+    #[arg(long, requires = "radiance")]
+    pub name: Option<String>,
     /// Compute only the cells a scene looks up: `rtable`, `rl30m` or a scene file (TOML);
     /// the partial table goes to --table.
     #[arg(long)]
@@ -149,6 +158,8 @@ impl CompleteArgs {
             bsdf: self.output,
             tsv: self.table,
             zemax: self.zemax,
+            radiance: self.radiance,
+            name: self.name,
             scene,
         })
     }

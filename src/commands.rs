@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::complete::{self, Options};
-use crate::formats::{bsdf, tsv, zemax};
+use crate::formats::{bsdf, radiance, tsv, zemax};
 use crate::raw::{self, Layout};
 use crate::tabulate;
 
@@ -23,6 +23,10 @@ pub struct CompleteJob {
     pub tsv: Option<PathBuf>,
     /// Where to write the Zemax/Radiant BSDF in its own specular-centred coordinates.
     pub zemax: Option<PathBuf>,
+    /// Where to write the Radiance XML BSDF (isotropic tensor tree).
+    pub radiance: Option<PathBuf>,
+    /// The material name in the Radiance file (default: [`surface_name`]'s).
+    pub name: Option<String>,
     /// Compute only what this scene looks up.
     pub scene: Option<crate::scene::Scene>,
 }
@@ -146,7 +150,12 @@ fn debug_time(what: &str, since: Instant) {
 
 /// Runs `gonio complete`.
 pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError> {
-    if job.scene.is_some() && (job.bsdf.is_some() || job.zemax.is_some() || job.tsv.is_none()) {
+    if job.scene.is_some()
+        && (job.bsdf.is_some()
+            || job.zemax.is_some()
+            || job.radiance.is_some()
+            || job.tsv.is_none())
+    {
         return Err(CommandError::Usage(
             "--scene writes a partial table: give it as --table FILE.tsv (a BSDF file's TIS \
              needs the whole hemisphere)"
@@ -154,7 +163,7 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         ));
     }
     let bsdf_path = bsdf_output(job);
-    let outputs: Vec<&Path> = [&bsdf_path, &job.tsv, &job.zemax]
+    let outputs: Vec<&Path> = [&bsdf_path, &job.tsv, &job.zemax, &job.radiance]
         .into_iter()
         .flatten()
         .map(PathBuf::as_path)
@@ -283,9 +292,9 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
 /// The BSDF file `gonio complete` writes: the one named, or with no output named at all the raw
 /// file's name with extension `.bsdf`.
 fn bsdf_output(job: &CompleteJob) -> Option<PathBuf> {
-    match (&job.bsdf, &job.tsv, &job.zemax) {
-        (None, None, None) => Some(job.raw.with_extension("bsdf")),
-        (b, _, _) => b.clone(),
+    match (&job.bsdf, &job.tsv, &job.zemax, &job.radiance) {
+        (None, None, None, None) => Some(job.raw.with_extension("bsdf")),
+        (b, ..) => b.clone(),
     }
 }
 
@@ -331,6 +340,14 @@ fn write_outputs(
     if let Some(p) = &job.zemax {
         write(p, &|| zemax::write_with_tis(p, t, "Measured", rho_all))?;
         lines.push(format!("wrote {} (Zemax, specular-centred)", p.display()));
+    }
+    if let Some(p) = &job.radiance {
+        let name = surface_name(&job.raw, job.name.as_deref());
+        write(p, &|| radiance::write(p, t, &name))?;
+        lines.push(format!(
+            "wrote {} (Radiance XML BSDF, tensor tree)",
+            p.display()
+        ));
     }
     Ok(())
 }
@@ -451,6 +468,21 @@ pub fn plan_file(job: &PlanJob) -> Result<PlanOutput, CommandError> {
     })
 }
 
+/// The surface's name in a file made from `input` (a run's raw file or table): `name` when
+/// given, else the sample of the run whose directory holds `input` (its `state.json`), else
+/// `input`'s file name without extension.
+pub fn surface_name(input: &Path, name: Option<&str>) -> String {
+    if let Some(n) = name {
+        return n.to_string();
+    }
+    input
+        .parent()
+        .and_then(|dir| crate::rundir::read_state(dir).ok())
+        .map(|s| s.sample)
+        .filter(|s| !s.trim().is_empty())
+        .unwrap_or_else(|| crate::formats::rtb::name_of(input))
+}
+
 /// Runs `gonio rtable`: the road-lighting numbers of a completed table (returned as text for
 /// the terminal), and the r-table as text (`output`) and as a DIALux file (`rtb`, the surface
 /// named `name`, by default after the table file).
@@ -501,7 +533,7 @@ pub fn rtable_file(
         write_with(p, || crate::atomic::write(p, rt.to_text().as_bytes()))?;
     }
     if let Some(p) = rtb {
-        let name = name.map_or_else(|| crate::formats::rtb::name_of(table), str::to_string);
+        let name = surface_name(table, name);
         crate::formats::rtb::write(p, &rt, ind.q0, &name).map_err(|e| {
             if e.kind() == std::io::ErrorKind::InvalidInput {
                 CommandError::Usage(format!("cannot write {}: {e}", p.display()))

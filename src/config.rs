@@ -28,6 +28,7 @@
 //! method = "hemisphere"           # or "smoothed", "paper"
 //! grid = "default"                # "measured", "adaptive", or a step in degrees
 //! zemax = false                   # also table-zemax.bsdf (Zemax/Radiant, specular-centred)
+//! radiance = false                # also table-radiance.xml (Radiance XML BSDF, tensor tree)
 //! ```
 //!
 //! Unknown keys are errors; messages name the file and the key.
@@ -234,6 +235,8 @@ pub struct CompletionConfig {
     /// Also write the Zemax/Radiant BSDF in its own specular-centred coordinates
     /// (`table-zemax.bsdf`).
     pub zemax: bool,
+    /// Also write the Radiance XML BSDF, an isotropic tensor tree (`table-radiance.xml`).
+    pub radiance: bool,
 }
 
 impl Default for CompletionConfig {
@@ -242,6 +245,7 @@ impl Default for CompletionConfig {
             method: crate::complete::Method::Hemisphere,
             grid: crate::complete::GridSpec::Default,
             zemax: false,
+            radiance: false,
         }
     }
 }

@@ -163,6 +163,8 @@ pub mod files {
     pub const RTB: &str = "rtable.rtb";
     /// Completed table, Zemax/Radiant BSDF in specular-centred coordinates (on request).
     pub const ZEMAX: &str = "table-zemax.bsdf";
+    /// Completed table, Radiance XML BSDF (isotropic tensor tree; on request).
+    pub const RADIANCE: &str = "table-radiance.xml";
     /// PNG plots (directory).
     pub const PLOTS: &str = "plots";
     /// An active run's uncertainties against time, in [`PLOTS`].

@@ -2,6 +2,7 @@
 //! Radiant BSDF in its own specular-centred coordinates, a flat TSV, and DIALux's r-table.
 
 pub mod bsdf;
+pub mod radiance;
 pub mod rtb;
 pub mod tsv;
 pub mod zemax;

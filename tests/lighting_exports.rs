@@ -694,3 +694,503 @@ fn zemax_config_key_is_checked() {
     let c = gonio::config::Config::load(&cfg).unwrap();
     assert!(c.campaigns[0].completion.zemax);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Radiance: the XML BSDF (`gonio complete --radiance`) read by Radiance's own programs, the
+// binaries of the Python package `pyradiance` (`.ci/run` installs it).
+
+/// Whether this is CI (`CI` set, not `false`/`0`): there a missing Radiance fails the tests
+/// instead of skipping them.
+fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "false" && v != "0")
+}
+
+/// Radiance's binaries and library folder (`RAYPATH`).
+struct Radiance {
+    bin: PathBuf,
+    lib: PathBuf,
+}
+
+impl Radiance {
+    /// The binaries pyradiance ships, found by asking Python where the package is; `None`
+    /// (with the reason printed) when it is not installed, except in CI, where that panics.
+    fn find() -> Option<Radiance> {
+        let script = "import os, pyradiance; d = os.path.dirname(pyradiance.__file__); \
+                      print(os.path.join(d, 'bin')); print(os.path.join(d, 'lib'))";
+        let found = std::process::Command::new("python3")
+            .args(["-c", script])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .and_then(|o| {
+                let text = String::from_utf8(o.stdout).ok()?;
+                let mut l = text.lines();
+                let (bin, lib) = (PathBuf::from(l.next()?), PathBuf::from(l.next()?));
+                bin.join("rtrace").exists().then_some(Radiance { bin, lib })
+            });
+        if found.is_none() {
+            let why = "Radiance's binaries not found (python3 -m pip install pyradiance)";
+            assert!(!in_ci(), "{why}: CI must run the Radiance round trip");
+            eprintln!("skipped: {why}");
+        }
+        found
+    }
+
+    /// Runs `prog` with `args`, `input` on its standard input; its standard output (text).
+    fn run(&self, prog: &str, args: &[&str], input: &str) -> String {
+        String::from_utf8(self.run_bytes(prog, args, input)).unwrap()
+    }
+
+    /// [`Radiance::run`], the output as bytes.
+    fn run_bytes(&self, prog: &str, args: &[&str], input: &str) -> Vec<u8> {
+        use std::io::Write as _;
+        let path = format!(
+            "{}:{}",
+            self.bin.display(),
+            std::env::var("PATH").unwrap_or_default()
+        );
+        let mut child = std::process::Command::new(self.bin.join(prog))
+            .args(args)
+            .env("PATH", path)
+            .env("RAYPATH", format!(".:{}", self.lib.display()))
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{prog}: {e}"));
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(input.as_bytes())
+            .unwrap();
+        let out = child.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{prog} {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out.stdout
+    }
+
+    /// q = L/E that `rtrace` returns for the BSDF file `xml` on a horizontal plane
+    /// (`void BSDF road 6 0 FILE 0 1 0 . 0 0`) lit by a distant source at θi (azimuth 0)
+    /// and seen from (θr, φr) (φr = 0 the light's side): the plane's radiance toward the
+    /// viewer over the irradiance `rtrace -I` finds there, direct light only (`-ab 0`), the
+    /// source sampled at its centre (`-dj 0`) and the BSDF at the ray (`-ss 0`: no jitter).
+    fn rtrace_q(&self, dir: &Path, xml: &Path, geometries: &[(f64, f64, f64)]) -> Vec<f64> {
+        let mut q = vec![f64::NAN; geometries.len()];
+        let mut incidences: Vec<f64> = geometries.iter().map(|g| g.0).collect();
+        incidences.sort_by(f64::total_cmp);
+        incidences.dedup();
+        for ti in incidences {
+            let (s, c) = ti.to_radians().sin_cos();
+            let scene = format!(
+                "void BSDF road\n6 0 {} 0 1 0 .\n0\n0\n\
+                 road polygon plane\n0\n0\n12 -100 -100 0 100 -100 0 100 100 0 -100 100 0\n\
+                 void light lamp\n0\n0\n3 1000 1000 1000\n\
+                 lamp source sun\n0\n0\n4 {s} 0 {c} 0.5\n",
+                xml.display()
+            );
+            let rad = dir.join("scene.rad");
+            std::fs::write(&rad, scene).unwrap();
+            let oct = self.run_bytes("oconv", &[rad.to_str().unwrap()], "");
+            let oct_path = dir.join("scene.oct");
+            std::fs::write(&oct_path, oct).unwrap();
+            let oct = oct_path.to_str().unwrap();
+            let e: f64 = self
+                .run(
+                    "rtrace",
+                    &["-h", "-w", "-I", "-ab", "0", "-dj", "0", "-ov", oct],
+                    "0 0 0.001 0 0 1\n",
+                )
+                .split_whitespace()
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap();
+            let mine: Vec<usize> = (0..geometries.len())
+                .filter(|&i| geometries[i].0 == ti)
+                .collect();
+            let rays: String = mine
+                .iter()
+                .map(|&i| {
+                    let (_, phr, tr) = geometries[i];
+                    let v = gonio::angles::view_dir(phr, tr);
+                    format!(
+                        "{} {} {} {} {} {}\n",
+                        10.0 * v[0],
+                        10.0 * v[1],
+                        10.0 * v[2],
+                        -v[0],
+                        -v[1],
+                        -v[2]
+                    )
+                })
+                .collect();
+            let out = self.run(
+                "rtrace",
+                &["-h", "-w", "-ab", "0", "-dj", "0", "-ss", "0", "-ov", oct],
+                &rays,
+            );
+            for (&i, line) in mine.iter().zip(out.lines()) {
+                let l: f64 = line.split_whitespace().next().unwrap().parse().unwrap();
+                q[i] = l / e;
+            }
+        }
+        q
+    }
+
+    /// ρ(θi) of the BSDF file at each of `incidences`, from Radiance's BSDF library
+    /// (`SDdirectHemi`, through pyradiance's binding): the sum over the tree's cells of value
+    /// × projected solid angle, its Lambertian part included.
+    fn rho(&self, xml: &Path, incidences: &[f64]) -> Vec<f64> {
+        let script = "import sys, pyradiance.bsdf as b\n\
+                      sd = b.load_file(sys.argv[1])\n\
+                      print(' '.join(str(b.direct_hemi(sd, float(t), 0.0, b.SAMPLE_ALL)) \
+                      for t in sys.argv[2:]))";
+        let mut args = vec![
+            "-c".to_string(),
+            script.to_string(),
+            xml.display().to_string(),
+        ];
+        args.extend(incidences.iter().map(|t| t.to_string()));
+        let out = std::process::Command::new("python3")
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .split_whitespace()
+            .map(|v| v.parse().unwrap())
+            .collect()
+    }
+}
+
+/// The geometries the round trip checks, (θi, φr, θr), by kind.
+const GEOMETRIES: [(&str, (f64, f64, f64)); 22] = [
+    ("specular", (30.0, 180.0, 30.0)),
+    ("specular", (60.0, 180.0, 60.0)),
+    ("near specular", (60.0, 175.0, 62.0)),
+    ("specular", (75.0, 180.0, 75.0)),
+    ("near specular", (45.0, 170.0, 45.0)),
+    ("retro rim", (30.0, 0.0, 32.5)),
+    ("retro rim", (60.0, 0.0, 57.5)),
+    ("retro rim", (60.0, 0.0, 62.5)),
+    ("retro rim", (45.0, 3.5, 45.0)),
+    ("retro rim", (75.0, 0.0, 72.5)),
+    ("grazing light", (85.0, 90.0, 40.0)),
+    ("grazing light", (80.0, 180.0, 60.0)),
+    ("grazing view", (30.0, 45.0, 85.0)),
+    ("grazing light", (85.0, 0.0, 60.0)),
+    ("grazing view", (60.0, 120.0, 88.0)),
+    ("grazing light", (86.0, 150.0, 20.0)),
+    ("interior", (10.0, 90.0, 20.0)),
+    ("interior", (20.0, 45.0, 50.0)),
+    ("interior", (40.0, 120.0, 30.0)),
+    ("interior", (50.0, 60.0, 15.0)),
+    ("interior", (0.0, 0.0, 45.0)),
+    ("interior", (35.0, 135.0, 70.0)),
+];
+
+/// The incidences whose ρ is compared.
+const RHO_INCIDENCES: [f64; 10] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 85.0];
+
+/// ρ(θi) at the table's θi nodes, as the adapted BSDF's TIS lines give them.
+fn tis_of(bsdf: &Path) -> (Vec<f64>, Vec<f64>) {
+    let text = std::fs::read_to_string(bsdf).unwrap();
+    let mut l = text
+        .lines()
+        .skip_while(|l| !l.starts_with("AngleOfIncidence"));
+    l.next();
+    let ti: Vec<f64> = l
+        .next()
+        .unwrap()
+        .split(' ')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let tis: Vec<f64> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("TIS "))
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(ti.len(), tis.len());
+    (ti, tis)
+}
+
+/// gonio's pab-opto files of a raw file, one per θi, for `pabopto2bsdf`: the measurements as
+/// they are (no reciprocity, no completion), mirrored to φ = 360 − φr (the sample is
+/// isotropic: the other half of the hemisphere), the light at azimuth 0.
+fn pabopto_files(raw: &Path, dir: &Path) -> Vec<PathBuf> {
+    let text = std::fs::read_to_string(raw).unwrap();
+    let mut by_ti: Vec<(f64, String)> = Vec::new();
+    for l in text.lines().skip(1).filter(|l| !l.starts_with('#')) {
+        let v: Vec<f64> = l.split_whitespace().map(|s| s.parse().unwrap()).collect();
+        let [ti, phr, tr, q] = v[..] else { continue };
+        let at = match by_ti.iter().position(|b| b.0 == ti) {
+            Some(i) => i,
+            None => {
+                by_ti.push((ti, String::new()));
+                by_ti.len() - 1
+            }
+        };
+        let s = &mut by_ti[at].1;
+        s.push_str(&format!("{tr} {phr} {q}\n"));
+        if phr > 0.0 && phr < 180.0 {
+            s.push_str(&format!("{tr} {} {q}\n", 360.0 - phr));
+        }
+    }
+    by_ti
+        .iter()
+        .map(|(ti, data)| {
+            let p = dir.join(format!("pab-{ti}.txt"));
+            std::fs::write(
+                &p,
+                format!("#sample_name \"gonio\"\n#format: theta phi BSDF\n#incident_angle {ti} 0\n{data}"),
+            )
+            .unwrap();
+            p
+        })
+        .collect()
+}
+
+/// The Radiance round trip of one table: `checkBSDF` accepts the file and its maximum
+/// hemispherical reflectance, Radiance's ρ(θi) at [`RHO_INCIDENCES`] and `rtrace`'s q at
+/// [`GEOMETRIES`] agree with gonio's within 2 % and 3 %; then the same geometries through
+/// `pabopto2bsdf` + `bsdf2ttree -g 7` from the raw data, printed beside them (no bound: that
+/// is what the comparison measures).
+fn radiance_round_trip(r: &Radiance, what: &str, raw: &Path, tsv: &Path, bsdf: &Path, xml: &Path) {
+    let dir = tempfile::tempdir().unwrap();
+    let check = r.run("checkBSDF", &[xml.to_str().unwrap()], "");
+    assert!(check.contains("Type: Isotropic_Tensor_Tree"), "{check}");
+    let (ti, tis) = tis_of(bsdf);
+    let rho_max = tis.iter().copied().fold(0.0, f64::max);
+    // "Interior Refl\t 9.4  9.4  9.4\t\t 12.2%\t\t0.11 deg": the front (+Z) reflection.
+    let interior = check
+        .lines()
+        .find(|l| l.starts_with("Interior Refl") && l.contains('%'))
+        .unwrap();
+    let max_tot: f64 = interior
+        .split('\t')
+        .find_map(|f| f.trim().strip_suffix('%'))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    println!(
+        "{what}: checkBSDF: {} (gonio's ρ from {:.4} to {rho_max:.4})",
+        interior.replace('\t', " "),
+        tis.iter().copied().fold(f64::INFINITY, f64::min)
+    );
+    // Its maximum over bands of incidence 1/32 of the square wide (the last one from 61° to
+    // 90°, so the band's mean, not ρ(90°)), printed to 0.1 %: within gonio's range of ρ.
+    let rho_min = tis.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        max_tot / 100.0 >= 0.98 * rho_min - 0.0005 && max_tot / 100.0 <= 1.02 * rho_max + 0.0005,
+        "{what}: checkBSDF's maximum {max_tot} % outside gonio's ρ {rho_min}…{rho_max}"
+    );
+    let rho = r.rho(xml, &RHO_INCIDENCES);
+    println!("{what}: θi  gonio ρ  Radiance ρ  diff");
+    for (&t, &rr) in RHO_INCIDENCES.iter().zip(&rho) {
+        let g = tis[ti.iter().position(|&x| x == t).unwrap()];
+        println!(
+            "{what}: {t:4}  {g:.5}  {rr:.5}  {:+.2} %",
+            100.0 * (rr / g - 1.0)
+        );
+        assert!((rr / g - 1.0).abs() < 0.02, "{what}: ρ({t}) {rr} vs {g}");
+    }
+    let table = read_tsv(tsv);
+    let geometries: Vec<(f64, f64, f64)> = GEOMETRIES.iter().map(|g| g.1).collect();
+    let got = r.rtrace_q(dir.path(), xml, &geometries);
+    // Radiance's own fit of the raw measurements, for comparison.
+    let files = pabopto_files(raw, dir.path());
+    let mut args: Vec<&str> = files.iter().map(|p| p.to_str().unwrap()).collect();
+    args.insert(0, "-n");
+    args.insert(1, "2");
+    let sir = dir.path().join("fit.sir");
+    std::fs::write(&sir, r.run("pabopto2bsdf", &args, "")).unwrap();
+    let pab = dir.path().join("pabopto.xml");
+    std::fs::write(
+        &pab,
+        r.run("bsdf2ttree", &["-g", "7", sir.to_str().unwrap()], ""),
+    )
+    .unwrap();
+    let theirs = r.rtrace_q(dir.path(), &pab, &geometries);
+    println!("{what}: kind  θi φr θr  table q  rtrace(gonio)  diff  rtrace(pabopto2bsdf)  diff");
+    let mut worst: f64 = 0.0;
+    for ((kind, g), (&q, &p)) in GEOMETRIES.iter().zip(got.iter().zip(&theirs)) {
+        let want = table.interp(g.0, g.1, g.2);
+        println!(
+            "{what}: {kind:14} {:4} {:5} {:5}  {want:.5}  {q:.5}  {:+.2} %  {p:.5}  {:+.1} %",
+            g.0,
+            g.1,
+            g.2,
+            100.0 * (q / want - 1.0),
+            100.0 * (p / want - 1.0)
+        );
+        worst = worst.max((q / want - 1.0).abs());
+    }
+    println!(
+        "{what}: {} ({} bytes), largest difference {:.2} %; pabopto2bsdf + bsdf2ttree -g 7: {} bytes",
+        xml.display(),
+        std::fs::metadata(xml).unwrap().len(),
+        100.0 * worst,
+        std::fs::metadata(&pab).unwrap().len()
+    );
+    assert!(
+        worst < 0.03,
+        "{what}: rtrace {:.2} % off the table",
+        100.0 * worst
+    );
+    // The peaks on their own sides: at θi = 60° the table's specular value is half again its
+    // retro value, and so are Radiance's.
+    let at = |g: (f64, f64, f64)| got[geometries.iter().position(|&x| x == g).unwrap()];
+    let (spec, retro) = (at((60.0, 180.0, 60.0)), at((60.0, 0.0, 62.5)));
+    let (t_spec, t_retro) = (
+        table.interp(60.0, 180.0, 60.0),
+        table.interp(60.0, 0.0, 62.5),
+    );
+    assert_eq!(spec > retro, t_spec > t_retro, "{spec} {retro}");
+}
+
+/// The paper fixture's default table through Radiance.
+#[test]
+fn radiance_reads_the_paper_fixture_as_the_table() {
+    let Some(r) = Radiance::find() else { return };
+    let d = tempfile::tempdir().unwrap();
+    let (tsv, bsdf, xml) = (
+        d.path().join("t.tsv"),
+        d.path().join("t.bsdf"),
+        d.path().join("road.xml"),
+    );
+    gonio()
+        .arg("complete")
+        .arg(fixture_raw())
+        .arg("--table")
+        .arg(&tsv)
+        .arg("-o")
+        .arg(&bsdf)
+        .arg("--radiance")
+        .arg(&xml)
+        .args(["--name", "paper fixture"])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("Radiance XML BSDF"));
+    let text = std::fs::read_to_string(&xml).unwrap();
+    assert!(text.contains("<Name>paper fixture</Name>"));
+    radiance_round_trip(&r, "paper fixture", &fixture_raw(), &tsv, &bsdf, &xml);
+}
+
+/// A dry run of a road marking on the embedded simulator with `radiance = true`: its run
+/// directory's `table-radiance.xml`, named after the sample, through Radiance.
+#[test]
+fn radiance_reads_a_dry_run_marking_as_the_table() {
+    let Some(r) = Radiance::find() else { return };
+    let d = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(repo.join("config/dry-run.toml"))
+        .unwrap()
+        .replace("output = \"../runs\"", "output = \"runs\"")
+        .replace("sample = \"asphalt\"", "sample = \"marking\"")
+        .replace("sample = \"asphalt-sim\"", "sample = \"marking-sim\"")
+        .replace("grid = \"default\"", "grid = \"default\"\nradiance = true");
+    assert!(text.contains("radiance = true") && text.contains("\"marking\""));
+    std::fs::write(d.path().join("dry-run.toml"), &text).unwrap();
+    std::fs::copy(
+        repo.join("config/dry-run-plan.txt"),
+        d.path().join("dry-run-plan.txt"),
+    )
+    .unwrap();
+    gonio()
+        .arg("run")
+        .arg(d.path().join("dry-run.toml"))
+        .assert()
+        .success();
+    let run = std::fs::read_dir(d.path().join("runs/dry-run"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let xml = run.join("table-radiance.xml");
+    assert!(std::fs::read_to_string(&xml)
+        .unwrap()
+        .contains("<Name>marking-sim</Name>"));
+    radiance_round_trip(
+        &r,
+        "dry-run marking",
+        &run.join("raw.txt"),
+        &run.join("table.tsv"),
+        &run.join("table.bsdf"),
+        &xml,
+    );
+}
+
+/// Every file gonio writes for other programs is ASCII, as their formats are (a reader that
+/// opens them with the platform's default codec, cp1252 on Windows, fails on UTF-8 bytes):
+/// the adapted BSDF, the Zemax BSDF, the TSV, the r-table text, the DIALux .RTB and the
+/// Radiance XML.
+#[test]
+fn every_output_for_other_programs_is_ascii() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n);
+    gonio()
+        .arg("complete")
+        .arg(fixture_raw())
+        .arg("-o")
+        .arg(p("t.bsdf"))
+        .arg("--table")
+        .arg(p("t.tsv"))
+        .arg("--zemax")
+        .arg(p("t-zemax.bsdf"))
+        .arg("--radiance")
+        .arg(p("t.xml"))
+        .assert()
+        .success();
+    gonio()
+        .arg("rtable")
+        .arg(p("t.tsv"))
+        .arg("-o")
+        .arg(p("rtable.txt"))
+        .arg("--rtb")
+        .arg(p("t.RTB"))
+        .assert()
+        .success();
+    for f in [
+        "t.bsdf",
+        "t-zemax.bsdf",
+        "t.tsv",
+        "rtable.txt",
+        "t.RTB",
+        "t.xml",
+    ] {
+        let bytes = std::fs::read(p(f)).unwrap();
+        let bad = bytes.iter().position(|b| !b.is_ascii());
+        assert!(
+            bad.is_none(),
+            "{f}: byte {:#x} at {}",
+            bytes[bad.unwrap_or(0)],
+            bad.unwrap_or(0)
+        );
+        println!("{f}: {} bytes, ASCII", bytes.len());
+    }
+    // The Zemax file's values at 8 significant digits, like the other tables.
+    let zemax = std::fs::read_to_string(p("t-zemax.bsdf")).unwrap();
+    let longest = zemax
+        .lines()
+        .skip_while(|l| *l != "DataBegin")
+        .flat_map(|l| l.split(' '))
+        .filter_map(|v| {
+            v.parse::<f64>()
+                .ok()
+                .map(|_| v.trim_start_matches("0.").len())
+        })
+        .max()
+        .unwrap();
+    assert!(longest <= 12, "a value of {longest} characters");
+}

@@ -68,7 +68,7 @@ impl RTable {
     /// Text: a header line of β, then one line per tan γ with r·10⁴ rounded to integers
     /// (`tan γ \t r(β0) \t r(β1) …`), tab separated.
     pub fn to_text(&self) -> String {
-        let mut s = String::from("# CIE r-table: r = q·cos³γ × 10⁴, observer at 1° (θr = 89°); rows tan γ, columns β (degrees)\ntan_gamma");
+        let mut s = String::from("# CIE r-table: r = q*cos^3(gamma) x 10^4, observer at 1 deg (thetar = 89 deg); rows tan(gamma), columns beta (degrees)\ntan_gamma");
         for b in &self.beta {
             s.push_str(&format!("\t{b}"));
         }

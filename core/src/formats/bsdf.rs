@@ -13,18 +13,20 @@ use std::path::Path;
 use super::{format_err, parse_f64, push_line, push_value, read_text, FormatError};
 use crate::table::BrdfTable;
 
-/// The file's explanatory header (comment lines).
+/// The file's explanatory header (comment lines), in ASCII: the format is ASCII, and a
+/// reader that opens it with its platform's default codec (cp1252 on Windows) fails on
+/// UTF-8 bytes.
 const HEADER: &str = "\
 # gonio adapted Radiant BSDF (after Dumont et al., tabulation and completion of measured BRDF)
 # Angles in degrees and NORMAL-BASED, not specular-centred:
-#   AngleOfIncidence = θi, lighting angle from the surface normal
-#   ScatterAzimuth   = φr, angle between lighting and viewing half-planes; 0 = retroreflection
+#   AngleOfIncidence = thetai, lighting angle from the surface normal
+#   ScatterAzimuth   = phir, angle between lighting and viewing half-planes; 0 = retroreflection
 #                      side (viewer on the light's side), 180 = specular side
-#   ScatterRadial    = θr, viewing angle from the surface normal
-# Values: luminance coefficient q = L/E in cd·m⁻²·lx⁻¹ (= sr⁻¹, numerically the BRDF),
+#   ScatterRadial    = thetar, viewing angle from the surface normal
+# Values: luminance coefficient q = L/E in cd/m2/lx (= 1/sr, numerically the BRDF),
 #   written to 8 significant digits.
-# TIS = hemispherical reflectance ρ(θi) = ∫ q cos θr dω of the block.
-# Data: one block per θi, one line per φr, one value per θr.
+# TIS = hemispherical reflectance rho(thetai) = integral of q cos(thetar) dw over the block.
+# Data: one block per thetai, one line per phir, one value per thetar.
 ";
 
 fn axis_line(s: &mut String, name: &str, axis: &[f64]) {

@@ -205,6 +205,20 @@ pub fn write(path: &Path, t: &BrdfTable, name: &str) -> std::io::Result<()> {
     crate::atomic::write(path, &to_bytes(t, name)?)
 }
 
+/// Bracketing nodes and linear weight of `v` on an increasing axis, clamped at the ends
+/// (as [`BrdfTable::lookup`] brackets).
+fn bracket(axis: &[f64], v: f64) -> (usize, usize, f64) {
+    let n = axis.len();
+    if n == 1 || v <= axis[0] {
+        return (0, 0, 0.0);
+    }
+    if v >= axis[n - 1] {
+        return (n - 1, n - 1, 0.0);
+    }
+    let hi = axis.partition_point(|&a| a <= v).min(n - 1);
+    (hi - 1, hi, (v - axis[hi - 1]) / (axis[hi] - axis[hi - 1]))
+}
+
 /// The tree under construction: the table, the base level's cells sampled once, and the
 /// rules for merging and refining.
 struct Tree<'a> {
@@ -226,21 +240,50 @@ impl<'a> Tree<'a> {
     fn new(t: &'a BrdfTable, options: &Options) -> std::io::Result<Tree<'a>> {
         let n = 1usize << options.depth;
         let h = 1.0 / n as f64;
-        // The exiting directions do not depend on the incident row: once per plane.
-        let plane = |m: usize, offset: f64| -> Vec<(f64, f64)> {
-            (0..m * m)
-                .map(|k| {
-                    exiting_angles(((k / m) as f64 + offset) * h, ((k % m) as f64 + offset) * h)
-                })
-                .collect()
-        };
+        // The exiting directions do not depend on the incident row: their brackets on the φr
+        // and θr axes once, then per row a bracket in θi and the 8 corners of each cell
+        // (the table's trilinear lookup, without its searches).
         let fill = |rows: usize, m: usize, offset: f64| -> Vec<f32> {
-            let out = plane(m, offset);
+            let out: Vec<[(usize, f64); 4]> = (0..m * m)
+                .map(|k| {
+                    let (phr, tr) = exiting_angles(
+                        ((k / m) as f64 + offset) * h,
+                        ((k % m) as f64 + offset) * h,
+                    );
+                    let (j0, j1, wj) = bracket(&t.phr, phr);
+                    let (k0, k1, wk) = bracket(&t.tr, tr);
+                    let nt = t.tr.len();
+                    [
+                        (j0 * nt + k0, (1.0 - wj) * (1.0 - wk)),
+                        (j0 * nt + k1, (1.0 - wj) * wk),
+                        (j1 * nt + k0, wj * (1.0 - wk)),
+                        (j1 * nt + k1, wj * wk),
+                    ]
+                })
+                .collect();
+            let q = t.q.as_slice();
+            let slice = t.phr.len() * t.tr.len();
             let mut v = vec![0f32; rows * m * m];
             v.par_chunks_mut(m * m).enumerate().for_each(|(row, v)| {
                 let ti = incident_angle((row as f64 + offset) * h);
-                for (v, &(phr, tr)) in v.iter_mut().zip(&out) {
-                    *v = t.lookup(ti, phr, tr).max(0.0) as f32;
+                let (i0, i1, wi) = bracket(&t.ti, ti);
+                for (k, (v, corners)) in v.iter_mut().zip(&out).enumerate() {
+                    let value = match q {
+                        Some(q) => {
+                            let (a, b) = (&q[i0 * slice..], &q[i1 * slice..]);
+                            corners
+                                .iter()
+                                .fold(0.0, |s, &(c, w)| s + w * ((1.0 - wi) * a[c] + wi * b[c]))
+                        }
+                        None => {
+                            let (phr, tr) = exiting_angles(
+                                ((k / m) as f64 + offset) * h,
+                                ((k % m) as f64 + offset) * h,
+                            );
+                            t.lookup(ti, phr, tr)
+                        }
+                    };
+                    *v = value.max(0.0) as f32;
                 }
             });
             v

@@ -46,13 +46,13 @@ pub const RADIAL_STEP: f64 = 1.0;
 pub const MARKER: &str = "# gonio Zemax/Radiant tabular BSDF, specular-centred coordinates";
 
 const HEADER: &str = "\
-# Angles in degrees. AngleOfIncidence = θi (from the normal; also the specular angle).
+# Angles in degrees. AngleOfIncidence = thetai (from the normal; also the specular angle).
 # ScatterRadial = angle from the specular ray; ScatterAzimuth = angle about the specular ray,
 #   0 pointing from the specular direction toward the sample normal (then on to the
-#   retroreflection side), 180 away from it; PlaneSymmetrical: 0…180 only.
-# Values: luminance coefficient q = L/E in cd·m⁻²·lx⁻¹ (= sr⁻¹, numerically the BRDF),
-#   0 where the direction points below the surface.
-# TIS = hemispherical reflectance ρ(θi) = ∫ q cos θr dω of the block.
+#   retroreflection side), 180 away from it; PlaneSymmetrical: 0...180 only.
+# Values: luminance coefficient q = L/E in cd/m2/lx (= 1/sr, numerically the BRDF),
+#   written to 8 significant digits; 0 where the direction points below the surface.
+# TIS = hemispherical reflectance rho(thetai) = integral of q cos(thetar) dw over the block.
 ";
 
 /// The specular ray s and the azimuth axes u₀, u₉₀ of incidence `ti` (degrees).
@@ -177,33 +177,30 @@ fn head(t: &BrdfTable, source: &str, azimuth: &[f64], radial: &[f64]) -> String 
     s
 }
 
-/// What appends incidence block `i` to a buffer: its TIS line (in full), then one line per
-/// azimuth of the table's lookups (in full).
+/// What appends incidence block `i` to a buffer: its TIS line, then one line per azimuth of
+/// the table's lookups, at [`super::DIGITS`] significant digits like the other tables (in
+/// full, 17 digits, the paper fixture's file was 16.7 MB; at 8 it is about half).
 fn block_writer<'a>(
     t: &'a BrdfTable,
     tis: &'a [f64],
     azimuth: &'a [f64],
     radial: &'a [f64],
 ) -> impl Fn(usize, &mut Vec<u8>) + Sync + 'a {
-    use std::io::Write as _;
     assert_eq!(tis.len(), t.ti.len(), "one TIS per θi");
     move |i, b| {
         let ti = t.ti[i];
         b.reserve(azimuth.len() * radial.len() * 12 + 32);
-        let _ = writeln!(b, "TIS {}", tis[i]);
+        b.extend_from_slice(b"TIS ");
+        super::push_value(b, tis[i]);
+        b.push(b'\n');
+        let mut line = Vec::with_capacity(radial.len());
         for &a in azimuth {
-            for (k, &r) in radial.iter().enumerate() {
-                if k > 0 {
-                    b.push(b' ');
-                }
-                match to_gonio(ti, a, r) {
-                    Some((phr, tr)) => {
-                        let _ = write!(b, "{}", t.lookup(ti, phr, tr));
-                    }
-                    None => b.push(b'0'),
-                }
-            }
-            b.push(b'\n');
+            line.clear();
+            line.extend(radial.iter().map(|&r| match to_gonio(ti, a, r) {
+                Some((phr, tr)) => t.lookup(ti, phr, tr),
+                None => 0.0,
+            }));
+            super::push_line(b, &line, b' ', b'\n');
         }
     }
 }
@@ -276,8 +273,9 @@ mod tests {
                     let v: f64 = v.parse().unwrap();
                     let above = to_gonio(ti, az[j], rad[k]).is_some();
                     let want = if above { q } else { 0.0 };
+                    // Written to 8 significant digits: within half a unit of the 8th.
                     assert!(
-                        (v - want).abs() <= 1e-15,
+                        (v - want).abs() <= 5e-8 * want,
                         "θi {ti} az {} rad {}: {v}",
                         az[j],
                         rad[k]

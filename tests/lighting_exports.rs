@@ -818,7 +818,7 @@ impl Radiance {
                     let (_, phr, tr) = geometries[i];
                     let v = gonio::angles::view_dir(phr, tr);
                     format!(
-                        "{} {} {} {} {} {}\n",
+                        "{:.9} {:.9} {:.9} {:.9} {:.9} {:.9}\n",
                         10.0 * v[0],
                         10.0 * v[1],
                         10.0 * v[2],
@@ -1013,11 +1013,11 @@ fn radiance_round_trip(r: &Radiance, what: &str, raw: &Path, tsv: &Path, bsdf: &
     args.insert(0, "-n");
     args.insert(1, "2");
     let sir = dir.path().join("fit.sir");
-    std::fs::write(&sir, r.run("pabopto2bsdf", &args, "")).unwrap();
+    std::fs::write(&sir, r.run_bytes("pabopto2bsdf", &args, "")).unwrap();
     let pab = dir.path().join("pabopto.xml");
     std::fs::write(
         &pab,
-        r.run("bsdf2ttree", &["-g", "7", sir.to_str().unwrap()], ""),
+        r.run_bytes("bsdf2ttree", &["-g", "7", sir.to_str().unwrap()], ""),
     )
     .unwrap();
     let theirs = r.rtrace_q(dir.path(), &pab, &geometries);

@@ -1,7 +1,8 @@
 //! The files lighting software imports as they are — DIALux's r-table (.RTB) and the Zemax /
 //! Radiant BSDF in its own specular-centred coordinates — read back by readers written here
 //! from the formats' descriptions (not gonio's), mapped back to (θi, φr, θr) and compared with
-//! the TSV table gonio wrote next to them.
+//! the TSV table gonio wrote next to them; and the Radiance XML BSDF read by Radiance's own
+//! programs (`checkBSDF`, `rtrace`, its BSDF library), beside Radiance's own converter.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -1121,6 +1122,15 @@ fn radiance_reads_a_dry_run_marking_as_the_table() {
     assert!(std::fs::read_to_string(&xml)
         .unwrap()
         .contains("<Name>marking-sim</Name>"));
+    // `gonio rtable` on the run's table names the .RTB after the run's sample too.
+    gonio()
+        .arg("rtable")
+        .arg(run.join("table.tsv"))
+        .arg("--rtb")
+        .arg(d.path().join("m.RTB"))
+        .assert()
+        .success();
+    assert_eq!(read_rtb(&d.path().join("m.RTB")).name, "marking-sim");
     radiance_round_trip(
         &r,
         "dry-run marking",

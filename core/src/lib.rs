@@ -15,7 +15,7 @@
 //! - [`table`]: the completed table, its axes and subsets, trilinear lookup, ρ(θi).
 //! - [`scene`]: scenes (ranges, geometries, road layouts) and the cells they need.
 //! - [`road`]: road-lighting outputs: CIE r-table, Q0, S1, S2, classes, Qd, RL.
-//! - [`formats`]: adapted Radiant BSDF, Zemax BSDF, TSV, DIALux r-table.
+//! - [`formats`]: adapted Radiant BSDF, Zemax BSDF, TSV, DIALux r-table, Radiance XML BSDF.
 //! - [`atomic`]: atomic, fsynced file writes (every output goes through it).
 #![deny(missing_docs)]
 

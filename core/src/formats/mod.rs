@@ -1,5 +1,6 @@
 //! Output formats of a completed table: the paper's adapted Radiant BSDF file, the Zemax /
-//! Radiant BSDF in its own specular-centred coordinates, a flat TSV, and DIALux's r-table.
+//! Radiant BSDF in its own specular-centred coordinates, a flat TSV, DIALux's r-table, and
+//! Radiance's XML BSDF (an isotropic tensor tree).
 
 pub mod bsdf;
 pub mod radiance;

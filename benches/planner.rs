@@ -40,11 +40,11 @@ fn ordering_table(motors: &MotionProfile) {
         ("adaptive 1500".into(), plan::adaptive(&Limits::LAB, 1500)),
         (
             "scene rtable".into(),
-            plan::for_scene("rtable", &Limits::LAB).unwrap().0,
+            plan::for_scene(gonio::scene::Preset::RTable, &Limits::LAB).0,
         ),
         (
             "scene rl30m".into(),
-            plan::for_scene("rl30m", &Limits::LAB).unwrap().0,
+            plan::for_scene(gonio::scene::Preset::Rl30m, &Limits::LAB).0,
         ),
     ];
     for (name, points) in plans {

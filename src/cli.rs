@@ -206,3 +206,30 @@ impl From<PlanArgs> for gonio::commands::PlanJob {
         }
     }
 }
+
+/// Colour on stderr only when it is a terminal and `NO_COLOR` is unset or empty
+/// (<https://no-color.org> convention).
+fn colour_wanted(stderr_is_terminal: bool, no_color: Option<std::ffi::OsString>) -> bool {
+    stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
+}
+
+/// Logs to stderr through the progress bar's writer: text (no time, no target) or JSON, at
+/// `info` unless `RUST_LOG` says otherwise.
+pub fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let ansi = colour_wanted(
+        std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        std::env::var_os("NO_COLOR"),
+    );
+    // Log lines go through the progress bar's writer, which lifts the bar off the terminal
+    // for the line (no stale bar left above the log).
+    let builder = tracing_subscriber::fmt()
+        .with_writer(gonio::progress::StderrWriter)
+        .with_ansi(ansi)
+        .with_env_filter(filter);
+    match format {
+        LogFormat::Json => builder.json().init(),
+        LogFormat::Text => builder.without_time().with_target(false).init(),
+    }
+}

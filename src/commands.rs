@@ -437,8 +437,9 @@ pub fn plan_file(job: &PlanJob) -> Result<PlanOutput, CommandError> {
         .map_err(|e| usage(format!("--{e}")))?;
     let (ordered, name, notes) = match &job.scene {
         Some(sc) => {
-            let (points, notes) = plan::for_scene(sc, &limits)
-                .ok_or_else(|| usage(format!("--scene '{sc}': rtable or rl30m")))?;
+            let preset: crate::scene::Preset =
+                sc.parse().map_err(|e| usage(format!("--scene: {e}")))?;
+            let (points, notes) = plan::for_scene(preset, &limits);
             let ordered = plan::order(&points, &motors, integration);
             (ordered, format!("scene {sc}"), notes)
         }

@@ -95,6 +95,10 @@ pub struct Config {
     /// The file this was read from.
     #[serde(skip)]
     pub source: PathBuf,
+    /// `timezone`, parsed once when the config is loaded (never again: the daemon asks for
+    /// it on every turn of its loop).
+    #[serde(skip)]
+    zone: Option<jiff::tz::TimeZone>,
 }
 
 fn default_output() -> PathBuf {
@@ -105,30 +109,85 @@ fn default_timezone() -> String {
     "UTC".into()
 }
 
-/// One instrument.
+/// One instrument as the file writes it (`[instruments.NAME]`); read into an
+/// [`InstrumentConfig`], which holds only the combinations that mean something.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct InstrumentConfig {
+struct InstrumentFile {
     /// `"sim"` or a serial device path.
-    pub port: String,
+    port: String,
     /// The serial line's parity (`"none"`, `"even"`, `"odd"`; serial ports only).
     #[serde(default)]
-    pub parity: crate::instrument::serial::LineParity,
+    parity: LineParity,
     /// The embedded simulator's settings (with `port = "sim"`).
     #[serde(default)]
-    pub simulator: Option<SimulatorConfig>,
+    simulator: Option<SimulatorConfig>,
     /// Driver timeouts and retries.
     #[serde(default)]
-    pub driver: DriverSettings,
+    driver: DriverSettings,
     /// The pace of the axes the driver expects (default: the lab instrument's).
     #[serde(default)]
+    profile: crate::instrument::profile::MotionProfile,
+}
+
+use crate::instrument::serial::LineParity;
+
+/// Where an instrument is.
+#[derive(Debug, Clone)]
+pub enum Port {
+    /// The embedded simulator (`port = "sim"`), with its settings.
+    Sim(SimulatorConfig),
+    /// A serial device path (a real port, or a simulator's PTY link), and the line's parity.
+    Serial {
+        /// The device path.
+        path: PathBuf,
+        /// The parity bit.
+        parity: LineParity,
+    },
+}
+
+/// One instrument.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(try_from = "InstrumentFile")]
+pub struct InstrumentConfig {
+    /// Where it is.
+    pub port: Port,
+    /// Driver timeouts and retries.
+    pub driver: DriverSettings,
+    /// The pace of the axes the driver expects (default: the lab instrument's).
     pub profile: crate::instrument::profile::MotionProfile,
+}
+
+impl TryFrom<InstrumentFile> for InstrumentConfig {
+    type Error = String;
+
+    fn try_from(f: InstrumentFile) -> Result<InstrumentConfig, String> {
+        let port = match (f.port.as_str(), f.simulator) {
+            ("sim", _) if f.parity != LineParity::None => {
+                return Err(
+                    "parity: only for a serial port (the embedded simulator has no line)".into(),
+                )
+            }
+            ("sim", sim) => Port::Sim(sim.unwrap_or_default()),
+            (_, Some(_)) => return Err("simulator: only allowed with port = \"sim\"".into()),
+            ("", None) => return Err("port: empty".into()),
+            (path, None) => Port::Serial {
+                path: PathBuf::from(path),
+                parity: f.parity,
+            },
+        };
+        Ok(InstrumentConfig {
+            port,
+            driver: f.driver,
+            profile: f.profile,
+        })
+    }
 }
 
 impl InstrumentConfig {
     /// Whether this is the embedded simulator.
     pub fn is_sim(&self) -> bool {
-        self.port == "sim"
+        matches!(self.port, Port::Sim(_))
     }
 }
 
@@ -162,6 +221,9 @@ pub struct Campaign {
     /// Completion settings.
     #[serde(default)]
     pub completion: CompletionConfig,
+    /// `schedule`, parsed once when the config is loaded.
+    #[serde(skip)]
+    cron: Option<crate::schedule::Schedule>,
 }
 
 /// A plan made by the planner (`gonio plan`'s options).
@@ -344,29 +406,9 @@ impl Config {
             inst.profile
                 .validate()
                 .map_err(|e| at(format!("{key}.profile.{}", e.key), e.message))?;
-            match (&inst.simulator, inst.is_sim()) {
-                (Some(_), false) => {
-                    return Err(at(
-                        format!("{key}.simulator"),
-                        "only allowed with port = \"sim\"".into(),
-                    ))
-                }
-                (_, true) if inst.parity != crate::instrument::serial::LineParity::None => {
-                    return Err(at(
-                        format!("{key}.parity"),
-                        "only for a serial port (the embedded simulator has no line)".into(),
-                    ))
-                }
-                (sim, true) => {
-                    let sim = sim.clone().unwrap_or_default();
-                    crate::embedded_sim::check(&sim)
-                        .map_err(|e| at(format!("{key}.{}", e.key), e.message))?;
-                }
-                (None, false) => {
-                    if inst.port.is_empty() {
-                        return Err(at(format!("{key}.port"), "empty".into()));
-                    }
-                }
+            if let Port::Sim(sim) = &inst.port {
+                crate::embedded_sim::check(sim)
+                    .map_err(|e| at(format!("{key}.{}", e.key), e.message))?;
             }
         }
         let mut seen = std::collections::BTreeSet::new();
@@ -453,6 +495,7 @@ impl Config {
             if let Some(pattern) = &c.schedule {
                 let s = crate::schedule::Schedule::parse(pattern, tz.clone())
                     .map_err(|e| at(format!("{key}.schedule"), e.to_string()))?;
+                c.cron = Some(s.clone());
                 if s.next_within_horizon(jiff::Timestamp::now()).is_none() {
                     return Err(at(
                         format!("{key}.schedule"),
@@ -465,6 +508,7 @@ impl Config {
                 }
             }
         }
+        cfg.zone = Some(tz);
         Ok(cfg)
     }
 
@@ -563,14 +607,12 @@ impl Config {
 
     /// The time zone of the schedules.
     pub fn time_zone(&self) -> jiff::tz::TimeZone {
-        crate::schedule::time_zone(&self.timezone).expect("validated time zone")
+        self.zone.clone().unwrap_or(jiff::tz::TimeZone::UTC)
     }
 
-    /// A campaign's schedule, if it has one.
+    /// A campaign's schedule, if it has one (parsed when the config was loaded).
     pub fn schedule_of(&self, c: &Campaign) -> Option<crate::schedule::Schedule> {
-        c.schedule.as_deref().map(|p| {
-            crate::schedule::Schedule::parse(p, self.time_zone()).expect("validated schedule")
-        })
+        c.cron.clone()
     }
 
     /// The instrument a campaign runs on.

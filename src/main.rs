@@ -9,7 +9,7 @@ use gonio::config::Config;
 use gonio::run::RunOptions;
 
 mod cli;
-use cli::{Cli, Command, LogFormat};
+use cli::{init_logging, Cli, Command, LogFormat};
 
 /// `print!` / `println!` / `eprintln!` that never panic. Rust ignores SIGPIPE, so a write to
 /// a closed pipe (`gonio … | head`) fails with EPIPE, and the std macros panic on it: a
@@ -32,31 +32,6 @@ macro_rules! errln {
         use std::io::Write as _;
         let _ = writeln!(std::io::stderr(), $($t)*);
     }};
-}
-
-/// Colour on stderr only when it is a terminal and `NO_COLOR` is unset or empty
-/// (<https://no-color.org> convention).
-fn colour_wanted(stderr_is_terminal: bool, no_color: Option<std::ffi::OsString>) -> bool {
-    stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
-}
-
-fn init_logging(format: LogFormat) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let ansi = colour_wanted(
-        std::io::stderr().is_terminal(),
-        std::env::var_os("NO_COLOR"),
-    );
-    // Log lines go through the progress bar's writer, which lifts the bar off the terminal
-    // for the line (no stale bar left above the log).
-    let builder = tracing_subscriber::fmt()
-        .with_writer(gonio::progress::StderrWriter)
-        .with_ansi(ansi)
-        .with_env_filter(filter);
-    match format {
-        LogFormat::Json => builder.json().init(),
-        LogFormat::Text => builder.without_time().with_target(false).init(),
-    }
 }
 
 fn fail(e: &dyn std::fmt::Display, input: bool) -> ExitCode {

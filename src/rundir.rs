@@ -51,8 +51,8 @@ pub fn status_name(s: Status) -> &'static str {
 /// Summary of the completion step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CompletionSummary {
-    /// Method used.
-    pub method: String,
+    /// Method used (its name in `state.json`).
+    pub method: crate::complete::Method,
     /// Cells in the table.
     pub cells: usize,
     /// Warnings the completion gave.

@@ -7,8 +7,6 @@
 //! `GONIO_METHOD=smoothed` completes every row (the fixed plans, the rounds' assessments and the
 //! active runs' tables) with the noise-aware method instead of the default.
 
-use std::time::Instant;
-
 use super::common::{self, errors, headline, quantile, Region};
 use gonio::active::{self, Context, Stop, Targets, Uncertainties};
 use gonio::complete::{complete, Method, Options};
@@ -67,34 +65,51 @@ pub fn run(model: &Model, noise: f64, seed: u64, hours: f64, targets: &Targets) 
     let mut batch = active::seed(&limits, hours, &motors, 1.0);
     let mut samples: Vec<Sample> = Vec::new();
     let mut planned: Vec<PlanPoint> = Vec::new();
-    let mut spent = 0.0;
-    let mut rounds = 0;
+    // The run's own round state machine (`ActiveState::close_round`), with the simulator's
+    // model measuring instead of an instrument: what is benchmarked is what runs.
+    let mut state = active::ActiveState {
+        hours,
+        targets: *targets,
+        round: 1,
+        planned_secs: plan::instrument_time(&batch, &motors, 1.0),
+        rounds: Vec::new(),
+        stop: None,
+    };
     let mut compute_share: f64 = 0.0;
-    let mut history: Vec<Uncertainties> = Vec::new();
-    let (stop, last) = loop {
-        rounds += 1;
-        spent += plan::instrument_time(&batch, &motors, 1.0);
+    let stop = loop {
         samples.extend(common::measure(
             &batch,
             model,
             noise,
-            seed * 1000 + rounds as u64,
+            seed * 1000 + state.round as u64,
         ));
         planned.extend(&batch);
-        let t = Instant::now();
-        let a = active::assess(&samples, method()).unwrap();
-        let decision = active::decide(&ctx, targets, (hours, spent), &history, &a, &planned);
-        history.push(a.u);
+        let decision = state
+            .close_round(
+                &ctx,
+                method(),
+                &samples,
+                &planned,
+                0.0,
+                samples.len(),
+                planned.len(),
+            )
+            .unwrap();
         match decision {
             Ok(next) => {
-                let secs = t.elapsed().as_secs_f64();
-                compute_share =
-                    compute_share.max(secs / plan::instrument_time(&next, &motors, 1.0));
+                let secs = plan::instrument_time(&next, &motors, 1.0);
+                let compute = state.latest().expect("recorded").compute_secs;
+                compute_share = compute_share.max(compute / secs);
+                state.begin_round(secs);
                 batch = next;
             }
-            Err(stop) => break (stop, a.u),
+            Err(stop) => {
+                state.stop_with(stop);
+                break stop;
+            }
         }
     };
+    let (rounds, spent, last) = (state.round, state.planned_secs, state.latest().unwrap().u);
     let done = complete(&tabulate(&samples), &options()).unwrap();
     Outcome {
         table: done.table,

@@ -43,8 +43,51 @@ use serde::Deserialize;
 use crate::angles::{RL30_PHR, RL30_TI, RL30_TR};
 use crate::table::{Axes, Subset};
 
-/// The built-in scenes.
-pub const PRESETS: [&str; 2] = ["rtable", "rl30m"];
+/// The built-in scenes, by name: what the road numbers read. One type for the scene a
+/// completion is limited to and the plan made for it ([`crate::plan::for_scene`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    /// The CIE r-table's lookups (observer at θr = 89°, tan γ ≤ 12).
+    RTable,
+    /// The RL 30 m geometry and the Qd observer's row.
+    Rl30m,
+}
+
+impl Preset {
+    /// Every preset.
+    pub const ALL: [Preset; 2] = [Preset::RTable, Preset::Rl30m];
+
+    /// Its name (`--scene NAME`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Preset::RTable => "rtable",
+            Preset::Rl30m => "rl30m",
+        }
+    }
+}
+
+impl std::fmt::Display for Preset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Preset {
+    type Err = crate::ParseNameError;
+    fn from_str(s: &str) -> Result<Preset, Self::Err> {
+        Preset::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| crate::ParseNameError {
+                what: "scene",
+                value: s.to_string(),
+                expected: "rtable or rl30m",
+            })
+    }
+}
+
+/// The built-in scenes' names.
+pub const PRESETS: [&str; 2] = [Preset::RTable.name(), Preset::Rl30m.name()];
 
 /// A box of directions.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -220,9 +263,15 @@ pub fn road_direction(p: [f64; 3], lum: [f64; 3], eye: [f64; 3]) -> Option<(f64,
 impl Scene {
     /// A built-in scene by name.
     pub fn preset(name: &str) -> Option<Scene> {
+        name.parse().ok().map(Scene::of_preset)
+    }
+
+    /// A built-in scene.
+    pub fn of_preset(preset: Preset) -> Scene {
         let tan12 = 12f64.atan().to_degrees();
-        match name {
-            "rtable" => Some(Scene {
+        let name = preset.name();
+        match preset {
+            Preset::RTable => Scene {
                 name: name.into(),
                 ranges: vec![Range {
                     ti: [0.0, tan12],
@@ -230,8 +279,8 @@ impl Scene {
                     tr: [crate::road::OBSERVER_TR; 2],
                 }],
                 ..Scene::default()
-            }),
-            "rl30m" => Some(Scene {
+            },
+            Preset::Rl30m => Scene {
                 name: name.into(),
                 geometries: vec![Geometry {
                     ti: RL30_TI,
@@ -244,8 +293,7 @@ impl Scene {
                     tr: [crate::road::QD_TR; 2],
                 }],
                 ..Scene::default()
-            }),
-            _ => None,
+            },
         }
     }
 

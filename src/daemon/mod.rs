@@ -62,10 +62,32 @@ pub const STATE_FILE: &str = "daemon-state.json";
 pub struct DaemonState {
     /// When it was written.
     pub updated: Option<Timestamp>,
-    /// (instrument, campaign, started) of every run in progress.
-    pub running: Vec<(String, String, Timestamp)>,
-    /// (instrument, campaign, why) of every queued run, in queue order.
-    pub queued: Vec<(String, String, String)>,
+    /// Every run in progress.
+    pub running: Vec<Running>,
+    /// Every queued run, in queue order.
+    pub queued: Vec<Queued>,
+}
+
+/// A run in progress, in `daemon-state.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Running {
+    /// The instrument.
+    pub instrument: String,
+    /// The campaign.
+    pub campaign: String,
+    /// When it started.
+    pub since: Timestamp,
+}
+
+/// A queued run, in `daemon-state.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Queued {
+    /// The instrument it waits for.
+    pub instrument: String,
+    /// The campaign.
+    pub campaign: String,
+    /// Why it runs (`"resume"`, `{"scheduled": time}`, `{"catch_up": time}`).
+    pub why: JobKind,
 }
 
 /// The wall clock the schedule is read against.
@@ -108,7 +130,8 @@ impl Clock for TokioClock {
 }
 
 /// Why a job is run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum JobKind {
     /// Continue a run left unfinished.
     Resume,
@@ -141,15 +164,15 @@ pub struct Job {
     pub kind: JobKind,
 }
 
-/// How a run ended, as the daemon logs it.
+/// How a run ended, as the daemon logs it: each with one line for the log.
 #[derive(Debug, Clone)]
-pub struct RunEnd {
+pub enum RunEnd {
     /// The run finished (table written).
-    pub completed: bool,
+    Completed(String),
     /// The run was interrupted by the daemon's stop (it resumes at the next start).
-    pub interrupted: bool,
-    /// One line for the log.
-    pub message: String,
+    Interrupted(String),
+    /// The run failed (resumable once the cause is mended).
+    Failed(String),
 }
 
 /// Runs one job; the real one is [`CampaignRunner`].
@@ -190,23 +213,16 @@ impl Runner for CampaignRunner {
             };
             let mut progress = crate::progress::Log::new();
             match run::run(&cfg, &campaign, opts, cancel, &mut progress).await {
-                Ok(out) => RunEnd {
-                    completed: true,
-                    interrupted: false,
-                    message: format!(
-                        "run {} completed: {} measured, {} failed, {} skipped; {}",
-                        out.state.run_id,
-                        out.state.done,
-                        out.state.failed,
-                        out.state.skipped,
-                        out.dir.display()
-                    ),
-                },
-                Err(e) => RunEnd {
-                    completed: false,
-                    interrupted: matches!(e, run::RunError::Interrupted { .. }),
-                    message: e.to_string(),
-                },
+                Ok(out) => RunEnd::Completed(format!(
+                    "run {} completed: {} measured, {} failed, {} skipped; {}",
+                    out.state.run_id,
+                    out.state.done,
+                    out.state.failed,
+                    out.state.skipped,
+                    out.dir.display()
+                )),
+                Err(e @ run::RunError::Interrupted { .. }) => RunEnd::Interrupted(e.to_string()),
+                Err(e) => RunEnd::Failed(e.to_string()),
             }
         })
     }
@@ -572,15 +588,16 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
         if matches!(job.kind, JobKind::Scheduled(_) | JobKind::CatchUp(_)) {
             self.settle_pending(&job.campaign);
         }
-        if end.completed {
-            tracing::info!(campaign = %job.campaign, "{}", end.message);
-        } else if end.interrupted {
-            tracing::warn!(
+        match end {
+            RunEnd::Completed(message) => tracing::info!(campaign = %job.campaign, "{message}"),
+            RunEnd::Interrupted(_) => tracing::warn!(
                 campaign = %job.campaign,
                 "run interrupted by the stop; the daemon resumes it when it starts again"
-            );
-        } else {
-            tracing::error!(campaign = %job.campaign, "run ended without a table: {}", end.message);
+            ),
+            RunEnd::Failed(message) => tracing::error!(
+                campaign = %job.campaign,
+                "run ended without a table: {message}"
+            ),
         }
     }
 
@@ -690,16 +707,22 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
                         .get(c)
                         .copied()
                         .unwrap_or(Timestamp::UNIX_EPOCH);
-                    (i.clone(), c.clone(), since)
+                    Running {
+                        instrument: i.clone(),
+                        campaign: c.clone(),
+                        since,
+                    }
                 })
                 .collect(),
             queued: self
                 .queues
                 .iter()
                 .flat_map(|(i, q)| {
-                    let tz = self.cfg.time_zone();
-                    q.iter()
-                        .map(move |j| (i.clone(), j.campaign.clone(), j.kind.describe(&tz)))
+                    q.iter().map(move |j| Queued {
+                        instrument: i.clone(),
+                        campaign: j.campaign.clone(),
+                        why: j.kind,
+                    })
                 })
                 .collect(),
         };
@@ -958,11 +981,7 @@ mod tests {
                 log.lock()
                     .unwrap()
                     .push((campaign.name.clone(), job.kind, t0, clock.now()));
-                RunEnd {
-                    completed: true,
-                    interrupted: false,
-                    message: String::new(),
-                }
+                RunEnd::Completed(String::new())
             })
         }
     }
@@ -1163,12 +1182,24 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         assert_eq!(state.running.len(), 1, "{state:?}");
         assert_eq!(
-            (state.running[0].0.as_str(), state.running[0].1.as_str()),
+            (
+                state.running[0].instrument.as_str(),
+                state.running[0].campaign.as_str()
+            ),
             ("sim", "a")
         );
         assert_eq!(state.queued.len(), 1);
-        assert_eq!(state.queued[0].1, "b");
-        assert!(state.queued[0].2.starts_with("due "), "{state:?}");
+        assert_eq!(state.queued[0].campaign, "b");
+        assert!(
+            matches!(state.queued[0].why, JobKind::Scheduled(_)),
+            "{state:?}"
+        );
+        // Named fields, in words (issue 28: it read `["sim","c","due …"]`).
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.contains("\"instrument\"") && text.contains("\"scheduled\""),
+            "{text}"
+        );
         tx.send(Control::Stop).await.unwrap();
         h.await.unwrap().expect("a clean stop");
         let state: DaemonState =
@@ -1399,7 +1430,7 @@ schedule = "*/10 * * * * *"
         let running: Vec<(&str, &str)> = now
             .running
             .iter()
-            .map(|(i, c, _)| (i.as_str(), c.as_str()))
+            .map(|r| (r.instrument.as_str(), r.campaign.as_str()))
             .collect();
         assert_eq!(running, [("one", "a"), ("two", "b")], "{now:?}");
         assert!(now.queued.is_empty(), "c's run is dropped: {now:?}");

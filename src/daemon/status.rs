@@ -26,15 +26,21 @@ pub fn status(cfg: &Config, last: usize) -> String {
                 .ok()
                 .and_then(|t| serde_json::from_str(&t).ok())
                 .unwrap_or_default();
-            for (inst, c, since) in &state.running {
+            for r in &state.running {
                 out.push_str(&format!(
-                    "  running: campaign {c} on instrument {inst} since {}\n",
-                    show(*since)
+                    "  running: campaign {} on instrument {} since {}\n",
+                    r.campaign,
+                    r.instrument,
+                    show(r.since)
                 ));
             }
-            for (inst, c, why) in &state.queued {
+            let tz = cfg.time_zone();
+            for q in &state.queued {
                 out.push_str(&format!(
-                    "  queued: campaign {c} for instrument {inst} ({why})\n"
+                    "  queued: campaign {} for instrument {} ({})\n",
+                    q.campaign,
+                    q.instrument,
+                    q.why.describe(&tz)
                 ));
             }
             if state.running.is_empty() && state.queued.is_empty() {

@@ -9,7 +9,7 @@ use futures::{SinkExt, StreamExt};
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio_util::codec::{Decoder, Encoder, Framed};
 
-use super::protocol::MAX_LINE;
+use super::protocol::{Idn, Query, MAX_LINE};
 
 /// One received line.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -96,9 +96,9 @@ pub enum LinkError {
     /// A reply arrived but was line noise.
     #[error("garbled reply")]
     Garbled,
-    /// The port is gone (EOF, EIO, hang-up).
+    /// The port is gone (EOF, EIO, hang-up), with the system's error.
     #[error("link lost: {0}")]
-    Disconnected(String),
+    Disconnected(#[source] io::Error),
     /// The line cannot be sent at all (too long, or several lines): a host bug, which neither
     /// a retry nor a reconnect can cure.
     #[error("cannot send '{0}': longer than the protocol's {MAX_LINE} bytes or multi-line")]
@@ -106,7 +106,15 @@ pub enum LinkError {
 }
 
 fn classify(e: io::Error) -> LinkError {
-    LinkError::Disconnected(e.to_string())
+    LinkError::Disconnected(e)
+}
+
+/// The end of the stream: the other side closed the link.
+fn ended() -> LinkError {
+    LinkError::Disconnected(io::Error::new(
+        io::ErrorKind::UnexpectedEof,
+        "end of stream",
+    ))
 }
 
 /// A framed link.
@@ -167,7 +175,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
                 Err(_) => return Ok(n),
                 Ok(Some(Ok(_))) => n += 1,
                 Ok(Some(Err(e))) => return Err(classify(e)),
-                Ok(None) => return Err(LinkError::Disconnected("end of stream".into())),
+                Ok(None) => return Err(ended()),
             }
         }
     }
@@ -181,13 +189,13 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
         is_identity: impl Fn(&str) -> bool,
         wait: Duration,
     ) -> Result<usize, LinkError> {
-        self.send("*IDN?").await?;
+        self.send(Idn::TEXT).await?;
         let deadline = tokio::time::Instant::now() + wait;
         let mut discarded = 0;
         loop {
             match tokio::time::timeout_at(deadline, self.next_frame()).await {
                 Err(_) => return Err(LinkError::Timeout(wait)),
-                Ok(None) => return Err(LinkError::Disconnected("end of stream".into())),
+                Ok(None) => return Err(ended()),
                 Ok(Some(Err(e))) => return Err(classify(e)),
                 Ok(Some(Ok(Line::Text(t)))) if is_identity(&t) => return Ok(discarded),
                 Ok(Some(Ok(_))) => {
@@ -208,7 +216,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Connection<T> {
         self.send(line).await?;
         match tokio::time::timeout(wait, self.next_frame()).await {
             Err(_) => Err(LinkError::Timeout(wait)),
-            Ok(None) => Err(LinkError::Disconnected("end of stream".into())),
+            Ok(None) => Err(ended()),
             Ok(Some(Err(e))) => Err(classify(e)),
             Ok(Some(Ok(Line::Text(t)))) => {
                 tracing::trace!(target: "gonio::wire", "< {t}");

@@ -41,7 +41,10 @@ use tokio_util::sync::CancellationToken;
 
 use super::connection::{Connection, LinkError};
 use super::profile::MotionProfile;
-use super::protocol::{self, DeviceError, ErrorClass, Identity, Limits};
+use super::protocol::{
+    self, Command, DeviceError, ErrorClass, Fetch, GoniAngl, GoniLim, Identity, Idn, Limits,
+    MeasInt, MeasLum, Opc, Query, SystErr, SystTime,
+};
 use super::serial::{self, OpenError};
 use crate::setting::SettingError;
 
@@ -292,10 +295,10 @@ impl std::ops::Add for RecoveryCounts {
     }
 }
 
-/// A step failed in a way worth retrying, or the link went down.
+/// A step failed in a way worth retrying, or the link went down (with the system's error).
 enum StepError {
     Retry(String),
-    Link(String),
+    Link(std::io::Error),
     Fatal(DriverError),
 }
 
@@ -416,7 +419,12 @@ impl<C: Connector> Instrument<C> {
                     match self.prepare().await {
                         Ok(()) => return Ok(()),
                         Err(StepError::Fatal(e)) => return Err(e),
-                        Err(StepError::Link(why) | StepError::Retry(why)) => {
+                        Err(e @ (StepError::Link(_) | StepError::Retry(_))) => {
+                            let why = match e {
+                                StepError::Link(io) => io.to_string(),
+                                StepError::Retry(why) => why,
+                                StepError::Fatal(_) => unreachable!("matched above"),
+                            };
                             tracing::warn!(
                                 "{}: link unusable after opening ({why})",
                                 self.connector.describe()
@@ -442,9 +450,7 @@ impl<C: Connector> Instrument<C> {
     /// lost its position.
     async fn prepare(&mut self) -> Result<(), StepError> {
         let quick = secs(self.settings.timeout_secs);
-        let reply = self
-            .ask_confirmed("*IDN?", quick, protocol::parse_identity)
-            .await?;
+        let reply = self.ask_confirmed::<Idn>(quick).await?;
         if let Some(was) = &self.identity {
             if *was != reply {
                 return Err(StepError::Fatal(DriverError::Replaced {
@@ -456,20 +462,10 @@ impl<C: Connector> Instrument<C> {
             tracing::info!("connected to {reply} on {}", self.connector.describe());
         }
         self.identity = Some(reply);
-        self.send("*CLS").await?;
-        let integration = self
-            .ask_confirmed("MEAS:INT?", quick, |r| match protocol::parse_number(r)? {
-                Some(t) if t > 0.0 => Ok(t),
-                _ => Err(protocol::ReplyError {
-                    expected: "an integration time",
-                    reply: r.to_string(),
-                }),
-            })
-            .await?;
+        self.send(Command::Cls).await?;
+        let integration = self.ask_confirmed::<MeasInt>(quick).await?;
         self.integration = integration;
-        let pos = self
-            .ask_retrying("GONI:ANGL?", quick, protocol::parse_position)
-            .await?;
+        let pos = self.ask::<GoniAngl>(quick).await?;
         self.position = pos;
         if pos.is_none() {
             self.home().await?;
@@ -478,17 +474,25 @@ impl<C: Connector> Instrument<C> {
     }
 
     fn conn_mut(&mut self) -> Result<&mut Connection<C::Io>, StepError> {
-        self.conn
-            .as_mut()
-            .ok_or_else(|| StepError::Link("not connected".into()))
+        self.conn.as_mut().ok_or_else(|| {
+            StepError::Link(std::io::Error::new(
+                std::io::ErrorKind::NotConnected,
+                "not connected",
+            ))
+        })
     }
 
-    /// Sends a command line (no reply expected), abandoned on cancellation.
-    async fn send(&mut self, line: &str) -> Result<(), StepError> {
+    /// Sends a command (no reply expected), abandoned on cancellation.
+    async fn send(&mut self, command: Command) -> Result<(), StepError> {
         let cancel = self.cancel.clone();
         let conn = self.conn_mut()?;
-        guarded(&cancel, conn.send(line)).await??;
+        guarded(&cancel, conn.send(&command.line())).await??;
         Ok(())
+    }
+
+    /// Query `Q`, retried on timeouts and garbage (see [`Instrument::ask_retrying`]).
+    async fn ask<Q: Query>(&mut self, wait: Duration) -> Result<Q::Reply, StepError> {
+        self.ask_retrying(Q::TEXT, wait, Q::parse).await
     }
 
     /// A query whose reply must parse, retried on timeouts and garbage (not across a lost link).
@@ -589,7 +593,7 @@ impl<C: Connector> Instrument<C> {
         let n = guarded(
             &cancel,
             conn.resync(
-                |line| match (&known, protocol::parse_identity(line)) {
+                |line| match (&known, Idn::parse(line)) {
                     (Some(k), Ok(id)) => *k == id,
                     (None, r) => r.is_ok(),
                     _ => false,
@@ -610,11 +614,7 @@ impl<C: Connector> Instrument<C> {
         let mut out = Vec::new();
         loop {
             let e = self
-                .ask_retrying(
-                    "SYST:ERR?",
-                    secs(self.settings.timeout_secs),
-                    protocol::parse_error,
-                )
+                .ask::<SystErr>(secs(self.settings.timeout_secs))
                 .await?;
             match e {
                 None => return Ok(out),
@@ -633,15 +633,7 @@ impl<C: Connector> Instrument<C> {
         let wait = self
             .settings
             .step_timeout(expected, self.settings.motion_timeout_secs);
-        self.ask_retrying("*OPC?", wait, |r| {
-            (r.trim() == "1")
-                .then_some(())
-                .ok_or_else(|| protocol::ReplyError {
-                    expected: "*OPC?'s 1",
-                    reply: r.to_string(),
-                })
-        })
-        .await
+        self.ask::<Opc>(wait).await
     }
 
     async fn home(&mut self) -> Result<(), StepError> {
@@ -651,36 +643,28 @@ impl<C: Connector> Instrument<C> {
             None => self.profile.home_secs,
         };
         self.position = None;
-        self.send("*RST").await?;
+        self.send(Command::Rst).await?;
         self.integration = RESET_INTEGRATION;
         self.wait_motion(expected.max(self.profile.home_secs))
             .await?;
         // Where homing parks the axes is the device's business: read it back.
         self.position = self
-            .ask_retrying(
-                "GONI:ANGL?",
-                secs(self.settings.timeout_secs),
-                protocol::parse_position,
-            )
+            .ask::<GoniAngl>(secs(self.settings.timeout_secs))
             .await?;
         Ok(())
     }
 
     /// A quick query that survives a lost link: reconnects (a bounded number of times) and
     /// asks again.
-    async fn ask_recovering<T>(
-        &mut self,
-        query: &str,
-        parse: impl Fn(&str) -> Result<T, protocol::ReplyError> + Copy,
-    ) -> Result<T, DriverError> {
+    async fn ask_recovering<Q: Query>(&mut self) -> Result<Q::Reply, DriverError> {
         let mut links = 0;
         loop {
             let wait = secs(self.settings.timeout_secs);
-            match self.ask_confirmed(query, wait, parse).await {
+            match self.ask_confirmed::<Q>(wait).await {
                 Ok(v) => return Ok(v),
                 Err(e) => {
                     links += 1;
-                    self.recover(e, query, links).await?
+                    self.recover(e, Q::TEXT, links).await?
                 }
             }
         }
@@ -689,31 +673,25 @@ impl<C: Connector> Instrument<C> {
     /// The device's limits (read until two replies agree: one digit changed on the line would
     /// skip or try points wrongly for the whole session).
     pub async fn limits(&mut self) -> Result<Limits, DriverError> {
-        self.ask_recovering("GONI:LIM?", protocol::parse_limits)
-            .await
+        self.ask_recovering::<GoniLim>().await
     }
 
     /// Instrument time the device accounted so far (s), if it reports one (read until two
     /// replies agree).
     pub async fn instrument_time(&mut self) -> Result<Option<f64>, DriverError> {
-        self.ask_recovering("SYST:TIME?", protocol::parse_number)
-            .await
+        self.ask_recovering::<SystTime>().await
     }
 
     /// A query read until two replies agree to the character (at most `retries` extra
     /// readings): the link has no checksum, and a flipped digit still parses.
-    async fn ask_confirmed<T>(
-        &mut self,
-        query: &str,
-        wait: Duration,
-        parse: impl Fn(&str) -> Result<T, protocol::ReplyError> + Copy,
-    ) -> Result<T, StepError> {
-        let text = |r: &str| parse(r).map(|_| r.trim().to_string());
+    async fn ask_confirmed<Q: Query>(&mut self, wait: Duration) -> Result<Q::Reply, StepError> {
+        let query = Q::TEXT;
+        let text = |r: &str| Q::parse(r).map(|_| r.trim().to_string());
         let mut seen: Vec<String> = Vec::new();
         for _ in 0..=self.settings.retries {
             let r = self.ask_retrying(query, wait, text).await?;
             if seen.contains(&r) {
-                return parse(&r).map_err(|e| StepError::Retry(e.to_string()));
+                return Q::parse(&r).map_err(|e| StepError::Retry(e.to_string()));
             }
             if !seen.is_empty() {
                 self.recovery.retries += 1;
@@ -761,7 +739,7 @@ impl<C: Connector> Instrument<C> {
                     "{}: link lost ({why}); reconnecting",
                     self.connector.describe()
                 );
-                self.lost(why)?;
+                self.lost(why.to_string())?;
                 self.recovery.reconnects += 1;
                 self.position = None;
                 self.reopen(false).await
@@ -840,13 +818,9 @@ impl<C: Connector> Instrument<C> {
         let target = [ti, phr, tr].map(protocol::round_angle);
         let at_target = |p: &[f64; 3]| p.iter().zip(&target).all(|(a, b)| (a - b).abs() <= 1.5e-3);
         let from = self.position;
-        self.send(&protocol::move_command(ti, phr, tr)).await?;
+        self.send(Command::Move(ti, phr, tr)).await?;
         let at = self
-            .ask_retrying(
-                "GONI:ANGL?",
-                secs(self.settings.timeout_secs),
-                protocol::parse_position,
-            )
+            .ask::<GoniAngl>(secs(self.settings.timeout_secs))
             .await?;
         let accepted = match at {
             None => {
@@ -879,11 +853,7 @@ impl<C: Connector> Instrument<C> {
         let wait = self
             .settings
             .step_timeout(self.integration, self.settings.measure_timeout_secs);
-        let (text, value) = self
-            .ask_retrying("MEAS:LUM?", wait, |r| {
-                protocol::parse_luminance(r).map(|v| (r.trim().to_string(), v))
-            })
-            .await?;
+        let protocol::Reading { text, value } = self.ask::<MeasLum>(wait).await?;
         match value {
             Some(first) => {
                 // Unasked lines from here to the position's reply (read by FETC?'s drain too)
@@ -935,7 +905,7 @@ impl<C: Connector> Instrument<C> {
     /// A device without `FETC?` (no reply and `-113` queued, found at the first try) is
     /// warned about once and its values are taken unconfirmed.
     async fn confirmed(&mut self, first: &str) -> Result<Option<f64>, StepError> {
-        let value = |t: &str| protocol::parse_luminance(t).ok().flatten();
+        let value = |t: &str| MeasLum::parse(t).ok().and_then(|r| r.value);
         if self.fetch == Some(false) {
             return Ok(value(first));
         }
@@ -944,11 +914,11 @@ impl<C: Connector> Instrument<C> {
         for _ in 0..self.settings.retries {
             let cancel = self.cancel.clone();
             let conn = self.conn_mut()?;
-            match guarded(&cancel, conn.query("FETC?", quick)).await? {
+            match guarded(&cancel, conn.query(Fetch::TEXT, quick)).await? {
                 Ok(r) => {
                     self.fetch = Some(true);
                     let r = r.trim().to_string();
-                    if protocol::parse_luminance(&r).is_err() {
+                    if Fetch::parse(&r).is_err() {
                         // Noise, or another query's line: realign, read again.
                         if let Err(LinkError::Disconnected(why)) = self.resync().await? {
                             return Err(StepError::Link(why));
@@ -1008,12 +978,10 @@ impl<C: Connector> Instrument<C> {
         let quick = secs(self.settings.timeout_secs);
         let cancel = self.cancel.clone();
         let conn = self.conn_mut()?;
-        let reply = guarded(&cancel, conn.query("GONI:ANGL?", quick)).await?;
+        let reply = guarded(&cancel, conn.query(GoniAngl::TEXT, quick)).await?;
         let clean = conn.unsolicited() == mark;
         match reply {
-            Ok(r) => {
-                Ok(clean && matches!(protocol::parse_position(&r), Ok(Some(p)) if at_target(&p)))
-            }
+            Ok(r) => Ok(clean && matches!(GoniAngl::parse(&r), Ok(Some(p)) if at_target(&p))),
             Err(e @ (LinkError::Disconnected(_) | LinkError::Unsendable(_))) => Err(e.into()),
             Err(_) => {
                 // Out of step: realign before the point is repeated.
@@ -1032,32 +1000,9 @@ mod tests {
     use gonio_sim::device::{Device, DeviceConfig};
     use gonio_sim::faults::FaultSpec;
     use gonio_sim::models::Model;
-    use gonio_sim::server::{serve, Speed};
     use std::sync::{Arc, Mutex};
 
-    /// Each `open` serves the same simulated device on a fresh in-memory duplex.
-    struct DuplexSim {
-        device: Arc<Mutex<Device>>,
-        opens: u32,
-    }
-
-    impl Connector for DuplexSim {
-        type Io = tokio::io::DuplexStream;
-
-        async fn open(&mut self) -> Result<Self::Io, OpenError> {
-            self.opens += 1;
-            let (host, dev) = tokio::io::duplex(4096);
-            let device = self.device.clone();
-            tokio::spawn(async move {
-                let _ = serve(&device, dev, Speed::Instant, &CancellationToken::new()).await;
-            });
-            Ok(host)
-        }
-
-        fn describe(&self) -> String {
-            "duplex".into()
-        }
-    }
+    use super::super::test_device::DuplexSim;
 
     fn sim(faults: &str) -> DuplexSim {
         let mut cfg = DeviceConfig::new(Model::preset("asphalt").unwrap());
@@ -1177,6 +1122,7 @@ mod tests {
             }
         }
         let flipped = device.lock().unwrap().faults.counts.flipped;
+        eprintln!("{measured} values journaled, all exact; {flipped} replies had a digit flipped");
         assert!(measured >= 2000, "{measured}");
         assert!(flipped > 200, "only {flipped} flips");
     }

@@ -12,3 +12,5 @@ pub mod driver;
 pub use gonio_core::plan::motion as profile;
 pub mod protocol;
 pub mod serial;
+#[cfg(test)]
+pub(crate) mod test_device;

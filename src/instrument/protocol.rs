@@ -1,5 +1,9 @@
 //! The instrument's SCPI-style protocol as the host speaks it (docs/protocol.md): commands,
 //! reply parsing and the error codes, typed.
+//!
+//! Each query is a type implementing [`Query`]: its wire text and its reply type, parsed by its
+//! own parser, so the driver cannot send one query and read its reply with another's parser;
+//! the commands without reply are [`Command`]s.
 
 use std::fmt;
 
@@ -212,6 +216,115 @@ pub fn parse_luminance(reply: &str) -> Result<Option<f64>, ReplyError> {
         return Err(bad(LUMINANCE, reply));
     }
     parse_number(t)
+}
+
+/// A query of the protocol (docs/protocol.md, "Commands"): the line sent, and what its one
+/// reply line means.
+pub trait Query {
+    /// The line sent.
+    const TEXT: &'static str;
+    /// What a reply means.
+    type Reply;
+    /// Reads the reply line.
+    fn parse(reply: &str) -> Result<Self::Reply, ReplyError>;
+}
+
+/// A reading as the line carried it and as a value: confirmations (`FETC?`) compare the text,
+/// digit for digit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reading {
+    /// The reply, trimmed.
+    pub text: String,
+    /// q (sr⁻¹), `None` for SCPI's not-a-number (a failed exposure).
+    pub value: Option<f64>,
+}
+
+fn reading(reply: &str) -> Result<Reading, ReplyError> {
+    Ok(Reading {
+        value: parse_luminance(reply)?,
+        text: reply.trim().to_string(),
+    })
+}
+
+macro_rules! query {
+    ($(#[$doc:meta])* $name:ident, $text:literal, $reply:ty, $parse:expr) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy)]
+        pub struct $name;
+        impl Query for $name {
+            const TEXT: &'static str = $text;
+            type Reply = $reply;
+            fn parse(reply: &str) -> Result<$reply, ReplyError> {
+                $parse(reply)
+            }
+        }
+    };
+}
+
+query!(
+    /// `*IDN?`: who the device is.
+    Idn, "*IDN?", Identity, parse_identity
+);
+query!(
+    /// `*OPC?`: `1` once all motion has finished.
+    Opc, "*OPC?", (), |r: &str| {
+        (r.trim() == "1")
+            .then_some(())
+            .ok_or_else(|| bad("*OPC?'s 1", r))
+    }
+);
+query!(
+    /// `SYST:ERR?`: the oldest queued error, `None` when the queue is empty.
+    SystErr, "SYST:ERR?", Option<DeviceError>, parse_error
+);
+query!(
+    /// `SYST:TIME?`: instrument time since power-on (s).
+    SystTime, "SYST:TIME?", Option<f64>, parse_number
+);
+query!(
+    /// `GONI:LIM?`: the reach.
+    GoniLim, "GONI:LIM?", Limits, parse_limits
+);
+query!(
+    /// `GONI:ANGL?`: the commanded position, `None` when not homed.
+    GoniAngl, "GONI:ANGL?", Option<[f64; 3]>, parse_position
+);
+query!(
+    /// `MEAS:INT?`: the integration time (s), positive.
+    MeasInt, "MEAS:INT?", f64, |r: &str| match parse_number(r)? {
+        Some(t) if t > 0.0 => Ok(t),
+        _ => Err(bad("an integration time", r)),
+    }
+);
+query!(
+    /// `MEAS:LUM?`: expose and read q.
+    MeasLum, "MEAS:LUM?", Reading, reading
+);
+query!(
+    /// `FETC?`: the last reading again, without a new exposure.
+    Fetch, "FETC?", Reading, reading
+);
+
+/// The commands without reply the host sends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    /// `*RST`: home the axes, integration time back to 1 s.
+    Rst,
+    /// `*CLS`: clear the error queue.
+    Cls,
+    /// `GONI:ANGL θi,φr,θr`: start a move ([`move_command`]).
+    Move(f64, f64, f64),
+}
+
+impl Command {
+    /// The line sent.
+    pub fn line(&self) -> String {
+        match *self {
+            Command::Rst => "*RST".into(),
+            Command::Cls => "*CLS".into(),
+            Command::Move(ti, phr, tr) => move_command(ti, phr, tr),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -110,7 +110,10 @@ pub enum RunError {
     },
     /// The completion failed (the raw data is kept).
     #[error("completion failed: {0}")]
-    Completion(String),
+    Completion(#[from] complete::CompleteError),
+    /// The completion's thread ended without a result (it panicked; the raw data is kept).
+    #[error("the completion stopped without a result")]
+    CompletionLost,
     /// A run cannot be resumed as its files or its campaign's config stand (a file edited or
     /// removed by hand, an active run whose config no longer has the active planner); nothing
     /// was measured.
@@ -134,6 +137,7 @@ impl RunError {
                 | RunError::EmptyPlan(_)
                 | RunError::PlanRequest(_)
                 | RunError::Unresumable { .. }
+                | RunError::Completion(complete::CompleteError::TooSparse { .. })
         )
     }
 }

@@ -57,7 +57,7 @@ pub(super) async fn finish(
             failed(state, Status::Interrupted, e)
         }
         Some(Err(_)) => {
-            let e = RunError::Completion("the completion stopped without a result".into());
+            let e = RunError::CompletionLost;
             failed(state, Status::Failed, e)
         }
         Some(Ok(Err(e))) => failed(state, Status::Failed, e),
@@ -130,16 +130,15 @@ pub(super) fn complete_run(
     state: &mut RunState,
 ) -> Result<Completed, RunError> {
     let raw_path = dir.join(files::RAW);
-    let samples = raw::read_raw(&raw_path, raw::Layout::Paper)
-        .map_err(|e| RunError::Completion(e.to_string()))?;
+    let samples =
+        raw::read_raw(&raw_path, raw::Layout::Paper).map_err(|e| RunError::Journal(e.into()))?;
     let options = Options {
         method: campaign.completion.method,
         grid: campaign.completion.grid.clone(),
     };
     let started = Instant::now();
     let tab = tabulate::tabulate(&samples);
-    let done =
-        complete::complete(&tab, &options).map_err(|e| RunError::Completion(e.to_string()))?;
+    let done = complete::complete(&tab, &options)?;
     let seconds = started.elapsed().as_secs_f64();
     for w in &done.warnings {
         tracing::warn!("completion: {w}");
@@ -159,7 +158,7 @@ pub(super) fn complete_run(
         crate::formats::radiance::write(&xml, &done.table, &campaign.sample).map_err(io(&xml))?;
     }
     state.completion = Some(CompletionSummary {
-        method: campaign.completion.method.to_string(),
+        method: campaign.completion.method,
         cells: done.table.len(),
         warnings: done.warnings,
         seconds,

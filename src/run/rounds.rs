@@ -23,7 +23,6 @@ impl ActiveLoop {
         dir: &Path,
         state: &mut RunState,
     ) -> Result<Option<Vec<PlanPoint>>, RunError> {
-        let started = Instant::now();
         let Some(a) = state.active.as_ref() else {
             return Ok(None);
         };
@@ -31,50 +30,33 @@ impl ActiveLoop {
             return Ok(None);
         }
         let samples = raw::read_raw(&dir.join(files::RAW), raw::Layout::Paper)
-            .map_err(|e| RunError::Completion(e.to_string()))?;
-        let assessed = active::assess(&samples, self.method)
-            .map_err(|e| RunError::Completion(e.to_string()))?;
+            .map_err(|e| RunError::Journal(e.into()))?;
         let limits = self.planner.limits();
         let ctx = active::Context {
             limits: &limits,
             motors: &self.motors,
             integration: self.planner.integration,
         };
-        let spent = a.spent(state.instrument_secs);
-        let earlier: Vec<active::Uncertainties> = a
-            .rounds
-            .iter()
-            .filter(|r| r.round < a.round)
-            .map(|r| r.u)
-            .collect();
-        let decision = active::decide(
-            &ctx,
-            &a.targets,
-            (a.hours, spent),
-            &earlier,
-            &assessed,
-            &self.planned,
-        );
-        let (done, planned) = (state.done, state.planned);
+        let (done, planned, reported) = (state.done, state.planned, state.instrument_secs);
         let a = state.active.as_mut().expect("checked above");
-        let round_points = planned - a.rounds.iter().map(|r| r.points).sum::<usize>();
-        if a.rounds.last().is_none_or(|r| r.round < a.round) {
-            a.rounds.push(active::RoundRecord {
-                round: a.round,
-                points: round_points,
-                measured: done,
-                instrument_secs: spent,
-                compute_secs: started.elapsed().as_secs_f64(),
-                u: assessed.u,
-            });
-        }
+        let decision = a.close_round(
+            &ctx,
+            self.method,
+            &samples,
+            &self.planned,
+            reported,
+            done,
+            planned,
+        )?;
+        let spent = a.spent(reported);
+        let u = a.latest().expect("recorded").u;
         tracing::info!(
             "round {} done ({} measured, {:.2} h of {} h): {}",
             a.round,
             done,
             spent / 3600.0,
             a.hours,
-            assessed.u.describe(&a.targets)
+            u.describe(&a.targets)
         );
         // The record is durable before the next round's plan exists: a crash between the two
         // leaves either no next plan (the choice is made again, the same from the same
@@ -96,8 +78,7 @@ impl ActiveLoop {
                     .map_err(io(dir))?;
                 let secs =
                     crate::plan::instrument_time(&batch, &self.motors, self.planner.integration);
-                a.round = n;
-                a.planned_secs += secs;
+                a.begin_round(secs);
                 state.planned += batch.len();
                 self.planned.extend(&batch);
                 tracing::info!(
@@ -108,7 +89,7 @@ impl ActiveLoop {
             }
             Err(stop) => {
                 tracing::info!("active run stops measuring: {stop}");
-                a.stop = Some(stop);
+                a.stop_with(stop);
                 None
             }
         };

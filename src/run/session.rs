@@ -83,23 +83,26 @@ pub(super) async fn acquire(
         connected: false,
         rounds: rounds.as_mut(),
     };
-    let result = if inst_cfg.is_sim() {
-        let sim = EmbeddedSim::start(&inst_cfg.simulator.clone().unwrap_or_default())
-            .await
-            .map_err(io(Path::new("embedded simulator")))?;
-        let inst = Instrument::new(sim.connector(), inst_cfg.driver.clone(), cancel.clone())
-            .with_profile(inst_cfg.profile);
-        let r = session.measure_all(inst, &todo).await;
-        let _ = sim.stop().await;
-        r
-    } else {
-        let port = SerialConnector {
-            path: PathBuf::from(&inst_cfg.port),
-            parity: inst_cfg.parity,
-        };
-        let inst = Instrument::new(port, inst_cfg.driver.clone(), cancel.clone())
-            .with_profile(inst_cfg.profile);
-        session.measure_all(inst, &todo).await
+    let result = match &inst_cfg.port {
+        crate::config::Port::Sim(settings) => {
+            let sim = EmbeddedSim::start(settings)
+                .await
+                .map_err(io(Path::new("embedded simulator")))?;
+            let inst = Instrument::new(sim.connector(), inst_cfg.driver.clone(), cancel.clone())
+                .with_profile(inst_cfg.profile);
+            let r = session.measure_all(inst, &todo).await;
+            let _ = sim.stop().await;
+            r
+        }
+        crate::config::Port::Serial { path, parity } => {
+            let port = SerialConnector {
+                path: path.clone(),
+                parity: *parity,
+            };
+            let inst = Instrument::new(port, inst_cfg.driver.clone(), cancel.clone())
+                .with_profile(inst_cfg.profile);
+            session.measure_all(inst, &todo).await
+        }
     };
     session.progress.end();
     match result {
@@ -301,26 +304,9 @@ mod tests {
     use super::*;
     use gonio_sim::device::{Device, DeviceConfig};
     use gonio_sim::models::Model;
-    use gonio_sim::server::{serve, Speed};
     use std::sync::{Arc, Mutex};
 
-    /// The simulated device on an in-memory duplex, a fresh one per `open`.
-    struct Duplex(Arc<Mutex<Device>>);
-
-    impl Connector for Duplex {
-        type Io = tokio::io::DuplexStream;
-        async fn open(&mut self) -> Result<Self::Io, crate::instrument::serial::OpenError> {
-            let (host, dev) = tokio::io::duplex(4096);
-            let device = self.0.clone();
-            tokio::spawn(async move {
-                let _ = serve(&device, dev, Speed::Instant, &CancellationToken::new()).await;
-            });
-            Ok(host)
-        }
-        fn describe(&self) -> String {
-            "duplex".into()
-        }
-    }
+    use crate::instrument::test_device::DuplexSim;
 
     /// The run loop alone, without a PTY or a process: every reachable point journaled once
     /// with the model's value, the unreachable ones in failed.txt, the counts in the state.
@@ -331,7 +317,10 @@ mod tests {
         let mut dc = DeviceConfig::new(model.clone());
         dc.noise = 0.0;
         let inst = Instrument::new(
-            Duplex(Arc::new(Mutex::new(Device::new(dc)))),
+            DuplexSim {
+                device: Arc::new(Mutex::new(Device::new(dc))),
+                opens: 0,
+            },
             Default::default(),
             CancellationToken::new(),
         );

@@ -30,8 +30,8 @@ use crate::tabulate::{self, Tabulated};
 use crate::ParseNameError;
 
 /// Completion method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
-#[serde(try_from = "String")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(try_from = "String", into = "String")]
 #[non_exhaustive]
 pub enum Method {
     /// The founding paper's method, reproduced as Scilab runs it.
@@ -65,6 +65,12 @@ impl Method {
             Method::Paper => GridSpec::Measured,
             Method::Hemisphere | Method::Smoothed => GridSpec::Adaptive,
         }
+    }
+}
+
+impl From<Method> for String {
+    fn from(m: Method) -> String {
+        m.to_string()
     }
 }
 

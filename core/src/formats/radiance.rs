@@ -58,7 +58,7 @@
 //! named geometries (near specular, the retro cone's rim, grazing, interior) and within 2.3 %
 //! at 600 random ones (median 0.4 %); a base of 2^−7 made 23 MB but missed a 3.6 % wiggle of
 //! the marking's table at grazing between two cells' centres. README.md ("Radiance") and
-//! `tests/radiance.rs` have the numbers.
+//! `tests/it/lighting_exports.rs` have the numbers.
 //!
 //! q < 0 (the paper's method can swing below zero at grazing) is written as 0, as Radiance's
 //! loader would clamp it; a value that is not finite is an error (`InvalidData`).

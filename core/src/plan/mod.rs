@@ -288,6 +288,7 @@ pub fn to_text(points: &[PlanPoint], comment: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::Preset;
 
     /// With the light (θi = 0) or the detector (θr = 0) along the normal every azimuth is
     /// the same geometry: the adaptive plan keeps three of them (0, 90, 180), not thirteen.
@@ -406,19 +407,18 @@ mod tests {
 
     #[test]
     fn scene_plans_are_reachable_and_say_what_is_extrapolated() {
-        let (rt, notes) = for_scene("rtable", &Limits::LAB).unwrap();
+        let (rt, notes) = for_scene(Preset::RTable, &Limits::LAB);
         assert!(rt.iter().all(|q| Limits::LAB.reachable(q.ti, q.phr, q.tr)));
         // 29 × 20 directions at θr = 89 plus the 88 row, less what the limits exclude.
         assert!((900..=1160).contains(&rt.len()), "{}", rt.len());
         assert!(rt.iter().all(|q| q.tr >= 88.0 || q.ti >= 88.0));
         assert!(notes[0].contains("tan γ = 11.5, 12"), "{notes:?}");
-        let (rl, notes) = for_scene("rl30m", &Limits::LAB).unwrap();
+        let (rl, notes) = for_scene(Preset::Rl30m, &Limits::LAB);
         assert!(rl.iter().all(|q| Limits::LAB.reachable(q.ti, q.phr, q.tr)));
         assert!(rl
             .iter()
             .any(|q| q.ti == 85.0 && q.tr == 87.71 && q.phr == 0.0));
         assert!(notes[0].contains("extrapolates θi from 85"), "{notes:?}");
-        assert!(for_scene("tunnel", &Limits::LAB).is_none());
     }
 
     #[test]

@@ -2,9 +2,10 @@
 
 use super::Limits;
 use crate::raw::PlanPoint;
+use crate::scene::Preset;
 
 /// A plan for what a built-in scene needs (`rtable` or `rl30m`, see [`crate::scene`]), and
-/// the lines saying what the completion will have to extrapolate; `None` for another name.
+/// the lines saying what the completion will have to extrapolate.
 ///
 /// - `rtable`: the r-table's own directions, observer at θr = 89° — every tan γ (θi = atan tan γ)
 ///   and every β (φr = 180 − β) — where the limits reach them directly or through
@@ -12,7 +13,7 @@ use crate::raw::PlanPoint;
 ///   grazing.
 /// - `rl30m`: the closest reachable points to the RL 30 m geometry (θi at its limit, θr 86–89°,
 ///   φr near 0) and the Qd observer's row (θr = 87.71°, every θi, φr every 15°).
-pub fn for_scene(name: &str, limits: &Limits) -> Option<(Vec<PlanPoint>, Vec<String>)> {
+pub fn for_scene(scene: Preset, limits: &Limits) -> (Vec<PlanPoint>, Vec<String>) {
     let mut points = Vec::new();
     let mut notes = Vec::new();
     let push = |ti: f64, phr: f64, tr: f64, points: &mut Vec<PlanPoint>| -> bool {
@@ -32,8 +33,8 @@ pub fn for_scene(name: &str, limits: &Limits) -> Option<(Vec<PlanPoint>, Vec<Str
             false
         }
     };
-    match name {
-        "rtable" => {
+    match scene {
+        Preset::RTable => {
             let mut missing = Vec::new();
             for t in crate::road::tan_gamma() {
                 let gamma = t.atan().to_degrees();
@@ -56,7 +57,7 @@ pub fn for_scene(name: &str, limits: &Limits) -> Option<(Vec<PlanPoint>, Vec<Str
                 ));
             }
         }
-        "rl30m" => {
+        Preset::Rl30m => {
             let top = limits.ti_max;
             for tr in [86.0, 86.5, 87.0, 87.71, 88.0, 88.5, 89.0] {
                 for phr in [0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0] {
@@ -79,7 +80,6 @@ pub fn for_scene(name: &str, limits: &Limits) -> Option<(Vec<PlanPoint>, Vec<Str
                 ));
             }
         }
-        _ => return None,
     }
     // Unique points (reciprocity may map two directions onto one).
     points.sort_by(|a, b| {
@@ -88,5 +88,5 @@ pub fn for_scene(name: &str, limits: &Limits) -> Option<(Vec<PlanPoint>, Vec<Str
             .then(a.tr.total_cmp(&b.tr))
     });
     points.dedup();
-    Some((points, notes))
+    (points, notes)
 }

@@ -768,6 +768,69 @@ impl ActiveState {
         self.rounds.last()
     }
 
+    /// Closes the round being measured — the round state machine's one step, the same for a
+    /// run (`gonio run`, the daemon) and the planner harness: `samples` (all measured so far)
+    /// are assessed with `method`, the round is recorded (once: a round a resumed run had
+    /// recorded already is not recorded twice), and the next round's batch is chosen from
+    /// `planned` (every point planned so far), or why the run stops.
+    ///
+    /// `reported` is the instrument time the device reported (s), `measured` and
+    /// `planned_points` the run's counts. The caller makes the record durable before it acts on
+    /// the decision ([`ActiveState::begin_round`] or [`ActiveState::stop_with`]), so that a
+    /// crash between the two leaves no round without its record.
+    #[allow(clippy::too_many_arguments)]
+    pub fn close_round(
+        &mut self,
+        ctx: &Context,
+        method: crate::complete::Method,
+        samples: &[crate::raw::Sample],
+        planned: &[PlanPoint],
+        reported: f64,
+        measured: usize,
+        planned_points: usize,
+    ) -> Result<Result<Vec<PlanPoint>, Stop>, crate::complete::CompleteError> {
+        let started = std::time::Instant::now();
+        let assessed = assess(samples, method)?;
+        let spent = self.spent(reported);
+        let earlier: Vec<Uncertainties> = self
+            .rounds
+            .iter()
+            .filter(|r| r.round < self.round)
+            .map(|r| r.u)
+            .collect();
+        let decision = decide(
+            ctx,
+            &self.targets,
+            (self.hours, spent),
+            &earlier,
+            &assessed,
+            planned,
+        );
+        let round_points = planned_points - self.rounds.iter().map(|r| r.points).sum::<usize>();
+        if self.rounds.last().is_none_or(|r| r.round < self.round) {
+            self.rounds.push(RoundRecord {
+                round: self.round,
+                points: round_points,
+                measured,
+                instrument_secs: spent,
+                compute_secs: started.elapsed().as_secs_f64(),
+                u: assessed.u,
+            });
+        }
+        Ok(decision)
+    }
+
+    /// The next round begins: its batch takes `secs` of instrument time by the motion profile.
+    pub fn begin_round(&mut self, secs: f64) {
+        self.round += 1;
+        self.planned_secs += secs;
+    }
+
+    /// The run stops measuring, for `stop`.
+    pub fn stop_with(&mut self, stop: Stop) {
+        self.stop = Some(stop);
+    }
+
     /// One line for `gonio status` and logs: round, stop and the targeted uncertainties.
     pub fn summary(&self) -> String {
         let mut s = format!("round {}", self.round);

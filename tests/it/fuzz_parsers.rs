@@ -306,7 +306,7 @@ fn config_files() {
                     for c in &cfg.campaigns {
                         let _ = cfg.schedule_of(c);
                         let (_, inst) = cfg.instrument_of(c);
-                        if let Some(sim) = &inst.simulator {
+                        if let gonio::config::Port::Sim(sim) = &inst.port {
                             gonio_sim::faults::FaultSpec::parse(&sim.faults).unwrap();
                             sim.speed.parse::<gonio_sim::server::Speed>().unwrap();
                         }

@@ -3,7 +3,7 @@
 //! that panicked, a run directory used by two processes, leftovers of `kill -9`, counters lost
 //! on failure, empty plans.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use gonio::rundir::{read_state, Status};
 
-use support::{gonio, quiet_run, run_ok};
+use crate::support::{gonio, quiet_run, run_ok};
 
 /// A config in `dir` with one instrument (`instrument` is its TOML body) and one campaign.
 fn config(dir: &Path, instrument: &str, campaign_extra: &str) -> PathBuf {
@@ -577,7 +577,10 @@ fn parity_is_configurable_for_serial_ports_only() {
     let out = gonio().arg("run").arg(&cfg).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("instruments.i.parity"), "{err}");
+    assert!(
+        err.contains("instruments.i") && err.contains("parity: only for a serial port"),
+        "{err}"
+    );
 }
 
 /// Item 11: `gonio rtable` took non-physical tables: one cell at 1e308 gave Qd = inf, 5e-324
@@ -809,4 +812,74 @@ fn instrument_time_survives_a_device_power_cycle() {
         "{}",
         state.instrument_secs
     );
+}
+
+/// Item 12: a campaign directory that is a symbolic link leading nowhere (dangling, or a loop)
+/// read "File exists"; a driver timeout of 1e-320 s was accepted (every query then timed out at
+/// once). Both are config errors naming the key, exit 2.
+#[test]
+fn a_dangling_campaign_link_and_a_subnormal_timeout_are_named() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config(d.path(), SIM, "plan = \"plan.txt\"");
+    std::fs::create_dir_all(d.path().join("runs")).unwrap();
+    std::os::unix::fs::symlink(d.path().join("gone"), d.path().join("runs").join("c")).unwrap();
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("symbolic link") && err.contains("gone") && !err.contains("File exists"),
+        "{err}"
+    );
+    let e = tempfile::tempdir().unwrap();
+    let cfg = config(
+        e.path(),
+        &format!("{SIM}\n[instruments.i.driver]\ntimeout_secs = 1e-320"),
+        "plan = \"plan.txt\"",
+    );
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("timeout_secs") && err.contains("0.001"),
+        "{err}"
+    );
+}
+
+/// Item 12: a full disk (here a 1 MB tmpfs as the output directory: the journals fit, the
+/// tables do not) named the run directory rather than the file that could not be written, and
+/// left state.json "running". Needs root to mount the tmpfs; skipped (said) otherwise.
+#[test]
+fn a_full_disk_names_the_file_and_marks_the_run_failed() {
+    let d = tempfile::tempdir().unwrap();
+    let runs = d.path().join("runs");
+    std::fs::create_dir_all(&runs).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
+        .arg(&runs)
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+        return;
+    }
+    struct Unmount(PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let _unmount = Unmount(runs.clone());
+    let cfg = config(d.path(), SIM, "plan = \"plan.txt\"");
+    let out = gonio().arg("run").arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    let run = &run_dirs(d.path())[0];
+    assert!(
+        err.contains(&run.join("table.bsdf").display().to_string())
+            || err.contains(&run.join("table.tsv").display().to_string()),
+        "names the file: {err}"
+    );
+    assert_eq!(read_state(run).unwrap().status, Status::Failed);
+    assert_eq!(raw_lines(run), PLAN_POINTS, "the measurements are kept");
 }

@@ -12,12 +12,12 @@ use gonio::raw::{read_plan, read_raw, Layout, PlanPoint};
 use gonio::rundir::{files, read_state, Status};
 use gonio::tabulate::{key, Key};
 
-mod support;
+use crate::support;
 
 /// Short timeouts, so that the dropped replies of a faulty link cost little wall time.
 const FAST_DRIVER: &str = "timeout_secs = 0.3\nmotion_timeout_secs = 1.0\nmeasure_timeout_secs = 1.0\nretry_initial_secs = 0.001";
 
-use support::{gonio, quiet_run, run_ok};
+use crate::support::{gonio, quiet_run, run_ok};
 
 /// A config in `dir`: one campaign `c` with an active planner of `hours` and `planner_extra`
 /// settings, on `instrument`.

@@ -8,9 +8,7 @@ use std::time::{Duration, Instant};
 use gonio::raw::{read_plan, read_raw, Layout};
 use gonio::rundir::{read_state, Status};
 
-mod support;
-
-use support::{gonio, quiet_run, run_ok};
+use crate::support::{gonio, quiet_run, run_ok};
 
 /// A config in `dir` running `plan` on the embedded simulator with `sim` settings.
 fn config(dir: &Path, plan: &str, sim: &str, driver: &str) -> PathBuf {

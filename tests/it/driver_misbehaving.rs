@@ -2,13 +2,13 @@
 //! device shows: each test is the regression test of one hardening item (issue 20) and failed
 //! on the driver before it.
 
-mod support;
+use crate::support;
 
 use std::time::Duration;
 
+use crate::support::{truth, Script, ScriptedDevice};
 use gonio::instrument::driver::{DriverError, DriverSettings, Instrument, PointOutcome};
 use gonio::instrument::profile::MotionProfile;
-use support::{truth, Script, ScriptedDevice};
 use tokio_util::sync::CancellationToken;
 
 fn driver(

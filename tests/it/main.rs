@@ -1,0 +1,21 @@
+//! gonio's black-box tests, one binary (one link instead of one per file): each module is a
+//! concern — the CLI, runs and their resumption, the daemon, the driver against misbehaving
+//! devices, the exports other programs read, fuzzing of every parser — and `support` holds the
+//! scripted device and the CLI helpers they share.
+
+mod support;
+
+mod active_run;
+mod cli_complete;
+mod cli_plan;
+mod daemon;
+mod driver_misbehaving;
+mod fuzz_parsers;
+mod hardening;
+mod lighting_exports;
+mod paper_fidelity;
+mod rtable_join;
+mod run_campaign;
+mod scene;
+mod smoothing;
+mod stress;

@@ -425,11 +425,153 @@ fn timing(regions: &[Region]) {
     }
 }
 
+/// Issue 30: the held-out markings completed without and with a simulated RL 30 m reading
+/// (`Model::retroreflectometer`, 5 % noise, its own seed per draw), paper plan and 40 % plan,
+/// default method, five draws. Per surface × plan: RL 30 m (median error, worst |ln error| in
+/// units of the stated u), the retro-grazing region (θi, θr ≥ 80°, within 5° of retro: median,
+/// and with the reading the ratio to without), each other region's headline change, and the
+/// coverage of ±u at RL and in the retro-grazing region.
+fn readings(regions: &[Region]) {
+    use gonio::complete::complete_with_readings;
+    use gonio::readings::Reading;
+    const READING_NOISE: f64 = 0.05;
+    let mut rng_pts = Vec::new();
+    {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(30);
+        while rng_pts.len() < 400 {
+            let ti: f64 = rng.gen_range(80.0..89.5);
+            let tr: f64 = (ti + rng.gen_range(-5.0..5.0)).clamp(80.0, 89.5);
+            let phr: f64 = rng.gen_range(0.0..20.0);
+            if tr >= 80.0 && retro_angle(ti, phr, tr) < 5.0 {
+                rng_pts.push((ti, phr, tr));
+            }
+        }
+    }
+    let rg = Region {
+        name: "retro-grazing",
+        points: rng_pts,
+    };
+    let paper = plan::paper_grid(&Limits::LAB);
+    let plans: Vec<(&str, Vec<PlanPoint>)> = vec![
+        ("paper", paper.clone()),
+        (
+            "adaptive 40 %",
+            plan::adaptive(&Limits::LAB, paper.len() * 40 / 100),
+        ),
+    ];
+    println!("\n### Held-out markings with a simulated RL 30 m reading ({DRAWS} draws, 2 % gonio noise, 5 % reading noise)\n");
+    println!("| surface | plan | readings | RL 30 m median / worst | RL worst |ln err| / u | retro-grazing median / p95 | {} | coverage RL / retro-grazing |", regions.iter().filter(|r| r.name != "RL 30 m").map(|r| format!("{} (headline)", r.name)).collect::<Vec<_>>().join(" | "));
+    println!(
+        "|---|---|---|---|---|---|{}---|",
+        "---|".repeat(regions.len() - 1)
+    );
+    let opts = Options::default();
+    let names: &[&str] = if std::env::var("GONIO_SET").is_ok_and(|v| v == "tuning") {
+        &[
+            "marking",
+            "marking-cusp",
+            "marking-lorentz",
+            "marking-narrowing",
+        ]
+    } else {
+        &["marking-beads", "marking-double", "marking-worn"]
+    };
+    println!(
+        "({} set)",
+        if names.len() == 4 {
+            "tuning"
+        } else {
+            "held-out"
+        }
+    );
+    for &name in names {
+        let model = Model::preset(name).unwrap();
+        for (pname, points) in &plans {
+            let mut rows: Vec<Vec<(BrdfTable, Option<BrdfTable>)>> = vec![Vec::new(), Vec::new()];
+            for seed in 1..=DRAWS {
+                let tab = tabulate(&common::measure(points, &model, NOISE, seed));
+                let rl = model.retroreflectometer(READING_NOISE, 1000 + seed);
+                for (w, rd) in [vec![], vec![Reading::rl30m(rl, READING_NOISE)]]
+                    .iter()
+                    .enumerate()
+                {
+                    let (c, _) = complete_with_readings(&tab, &opts, None, rd).unwrap();
+                    rows[w].push((c.table, c.u));
+                }
+            }
+            let mut base = Vec::new();
+            for (w, done) in rows.iter().enumerate() {
+                let rl = RegionScore::of(done, &model, &regions[2]);
+                let rgs = RegionScore::of(done, &model, &rg);
+                let truth = model.q(88.76, 0.0, 87.71);
+                let worst_z = done
+                    .iter()
+                    .map(|(t, u)| {
+                        let u = u.as_ref().unwrap().lookup(88.76, 0.0, 87.71);
+                        (t.lookup(88.76, 0.0, 87.71) / truth).ln().abs() / u
+                    })
+                    .fold(0.0, f64::max);
+                let others: Vec<f64> = regions
+                    .iter()
+                    .filter(|r| r.name != "RL 30 m")
+                    .map(|r| RegionScore::of(done, &model, r).headline(r.name))
+                    .collect();
+                let cov =
+                    |s: &RegionScore| s.covered.map_or(0.0, |(i, t)| 100.0 * i as f64 / t as f64);
+                let rg_med = quantile(&rgs.errors, 0.5);
+                let others_cell: Vec<String> = others
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| {
+                        if w == 0 {
+                            format!("{:.2} %", 100.0 * v)
+                        } else {
+                            let b: &Vec<f64> = &base;
+                            format!("{:.2} % ({:+.2} pp)", 100.0 * v, 100.0 * (v - b[i + 1]))
+                        }
+                    })
+                    .collect();
+                let rg_cell = if w == 0 {
+                    format!(
+                        "{:.1} / {:.1} %",
+                        100.0 * rg_med,
+                        100.0 * quantile(&rgs.errors, 0.95)
+                    )
+                } else {
+                    format!(
+                        "{:.1} / {:.1} % (× {:.2})",
+                        100.0 * rg_med,
+                        100.0 * quantile(&rgs.errors, 0.95),
+                        rg_med / base[0]
+                    )
+                };
+                println!(
+                    "| {name} | {pname} | {} | {} | {:.2} | {rg_cell} | {} | {:.0} / {:.0} % |",
+                    if w == 0 { "none" } else { "RL 5 %" },
+                    rl.cell(),
+                    worst_z,
+                    others_cell.join(" | "),
+                    cov(&rl),
+                    cov(&rgs)
+                );
+                if w == 0 {
+                    base = std::iter::once(rg_med).chain(others).collect();
+                }
+            }
+        }
+    }
+}
+
 fn main() {
     // `cargo bench` passes --bench; a name filter is ignored.
     let regions = common::regions(2);
     let set = std::env::var("GONIO_SET").unwrap_or_else(|_| "all".into());
     let on = |k: &str| std::env::var(k).is_ok_and(|v| v == "1");
+    if on("GONIO_READINGS") {
+        readings(&regions);
+        return;
+    }
     if set == "all" || set == "held-out" {
         zoo_table("Held-out", Model::HELD_OUT, &regions);
     }

@@ -136,6 +136,13 @@ pub struct CompleteArgs {
     /// the partial table goes to --table.
     #[arg(long)]
     pub scene: Option<String>,
+    /// A reading of another instrument fused into the table as a measured value, with its
+    /// relative (`±5%`) or absolute (`±15`) standard uncertainty: `rl30m=312±5%` (RL 30 m,
+    /// mcd·m⁻²·lx⁻¹), `qd=130±5%` (mcd·m⁻²·lx⁻¹) or `point=θi,φr,θr:q±u%[@entrance,observation]`
+    /// (q in sr⁻¹, aperture half-widths in degrees). Repeatable; added to those of a
+    /// `readings.txt` next to RAW.
+    #[arg(long = "reading", value_name = "READING")]
+    pub readings: Vec<String>,
 }
 
 impl CompleteArgs {
@@ -161,6 +168,7 @@ impl CompleteArgs {
             radiance: self.radiance,
             name: self.name,
             scene,
+            readings: self.readings,
         })
     }
 }

@@ -29,6 +29,37 @@ pub struct CompleteJob {
     pub name: Option<String>,
     /// Compute only what this scene looks up.
     pub scene: Option<crate::scene::Scene>,
+    /// Readings given on the command line (`--reading`), in the text form of
+    /// [`crate::readings::parse`]; those of a `readings.txt` next to the raw file come first.
+    pub readings: Vec<String>,
+}
+
+/// The readings of a completion: a `readings.txt` next to the raw file (a run directory
+/// records its readings there), then `flags`; each checked, errors naming the file and line
+/// or `--reading`.
+pub fn gather_readings(
+    raw: &Path,
+    flags: &[String],
+) -> Result<Vec<crate::readings::Reading>, CommandError> {
+    let file = raw.with_file_name(crate::readings::FILE_NAME);
+    let mut out = match std::fs::read_to_string(&file) {
+        Ok(text) => crate::readings::parse_file(&text, &file)
+            .map_err(|e| CommandError::Usage(e.to_string()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => {
+            return Err(CommandError::Usage(format!(
+                "cannot read {}: {e}",
+                file.display()
+            )))
+        }
+    };
+    for f in flags {
+        out.push(
+            crate::readings::parse(f, "--reading")
+                .map_err(|e| CommandError::Usage(e.to_string()))?,
+        );
+    }
+    Ok(out)
 }
 
 /// Errors of a command. Input errors (bad files) are told apart so the binary exits with 2.
@@ -213,9 +244,11 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             job.raw.display()
         ));
     }
+    let readings = gather_readings(&job.raw, &job.readings)?;
     let started = Instant::now();
     let tab = tabulate::tabulate(&samples);
-    let done = complete::complete_for(&tab, &job.options, job.scene.as_ref())?;
+    let (done, fused) =
+        complete::complete_with_readings(&tab, &job.options, job.scene.as_ref(), &readings)?;
     let elapsed = started.elapsed();
     let t = &done.table;
     let mut lines = vec![
@@ -240,6 +273,13 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
             elapsed.as_secs_f64() * 1e3
         ),
     ];
+    if !fused.is_empty() {
+        lines.push(format!(
+            "readings fused as measured values (table before and after, residual in units of \
+             u):\n{}",
+            crate::hemisphere::fusion::to_markdown(&fused).trim_end()
+        ));
+    }
     let summary = Instant::now();
     if let Some(w) = tab.worst_reciprocity {
         lines.push(format!(
@@ -571,10 +611,51 @@ pub fn rtable_file(
         })?;
     }
     Ok(format!(
-        "{}\n{}",
+        "{}\n{}{}",
         ind.to_markdown_with(ind_u.as_ref()),
-        rt.to_text()
+        rt.to_text(),
+        readings_section(table, &t, u.as_ref())?
     ))
+}
+
+/// `gonio rtable`'s section on the readings of a `readings.txt` next to the table: each
+/// reading, the table's value at its geometry (and, in a run directory whose `state.json`
+/// recorded the fusion, the value before it), and the residual in units of the reading's u.
+fn readings_section(
+    table_path: &Path,
+    t: &crate::table::BrdfTable,
+    u: Option<&crate::table::BrdfTable>,
+) -> Result<String, CommandError> {
+    let readings = gather_readings(table_path, &[])?;
+    let Some(u) = u.filter(|_| !readings.is_empty()) else {
+        return Ok(String::new());
+    };
+    let records: Vec<crate::rundir::ReadingRecord> = table_path
+        .parent()
+        .and_then(|d| crate::rundir::read_state(d).ok())
+        .and_then(|s| s.completion)
+        .map(|c| c.readings)
+        .unwrap_or_default();
+    let mut s = String::from(
+        "\nReadings (readings.txt): the table's value at each geometry, aperture-averaged\n\
+         | reading | table before fusion | table | residual (reading's u) |\n|---|---|---|---|\n",
+    );
+    for r in &readings {
+        let (v, uv) = crate::hemisphere::fusion::value_at(t, u, r);
+        let before = records
+            .iter()
+            .find(|x| x.reading == r.to_text())
+            .map_or("–".to_string(), |x| {
+                format!("{:.4} ± {:.1} %", x.before, 100.0 * x.u_before)
+            });
+        s.push_str(&format!(
+            "| `{}` | {before} | {v:.4} ± {:.1} % | {:+.2} u |\n",
+            r.to_text(),
+            100.0 * uv,
+            (r.value / v).ln() / r.u
+        ));
+    }
+    Ok(s)
 }
 
 /// Runs `gonio plot`: the PNG plots of a completed table, with the raw measurements drawn over

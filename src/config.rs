@@ -162,6 +162,86 @@ pub struct Campaign {
     /// Completion settings.
     #[serde(default)]
     pub completion: CompletionConfig,
+    /// Readings of other instruments fused into the completion (`[campaign.readings]`).
+    #[serde(default)]
+    pub readings: Option<ReadingsConfig>,
+}
+
+/// `[campaign.readings]`: `rl30m = { value = 312, u = 0.05 }` (mcd·m⁻²·lx⁻¹, relative
+/// standard uncertainty), `qd = { … }`, and any geometry as `[[campaign.readings.point]]`
+/// `ti, phr, tr, q` (sr⁻¹), `u`, optional `aperture = [entrance, observation]` (half-widths,
+/// degrees).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ReadingsConfig {
+    /// RL 30 m.
+    #[serde(default)]
+    pub rl30m: Option<ValueU>,
+    /// Qd.
+    #[serde(default)]
+    pub qd: Option<ValueU>,
+    /// q at other geometries.
+    #[serde(default)]
+    pub point: Vec<PointReading>,
+}
+
+/// A value and its relative standard uncertainty.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ValueU {
+    /// The value (mcd·m⁻²·lx⁻¹).
+    pub value: f64,
+    /// Relative standard uncertainty (0.05 = 5 %).
+    pub u: f64,
+}
+
+/// q read at one geometry.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PointReading {
+    /// θi (degrees).
+    pub ti: f64,
+    /// φr (degrees).
+    pub phr: f64,
+    /// θr (degrees).
+    pub tr: f64,
+    /// q (sr⁻¹).
+    pub q: f64,
+    /// Relative standard uncertainty.
+    pub u: f64,
+    /// Entrance and observation half-widths (degrees).
+    #[serde(default)]
+    pub aperture: Option<[f64; 2]>,
+}
+
+impl ReadingsConfig {
+    /// The readings, each checked; errors name `key` and the reading's own key.
+    pub fn readings(&self, key: &str) -> Result<Vec<crate::readings::Reading>, ConfigError> {
+        use crate::readings::{Aperture, Reading};
+        let mut out = Vec::new();
+        let mut push = |r: Reading, k: String| {
+            r.check(&k)
+                .map(|r| out.push(r))
+                .map_err(|e| ConfigError::new(Path::new(""), Some(e.origin), e.message))
+        };
+        if let Some(v) = self.rl30m {
+            push(Reading::rl30m(v.value, v.u), format!("{key}.rl30m"))?;
+        }
+        if let Some(v) = self.qd {
+            push(Reading::qd(v.value, v.u), format!("{key}.qd"))?;
+        }
+        for (n, p) in self.point.iter().enumerate() {
+            let aperture = p.aperture.map(|[entrance, observation]| Aperture {
+                entrance,
+                observation,
+            });
+            push(
+                Reading::point(p.ti, p.phr, p.tr, p.q, p.u, aperture),
+                format!("{key}.point[{n}]"),
+            )?;
+        }
+        Ok(out)
+    }
 }
 
 /// A plan made by the planner (`gonio plan`'s options).
@@ -377,6 +457,10 @@ impl Config {
             let key = format!("campaign[{i}] ('{}')", c.name);
             check_name(&c.name).map_err(|e| at(format!("{key}.name"), e.to_string()))?;
             check_name(&c.sample).map_err(|e| at(format!("{key}.sample"), e.to_string()))?;
+            if let Some(r) = &c.readings {
+                r.readings(&format!("{key}.readings"))
+                    .map_err(|e| at(e.key.clone().unwrap_or_default(), e.message.clone()))?;
+            }
             if !seen.insert(c.name.clone()) {
                 return Err(at(
                     format!("{key}.name"),

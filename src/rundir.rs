@@ -63,6 +63,29 @@ pub struct CompletionSummary {
     /// it was recorded, and when too few pairs were measured both ways).
     #[serde(default)]
     pub noise: Option<crate::tabulate::NoiseEstimate>,
+    /// The readings fused (issue 30), each with the table's value at its geometry before and
+    /// after; absent when there were none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub readings: Vec<ReadingRecord>,
+}
+
+/// One reading fused into a run's completion, as `state.json` records it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReadingRecord {
+    /// The reading in its text form (`rl30m=312±5%`).
+    pub reading: String,
+    /// The table's value at its geometry before fusion (the reading's unit).
+    pub before: f64,
+    /// … and after.
+    pub after: f64,
+    /// The table's relative u there before and after.
+    pub u_before: f64,
+    /// …
+    pub u_after: f64,
+    /// ln(reading / after) in units of the reading's u.
+    pub residual_u: f64,
+    /// How it was fused.
+    pub through: String,
 }
 
 /// `state.json`.

@@ -14,6 +14,7 @@
 //!   θi, and reciprocity.
 //! - [`table`]: the completed table, its axes and subsets, trilinear lookup, ρ(θi).
 //! - [`scene`]: scenes (ranges, geometries, road layouts) and the cells they need.
+//! - [`readings`]: other instruments' readings (RL 30 m, Qd, q at a geometry) fused as measured points.
 //! - [`road`]: road-lighting outputs: CIE r-table, Q0, S1, S2, classes, Qd, RL.
 //! - [`formats`]: adapted Radiant BSDF, Zemax BSDF, TSV, DIALux r-table, Radiance XML BSDF.
 //! - [`atomic`]: atomic, fsynced file writes (every output goes through it).
@@ -28,6 +29,7 @@ pub use complete::hemisphere;
 pub mod interp;
 pub mod plan;
 pub mod raw;
+pub mod readings;
 pub mod road;
 pub mod scene;
 pub mod setting;

@@ -72,6 +72,21 @@ impl BrdfTable {
 
     /// Trilinear interpolation, as lighting software reads a table; clamped to the grid.
     pub fn lookup(&self, ti: f64, phr: f64, tr: f64) -> f64 {
+        self.lookup_with(ti, phr, tr, |_, _, _, q| q)
+    }
+
+    /// [`lookup`](Self::lookup) of the table with each cell's value replaced by
+    /// `f(i, j, k, q)`: the same corners and weights, for a correction that is known per cell.
+    #[inline]
+    pub fn lookup_with(
+        &self,
+        ti: f64,
+        phr: f64,
+        tr: f64,
+        f: impl Fn(usize, usize, usize, f64) -> f64,
+    ) -> f64 {
+        // The same arithmetic as before `lookup` was written through this (w·q summed in the
+        // same order), so its values are unchanged to the bit.
         let (i0, i1, wi) = bracket(&self.ti, ti);
         let (j0, j1, wj) = bracket(&self.phr, phr);
         let (k0, k1, wk) = bracket(&self.tr, tr);
@@ -81,7 +96,7 @@ impl BrdfTable {
                 for (k, c) in [(k0, 1.0 - wk), (k1, wk)] {
                     let w = a * b * c;
                     if w != 0.0 {
-                        v += w * self.q[[i, j, k]];
+                        v += w * f(i, j, k, self.q[[i, j, k]]);
                     }
                 }
             }

@@ -43,6 +43,10 @@ struct Args {
     /// Faults, e.g. `drop=0.01,garble=0.01,reset=0.001,disconnect=0.001`.
     #[arg(long, default_value = "")]
     faults: String,
+    /// Instead of serving: print what a portable retroreflectometer reads on the sample, RL 30 m
+    /// in mcd·m⁻²·lx⁻¹ (the standard's apertures), with this relative noise (seeded by --seed).
+    #[arg(long, value_name = "NOISE")]
+    retroreflectometer: Option<f64>,
 }
 
 /// Exit codes as `gonio`'s: 2 when the arguments are at fault, 1 when serving failed. The
@@ -67,6 +71,16 @@ fn main() -> std::process::ExitCode {
 /// The device configuration the arguments ask for, or what is wrong with them (the `--link`
 /// path included).
 fn check_args(args: &Args) -> anyhow::Result<DeviceConfig> {
+    if let Some(noise) = args.retroreflectometer {
+        let Some(model) = Model::preset(&args.sample) else {
+            bail!("unknown sample '{}'", args.sample);
+        };
+        if !(noise.is_finite() && (0.0..1.0).contains(&noise)) {
+            bail!("--retroreflectometer takes a relative noise from 0 to 1");
+        }
+        println!("{:.1}", model.retroreflectometer(noise, args.seed));
+        std::process::exit(0);
+    }
     if !args.pty {
         bail!("nothing to serve on: pass --pty");
     }

@@ -136,10 +136,27 @@ pub(super) fn complete_run(
         method: campaign.completion.method,
         grid: campaign.completion.grid.clone(),
     };
+    // The campaign's readings, recorded next to the journal (where `gonio complete` of the run
+    // directory finds them); without any, a readings file put there by hand.
+    let readings_path = dir.join(crate::readings::FILE_NAME);
+    let readings = match &campaign.readings {
+        Some(r) => {
+            let v = r
+                .readings(&format!("campaign '{}'.readings", campaign.name))
+                .map_err(|e| RunError::Completion(e.to_string()))?;
+            if !v.is_empty() {
+                crate::atomic::write(&readings_path, crate::readings::to_file(&v).as_bytes())
+                    .map_err(io(&readings_path))?;
+            }
+            v
+        }
+        None => crate::commands::gather_readings(&raw_path, &[])
+            .map_err(|e| RunError::Completion(e.to_string()))?,
+    };
     let started = Instant::now();
     let tab = tabulate::tabulate(&samples);
-    let done =
-        complete::complete(&tab, &options).map_err(|e| RunError::Completion(e.to_string()))?;
+    let (done, fused) = complete::complete_with_readings(&tab, &options, None, &readings)
+        .map_err(|e| RunError::Completion(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
     for w in &done.warnings {
         tracing::warn!("completion: {w}");
@@ -164,6 +181,18 @@ pub(super) fn complete_run(
         warnings: done.warnings,
         seconds,
         noise: tab.noise,
+        readings: fused
+            .iter()
+            .map(|o| crate::rundir::ReadingRecord {
+                reading: o.reading.to_text(),
+                before: o.before,
+                after: o.after,
+                u_before: o.u_before,
+                u_after: o.u_after,
+                residual_u: o.z_after,
+                through: o.mechanism.describe().to_string(),
+            })
+            .collect(),
     });
     Ok((done.table, done.u, samples))
 }

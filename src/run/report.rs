@@ -109,6 +109,29 @@ pub(super) fn write_report(
                 files::TSV
             ));
         }
+        if !c.readings.is_empty() {
+            r.push_str(&format!(
+                "## Readings\n\nOther instruments' readings fused into the table as measured \
+                 values (recorded in `{}`): the table's value at each reading's geometry \
+                 (aperture-averaged) before and after, with its relative u, and the residual \
+                 ln(reading / after) in units of the reading's u.\n\n| reading | table before | \
+                 table after | residual | fused through |\n|---|---|---|---|---|\n",
+                crate::readings::FILE_NAME
+            ));
+            for x in &c.readings {
+                r.push_str(&format!(
+                    "| `{}` | {:.4} ± {:.1} % | {:.4} ± {:.1} % | {:+.2} u | {} |\n",
+                    x.reading,
+                    x.before,
+                    100.0 * x.u_before,
+                    x.after,
+                    100.0 * x.u_after,
+                    x.residual_u,
+                    x.through
+                ));
+            }
+            r.push('\n');
+        }
         r.push_str("| θi | ρ(θi) |\n|---|---|\n");
         for (ti, rho) in table.ti.iter().zip(table.rho_all()) {
             r.push_str(&format!("| {ti} | {rho:.4} |\n"));

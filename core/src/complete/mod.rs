@@ -239,6 +239,58 @@ pub fn complete_for(
     opts: &Options,
     scene: Option<&crate::scene::Scene>,
 ) -> Result<Completion, CompleteError> {
+    complete_inner(tab, opts, scene).map(|(c, _)| c)
+}
+
+/// [`complete_for`], with `readings` of other instruments (RL 30 m, Qd, q at a geometry)
+/// fused into the table as measured values ([`hemisphere::fusion`]); also returns what each
+/// reading did. The paper's method ignores readings (it states no uncertainty to weigh them
+/// against) and says so in a warning; so does a scene's partial table, which does not hold
+/// the cells a reading is compared with. Without readings this is [`complete_for`], to the bit.
+pub fn complete_with_readings(
+    tab: &Tabulated,
+    opts: &Options,
+    scene: Option<&crate::scene::Scene>,
+    readings: &[crate::readings::Reading],
+) -> Result<(Completion, Vec<hemisphere::fusion::Outcome>), CompleteError> {
+    let (mut c, lobe) = complete_inner(tab, opts, scene)?;
+    if readings.is_empty() {
+        return Ok((c, Vec::new()));
+    }
+    let names = readings
+        .iter()
+        .map(|r| r.name())
+        .collect::<Vec<_>>()
+        .join(", ");
+    if opts.method == Method::Paper {
+        c.warnings.push(format!(
+            "--method paper ignores the {} reading(s) given ({names}): the paper's method states              no uncertainty to weigh them against; use the default method to fuse them",
+            readings.len()
+        ));
+        return Ok((c, Vec::new()));
+    }
+    if scene.is_some() {
+        c.warnings.push(format!(
+            "a scene's partial table ignores the {} reading(s) given ({names}): complete the              whole table to fuse them",
+            readings.len()
+        ));
+        return Ok((c, Vec::new()));
+    }
+    let (l, top) = lobe.expect("the hemisphere methods report their lobe");
+    let u = c.u.as_mut().expect("the hemisphere methods state u");
+    let outcomes =
+        hemisphere::fusion::fuse(&mut c.table, u, l.as_ref(), top, readings, &mut c.warnings);
+    Ok((c, outcomes))
+}
+
+/// The lobe of a hemisphere completion and the top of its measured t̄.
+type LobeInfo = (Option<crate::interp::lobe::RetroLobe>, f64);
+
+fn complete_inner(
+    tab: &Tabulated,
+    opts: &Options,
+    scene: Option<&crate::scene::Scene>,
+) -> Result<(Completion, Option<LobeInfo>), CompleteError> {
     if tab.samples.is_empty() {
         return Err(CompleteError::Empty);
     }
@@ -246,6 +298,7 @@ pub fn complete_for(
     let subset = scene.map(|s| s.subset(&axes));
     let mut warnings = Vec::new();
     check_support(tab, &mut warnings)?;
+    let mut lobe_info = None;
     let (table, u) = match opts.method {
         Method::Paper => {
             let full = paper(&tab.samples, axes, &mut warnings);
@@ -264,6 +317,7 @@ pub fn complete_for(
                 noise_of(tab),
                 &mut warnings,
             );
+            lobe_info = Some((done.lobe, done.lobe_data_top));
             (done.table, Some(done.u))
         }
     };
@@ -315,7 +369,7 @@ pub fn complete_for(
             ));
         }
     }
-    Ok(Completion { table, u, warnings })
+    Ok((Completion { table, u, warnings }, lobe_info))
 }
 
 /// One sentence on a table's per-cell uncertainty u (ln q): its median, 95th percentile and

@@ -314,6 +314,46 @@ impl Model {
             .collect()
     }
 
+    /// What a portable retroreflectometer (EN 1436 / ASTM E1710, LTL-X or ZRM 6014 class)
+    /// reads on this surface at the 30 m geometry: RL = 1000·q̄·cos 88.76° (mcd·m⁻²·lx⁻¹), q̄
+    /// the mean of q over the instrument's source and receiver apertures (each a cone of
+    /// half-width 0.165°, sampled on a polar grid of 4 rings × 12 azimuths each, area-weighted,
+    /// every source direction with every receiver direction), times (1 + noise·z), z one
+    /// standard normal from a ChaCha8 generator seeded with `seed`. With `noise` = 0 it is the
+    /// instrument's exact value.
+    pub fn retroreflectometer(&self, noise: f64, seed: u64) -> f64 {
+        let (ti, tr) = (88.76f64, 87.71f64);
+        let half = 0.165f64;
+        // Offsets (d elevation, d azimuth as an angle on the sphere) of a cone's sample points.
+        let mut cone = Vec::new();
+        for ring in 0..4 {
+            let r = half * (ring as f64 + 0.5) / 4.0;
+            for a in 0..12 {
+                let ang = (a as f64 + 0.5) * std::f64::consts::TAU / 12.0;
+                cone.push((r * ang.cos(), r * ang.sin(), r));
+            }
+        }
+        let (mut sum, mut wsum) = (0.0, 0.0);
+        for &(de_i, da_i, wi) in &cone {
+            for &(de_r, da_r, wr) in &cone {
+                let (a, c) = (ti + de_i, tr + de_r);
+                let dphi = da_r / c.to_radians().sin() - da_i / a.to_radians().sin();
+                let w = wi * wr;
+                sum += w * self.q(a.min(90.0), dphi.abs(), c.min(90.0));
+                wsum += w;
+            }
+        }
+        let rl = 1e3 * (sum / wsum) * ti.to_radians().cos();
+        if noise == 0.0 {
+            return rl;
+        }
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let z: f64 = StandardNormal.sample(&mut rng);
+        rl * (1.0 + noise * z).max(0.0)
+    }
+
     /// Hemispherical reflectance ρ(θi) = ∫ q cos θr dω, by the midpoint rule on a uniform
     /// (θr, φr) grid of 0.25° × 1° (over φr in 0..180, doubled by symmetry). Lobes narrower than
     /// the grid are integrated coarsely; they carry little energy.

@@ -43,6 +43,7 @@ use crate::table::BrdfTable;
 use crate::tabulate;
 
 mod combine;
+pub mod fusion;
 mod reciprocity;
 mod slices;
 pub mod uncertainty;
@@ -77,6 +78,12 @@ pub struct Completed {
     pub table: BrdfTable,
     /// u of ln q (k = 1).
     pub u: BrdfTable,
+    /// The retro lobe the table holds (capped), if any: readings fused later adjust its gain
+    /// toward grazing ([`fusion`]).
+    pub lobe: Option<RetroLobe>,
+    /// The largest mean grazing variable t̄ of any measured node within the lobe's fit radius
+    /// of retro: past it the lobe's growth is extrapolated, not measured.
+    pub lobe_data_top: f64,
 }
 
 /// Completes tabulated samples on `axes` with the hemisphere method; `noise` is the relative
@@ -504,9 +511,19 @@ pub fn complete_subset(
             }
         });
     let (ti_out, phr_out, tr_out) = out.axes(&ti, &phr, &tr);
+    let lobe_data_top = samples
+        .iter()
+        .filter(|s| {
+            (s.tr - s.ti).abs() <= lobe::FIT_RADIUS
+                && retro_angle(s.ti, s.phr, s.tr) <= lobe::FIT_RADIUS
+        })
+        .map(|s| 0.5 * (grazing_t(s.ti) + grazing_t(s.tr)))
+        .fold(f64::NEG_INFINITY, f64::max);
     Completed {
         table: BrdfTable::from_vec(ti_out.clone(), phr_out.clone(), tr_out.clone(), ext),
         u: BrdfTable::from_vec(ti_out, phr_out, tr_out, across),
+        lobe,
+        lobe_data_top,
     }
 }
 

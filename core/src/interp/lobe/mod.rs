@@ -58,7 +58,7 @@ const N_B: usize = 13;
 const _: () = assert!(N_B <= LANES);
 const B_MAX: f64 = 1.5;
 /// Nodes within this retro angle enter a ring.
-const FIT_RADIUS: f64 = 20.0;
+pub const FIT_RADIUS: f64 = 20.0;
 /// ε of the grazing variable t = −ln(cos θ + ε).
 const GRAZING_EPS: f64 = 0.01;
 

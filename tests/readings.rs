@@ -1,0 +1,248 @@
+//! Issue 30: readings of other instruments (a retroreflectometer's RL 30 m, Qd, q at a
+//! geometry) fused into the completion as measured points — in the library and through
+//! `gonio complete`.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use gonio::complete::{complete_with_readings, Method, Options};
+use gonio::instrument::protocol::Limits;
+use gonio::raw::Sample;
+use gonio::readings::Reading;
+use gonio::road::Indicators;
+use gonio::tabulate::tabulate;
+use gonio_sim::models::Model;
+use predicates::prelude::*;
+
+fn gonio() -> Command {
+    Command::cargo_bin("gonio").unwrap()
+}
+
+/// The paper's plan measured on `model` with 2 % noise.
+fn measured(model: &Model, seed: u64) -> Vec<Sample> {
+    let plan = gonio::plan::paper_grid(&Limits::LAB);
+    let at: Vec<(f64, f64, f64)> = plan.iter().map(|p| (p.ti, p.phr, p.tr)).collect();
+    plan.iter()
+        .zip(model.measure(&at, 0.02, seed))
+        .map(|(p, q)| p.measured(q))
+        .collect()
+}
+
+/// A tuning marking (the method's developer may look at it), completed without and with an RL
+/// reading from the simulated retroreflectometer.
+fn marking_with_and_without(
+    reading: Reading,
+) -> (
+    gonio::complete::Completion,
+    gonio::complete::Completion,
+    Vec<gonio::hemisphere::fusion::Outcome>,
+) {
+    let model = Model::preset("marking").unwrap();
+    let tab = tabulate(&measured(&model, 3));
+    let opts = Options::default();
+    let (plain, none) = complete_with_readings(&tab, &opts, None, &[]).unwrap();
+    assert!(none.is_empty());
+    let (fused, outcomes) = complete_with_readings(&tab, &opts, None, &[reading]).unwrap();
+    (plain, fused, outcomes)
+}
+
+#[test]
+fn the_fused_table_reproduces_the_reading_and_its_u() {
+    let model = Model::preset("marking").unwrap();
+    // A reading 40 % above the instrument's exact value: far from what the lobe guesses, so
+    // the fusion has to move the table.
+    let truth = model.retroreflectometer(0.0, 0);
+    let reading = Reading::rl30m(1.4 * truth, 0.05);
+    let (plain, fused, outcomes) = marking_with_and_without(reading);
+    assert_eq!(outcomes.len(), 1);
+    let o = outcomes[0];
+    // The table's aperture-averaged value now agrees with the reading within its u (the
+    // table's own u at RL weighs against it a little), and its u fell to about the reading's.
+    assert!(o.z_after.abs() < 0.5, "{o:?}");
+    // Its u fell (to about the reading's where the lobe's doubt was small; here the lobe's
+    // extrapolation was doubted by 250 %, and the corners the aperture's lookups read lie
+    // partly inside the ramp, so less).
+    assert!(o.u_after < 0.6 * o.u_before, "{o:?}");
+    // RL as the road numbers read it (one direction, not the aperture) follows.
+    let rl = Indicators::of_table(&fused.table).rl;
+    assert!(
+        (rl / reading.value - 1.0).abs() < 0.08,
+        "RL {rl} vs {reading:?}"
+    );
+    let u_rl = Indicators::uncertainty_of(&fused.table, fused.u.as_ref().unwrap()).rl;
+    let u_plain = Indicators::uncertainty_of(&plain.table, plain.u.as_ref().unwrap()).rl;
+    assert!(u_rl < 0.6 * u_plain, "u(RL) {u_plain} → {u_rl}");
+    assert_eq!(
+        o.mechanism,
+        gonio::hemisphere::fusion::Mechanism::LobeGain,
+        "a marking's RL is its lobe's"
+    );
+}
+
+#[test]
+fn a_reading_changes_nothing_far_from_its_geometry_and_no_spike_near_it() {
+    let model = Model::preset("marking").unwrap();
+    let reading = Reading::rl30m(1.4 * model.retroreflectometer(0.0, 0), 0.05);
+    let (plain, fused, _) = marking_with_and_without(reading);
+    let (a, b) = (&plain.table, &fused.table);
+    let mut changed = 0;
+    for (i, &ti) in a.ti.iter().enumerate() {
+        for (j, &phr) in a.phr.iter().enumerate() {
+            for (k, &tr) in a.tr.iter().enumerate() {
+                let (x, y) = (a.q[[i, j, k]], b.q[[i, j, k]]);
+                if x != y {
+                    changed += 1;
+                    // Only near grazing on both sides and near retro.
+                    assert!(ti >= 80.0 && tr >= 80.0, "({ti}, {phr}, {tr}): {x} → {y}");
+                }
+            }
+        }
+    }
+    assert!(changed > 0);
+    // Along the retro diagonal the change sets in smoothly toward grazing and holds past the
+    // reading: the ratio fused / plain is monotone from 1 (where the lobe was measured) to
+    // its value at the reading, and stays there to θ = 90° — no spike, no overshoot.
+    let ratio: Vec<f64> = (80..=90)
+        .map(|t| {
+            let t = f64::from(t);
+            b.lookup(t, 0.0, t) / a.lookup(t, 0.0, t)
+        })
+        .collect();
+    let up = ratio[10] > 1.0;
+    assert!((ratio[0] - 1.0).abs() < 1e-12, "{ratio:?}");
+    for w in ratio.windows(2) {
+        assert!(
+            if up {
+                w[1] >= w[0] - 1e-9
+            } else {
+                w[1] <= w[0] + 1e-9
+            },
+            "{ratio:?}"
+        );
+    }
+    assert!((ratio[10] / ratio[9] - 1.0).abs() < 0.05, "{ratio:?}");
+}
+
+#[test]
+fn a_conflicting_qd_warns_with_both_numbers() {
+    let model = Model::preset("marking").unwrap();
+    let tab = tabulate(&measured(&model, 1));
+    let opts = Options::default();
+    let (plain, _) = complete_with_readings(&tab, &opts, None, &[]).unwrap();
+    let qd = Indicators::of_table(&plain.table).qd;
+    let low = 0.7 * qd;
+    let (fused, outcomes) =
+        complete_with_readings(&tab, &opts, None, &[Reading::qd(low, 0.05)]).unwrap();
+    let w = fused
+        .warnings
+        .iter()
+        .find(|w| w.contains("contradicts"))
+        .unwrap_or_else(|| panic!("no conflict warning: {:?}", fused.warnings));
+    assert!(w.contains(&format!("{low}")), "{w}");
+    assert!(w.contains(&format!("{qd:.4}")), "{w}");
+    assert!(outcomes[0].z_before < -3.0, "{:?}", outcomes[0]);
+    // And an agreeing Qd does not warn.
+    let (ok, _) =
+        complete_with_readings(&tab, &opts, None, &[Reading::qd(1.02 * qd, 0.05)]).unwrap();
+    assert!(
+        !ok.warnings.iter().any(|w| w.contains("contradicts")),
+        "{:?}",
+        ok.warnings
+    );
+}
+
+#[test]
+fn the_paper_method_ignores_readings_and_says_so() {
+    let model = Model::preset("marking").unwrap();
+    let tab = tabulate(&measured(&model, 1));
+    let opts = Options {
+        method: Method::Paper,
+        ..Options::default()
+    };
+    let reading = Reading::rl30m(300.0, 0.05);
+    let (c, outcomes) = complete_with_readings(&tab, &opts, None, &[reading]).unwrap();
+    assert!(outcomes.is_empty());
+    assert!(
+        c.warnings
+            .iter()
+            .any(|w| w.contains("--method paper ignores")),
+        "{:?}",
+        c.warnings
+    );
+    let (plain, _) = complete_with_readings(&tab, &opts, None, &[]).unwrap();
+    assert_eq!(plain.table, c.table);
+}
+
+fn fixture_raw() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/paper/raw.txt")
+}
+
+#[test]
+fn bad_readings_are_refused_with_exit_2() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("t.bsdf");
+    for (spec, want) in [
+        ("rl30m=-312±5%", "mcd·m⁻²·lx⁻¹"),
+        ("rl30m=312", "no uncertainty"),
+        ("qd=130±90%", "50 %"),
+        ("point=91,0,80:1±5%", "ti (θi) = 91"),
+    ] {
+        gonio()
+            .arg("complete")
+            .arg(fixture_raw())
+            .arg("-o")
+            .arg(&out)
+            .args(["--reading", spec])
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains("--reading"))
+            .stderr(predicate::str::contains(want));
+    }
+    assert!(!out.exists());
+    // A readings file next to the raw file: its line is named.
+    let raw = d.path().join("raw.txt");
+    std::fs::copy(fixture_raw(), &raw).unwrap();
+    std::fs::write(
+        d.path().join("readings.txt"),
+        "# RL\nrl30m=312±5%\nqd=-4±5%\n",
+    )
+    .unwrap();
+    gonio()
+        .arg("complete")
+        .arg(&raw)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("readings.txt:3"))
+        .stderr(predicate::str::contains("mcd·m⁻²·lx⁻¹"));
+}
+
+#[test]
+fn gonio_complete_fuses_the_readings_file_and_the_flag() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("raw.txt");
+    std::fs::copy(fixture_raw(), &raw).unwrap();
+    // Without readings: no readings section.
+    gonio()
+        .arg("complete")
+        .arg(&raw)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("reading").not());
+    std::fs::write(d.path().join("readings.txt"), "rl30m=2.0±10%\n").unwrap();
+    gonio()
+        .arg("complete")
+        .arg(&raw)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("| RL 30 m | 2.0000 ± 10.0 %"));
+    // The flag adds to the file's; the paper's method says it ignores both.
+    gonio()
+        .arg("complete")
+        .arg(&raw)
+        .args(["--method", "paper", "--reading", "qd=20±5%"])
+        .assert()
+        .success()
+        .stderr(predicate::str::contains(
+            "--method paper ignores the 2 reading(s)",
+        ));
+}

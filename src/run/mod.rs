@@ -111,6 +111,10 @@ pub enum RunError {
     /// The completion failed (the raw data is kept).
     #[error("completion failed: {0}")]
     Completion(#[from] complete::CompleteError),
+    /// A reading of another instrument (the campaign's, or `readings.txt` in the run
+    /// directory) cannot be used.
+    #[error("readings: {0}")]
+    Readings(String),
     /// The completion's thread ended without a result (it panicked; the raw data is kept).
     #[error("the completion stopped without a result")]
     CompletionLost,
@@ -138,6 +142,7 @@ impl RunError {
                 | RunError::PlanRequest(_)
                 | RunError::Unresumable { .. }
                 | RunError::Completion(complete::CompleteError::TooSparse { .. })
+                | RunError::Readings(_)
         )
     }
 }

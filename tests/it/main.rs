@@ -14,6 +14,7 @@ mod fuzz_parsers;
 mod hardening;
 mod lighting_exports;
 mod paper_fidelity;
+mod readings;
 mod rtable_join;
 mod run_campaign;
 mod scene;

@@ -34,32 +34,12 @@ pub struct CompleteJob {
     pub readings: Vec<String>,
 }
 
-/// The readings of a completion: a `readings.txt` next to the raw file (a run directory
-/// records its readings there), then `flags`; each checked, errors naming the file and line
-/// or `--reading`.
+/// The readings of a completion ([`crate::readings::gather`]), as a command's error.
 pub fn gather_readings(
     raw: &Path,
     flags: &[String],
 ) -> Result<Vec<crate::readings::Reading>, CommandError> {
-    let file = raw.with_file_name(crate::readings::FILE_NAME);
-    let mut out = match std::fs::read_to_string(&file) {
-        Ok(text) => crate::readings::parse_file(&text, &file)
-            .map_err(|e| CommandError::Usage(e.to_string()))?,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
-        Err(e) => {
-            return Err(CommandError::Usage(format!(
-                "cannot read {}: {e}",
-                file.display()
-            )))
-        }
-    };
-    for f in flags {
-        out.push(
-            crate::readings::parse(f, "--reading")
-                .map_err(|e| CommandError::Usage(e.to_string()))?,
-        );
-    }
-    Ok(out)
+    crate::readings::gather(raw, flags).map_err(|e| CommandError::Usage(e.to_string()))
 }
 
 /// Errors of a command. Input errors (bad files) are told apart so the binary exits with 2.

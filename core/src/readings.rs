@@ -319,10 +319,31 @@ pub fn parse_file(text: &str, path: &std::path::Path) -> Result<Vec<Reading>, Re
     Ok(out)
 }
 
+/// The readings of a completion: a `readings.txt` next to the raw file (a run directory
+/// records its readings there), then `flags` (`--reading`); each checked, errors naming the
+/// file and line or `--reading`.
+pub fn gather(raw: &std::path::Path, flags: &[String]) -> Result<Vec<Reading>, ReadingError> {
+    let file = raw.with_file_name(FILE_NAME);
+    let mut out = match std::fs::read_to_string(&file) {
+        Ok(text) => parse_file(&text, &file)?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => {
+            return Err(ReadingError {
+                origin: file.display().to_string(),
+                message: format!("cannot read: {e}"),
+            })
+        }
+    };
+    for f in flags {
+        out.push(parse(f, "--reading")?);
+    }
+    Ok(out)
+}
+
 /// The readings as a file [`parse_file`] reads back.
 pub fn to_file(readings: &[Reading]) -> String {
     let mut s = String::from(
-        "# readings fused into the completion (gonio issue 30): rl30m and qd in mcd·m⁻²·lx⁻¹, \
+        "# readings fused into the completion: rl30m and qd in mcd·m⁻²·lx⁻¹, \
          point q in sr⁻¹, ± relative standard uncertainty\n",
     );
     for r in readings {

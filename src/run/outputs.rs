@@ -150,7 +150,7 @@ pub(super) fn complete_run(
             }
             v
         }
-        None => crate::commands::gather_readings(&raw_path, &[])
+        None => crate::readings::gather(&raw_path, &[])
             .map_err(|e| RunError::Readings(e.to_string()))?,
     };
     let started = Instant::now();

@@ -49,6 +49,15 @@ fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
     }
 }
 
+/// `gonio run CFG` refused as an input error (exit 2): its stderr, for the caller to check
+/// that it names the problem. `what` labels a failure.
+fn refused_run(cfg: &Path, what: &str) -> String {
+    let out = gonio().arg("run").arg(cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{what}: {err}");
+    err
+}
+
 fn raw_lines(run: &Path) -> usize {
     std::fs::read_to_string(run.join("raw.txt"))
         .map(|t| {
@@ -184,9 +193,7 @@ fn out_of_range_config_numbers_are_errors_not_panics() {
             &format!("{SIM}\n[instruments.i.simulator]\n{sim}"),
             "plan = \"plan.txt\"",
         );
-        let out = gonio().arg("run").arg(&cfg).output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{sim}: {err}");
+        let err = refused_run(&cfg, sim);
         assert!(err.contains(key) && err.contains("c.toml"), "{sim}: {err}");
     }
     for (extra, key) in [
@@ -194,9 +201,7 @@ fn out_of_range_config_numbers_are_errors_not_panics() {
         ("plan = \"plan.txt\"\n[instruments.x]", "instruments"),
     ] {
         let cfg = config(d.path(), SIM, extra);
-        let out = gonio().arg("run").arg(&cfg).output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{extra}: {err}");
+        let err = refused_run(&cfg, extra);
         assert!(err.contains(key), "{extra}: {err}");
     }
     let out = gonio()
@@ -414,9 +419,7 @@ fn completed_is_written_last_and_missing_outputs_are_made_on_resume() {
     // Completed, yet the report is gone: a plain run says the run is unfinished and why, and
     // the resume makes it again.
     std::fs::remove_file(run.join("report.md")).unwrap();
-    let out = gonio().arg("run").arg(&cfg).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = refused_run(&cfg, "refused");
     assert!(err.contains("report.md is missing"), "{err}");
     run_ok(&cfg, &["--resume"]);
     assert_outputs(&run);
@@ -574,9 +577,7 @@ fn parity_is_configurable_for_serial_ports_only() {
         &format!("{SIM}\nparity = \"even\""),
         "plan = \"plan.txt\"",
     );
-    let out = gonio().arg("run").arg(&cfg).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = refused_run(&cfg, "refused");
     assert!(
         err.contains("instruments.i") && err.contains("parity: only for a serial port"),
         "{err}"
@@ -823,9 +824,7 @@ fn a_dangling_campaign_link_and_a_subnormal_timeout_are_named() {
     let cfg = config(d.path(), SIM, "plan = \"plan.txt\"");
     std::fs::create_dir_all(d.path().join("runs")).unwrap();
     std::os::unix::fs::symlink(d.path().join("gone"), d.path().join("runs").join("c")).unwrap();
-    let out = gonio().arg("run").arg(&cfg).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = refused_run(&cfg, "refused");
     assert!(
         err.contains("symbolic link") && err.contains("gone") && !err.contains("File exists"),
         "{err}"
@@ -836,9 +835,7 @@ fn a_dangling_campaign_link_and_a_subnormal_timeout_are_named() {
         &format!("{SIM}\n[instruments.i.driver]\ntimeout_secs = 1e-320"),
         "plan = \"plan.txt\"",
     );
-    let out = gonio().arg("run").arg(&cfg).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = refused_run(&cfg, "refused");
     assert!(
         err.contains("timeout_secs") && err.contains("0.001"),
         "{err}"

@@ -30,13 +30,6 @@ pub enum Status {
     Failed,
 }
 
-impl Status {
-    /// Whether `--resume` (or the daemon) should pick this run up again.
-    pub fn is_unfinished(self) -> bool {
-        !matches!(self, Status::Completed)
-    }
-}
-
 /// The status as `state.json` spells it (`running`, `interrupted`, …), for messages.
 pub fn status_name(s: Status) -> &'static str {
     match s {

@@ -146,6 +146,59 @@ pub struct IndicatorUncertainty {
     pub rl: f64,
 }
 
+/// A road number whose stated u is above this share is flagged in reports, with what would
+/// decide it ([`IndicatorUncertainty::undecided`]).
+pub const UNDECIDED_U: f64 = 0.10;
+
+impl IndicatorUncertainty {
+    /// One line per road number whose u exceeds [`UNDECIDED_U`] (or is unbounded): its u and
+    /// what would decide it — which points to measure, or a retroreflectometer reading. The
+    /// geometry named is the one the number reads (`core/src/road.rs`).
+    pub fn undecided(&self) -> Vec<String> {
+        let over = |u: f64| !(u <= UNDECIDED_U);
+        let said = |u: f64| {
+            if u.is_finite() {
+                format!("± {:.1} %", 100.0 * u)
+            } else {
+                "unbounded".to_string()
+            }
+        };
+        let mut out = Vec::new();
+        if over(self.q0) {
+            out.push(format!(
+                "Q0 {} is not decided by the data: Q0 weighs the observer's row (θr = 89°) over \
+                 θi up to 85°; measuring θi 80–85° at θr 85–89° (every φr) would decide it",
+                said(self.q0)
+            ));
+        }
+        if over(self.s1) {
+            out.push(format!(
+                "S1 {} is not decided by the data: it reads r at tan γ = 2 (θi = 63.4°, φr = 180°, \
+                 θr = 89°) and at θi = 0 (θr = 89°); measuring those two points would decide it",
+                said(self.s1)
+            ));
+        }
+        if over(self.qd) {
+            out.push(format!(
+                "Qd {} is not decided by the data: it integrates the observer at 2.29° \
+                 (θr = 87.71°) over every incidence; measuring θr 85–89° at θi 60–85° would \
+                 decide it, or a Qd reading (`[campaign.readings] qd`)",
+                said(self.qd)
+            ));
+        }
+        if over(self.rl) {
+            out.push(format!(
+                "RL 30 m {} is not decided by the data: its geometry (θi = 88.76°, 1.05° from \
+                 retro) is beyond every point the gonioreflectometer reaches; a \
+                 retroreflectometer reading decides it (`[campaign.readings] rl30m`, or \
+                 `gonio complete RAW --reading rl30m=VALUE±U%`)",
+                said(self.rl)
+            ));
+        }
+        out
+    }
+}
+
 /// Midpoint-rule cells in γ and in β (or φ) for the integrals: q is piecewise trilinear in a
 /// table, so a fine midpoint rule converges as h²; 300 × 180 cells put the quadrature error
 /// near 1e-5 relative, far below any table's own error.
@@ -258,7 +311,18 @@ impl Indicators {
             Some(_) => " (uncertainty unbounded)".to_string(),
             None => String::new(),
         };
-        format!(
+        let flags: String = u
+            .map(|u| u.undecided())
+            .filter(|f| !f.is_empty())
+            .map(|f| {
+                let lines: String = f.iter().map(|l| format!("- {l}\n")).collect();
+                format!(
+                    "\nRoad numbers the data do not decide (u above {:.0} %):\n\n{lines}",
+                    100.0 * UNDECIDED_U
+                )
+            })
+            .unwrap_or_default();
+        let table = format!(
             "| indicator | value |\n|---|---|\n\
              | Q0 (average luminance coefficient, sr⁻¹) | {:.4}{} |\n\
              | S1 (specular factor) | {:.3}{} |\n\
@@ -279,7 +343,8 @@ impl Indicators {
             pm(u.map(|u| u.qd)),
             self.rl,
             pm(u.map(|u| u.rl)),
-        )
+        );
+        table + &flags
     }
 
     /// Markdown lines for a report.
@@ -406,5 +471,31 @@ mod tests {
             i.rl
         );
         assert!(m.qd > 0.0 && m.qd.is_finite());
+    }
+
+    #[test]
+    fn road_numbers_with_a_u_above_ten_percent_are_flagged_with_what_decides_them() {
+        let u = IndicatorUncertainty {
+            q0: 0.02,
+            s1: 0.099,
+            qd: f64::INFINITY,
+            rl: 0.4,
+        };
+        let flags = u.undecided();
+        assert_eq!(flags.len(), 2, "{flags:?}");
+        assert!(flags[0].starts_with("Qd unbounded") && flags[0].contains("Qd reading"));
+        assert!(
+            flags[1].starts_with("RL 30 m ± 40.0 %") && flags[1].contains("retroreflectometer")
+        );
+        let asphalt = gonio_sim::models::Model::preset("asphalt").unwrap();
+        let i = Indicators::of(&|a: f64, b: f64, c: f64| asphalt.q(a, b, c));
+        let md = i.to_markdown_with(Some(&u));
+        assert!(md.contains("do not decide (u above 10 %)") && md.contains("- RL 30 m"));
+        let quiet = IndicatorUncertainty {
+            rl: 0.05,
+            qd: 0.05,
+            ..u
+        };
+        assert!(!i.to_markdown_with(Some(&quiet)).contains("do not decide"));
     }
 }

@@ -1,5 +1,6 @@
 //! Interpolation kernels used by the completion methods.
 
+pub mod halfvec;
 pub mod lobe;
 pub mod pchip;
 pub mod shepard;

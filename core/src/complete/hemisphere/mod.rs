@@ -34,6 +34,7 @@
 use rayon::prelude::*;
 
 use crate::angles::retro_angle;
+use crate::interp::halfvec;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::smooth::Smoother;
 use crate::interp::vexp;
@@ -44,11 +45,13 @@ use crate::tabulate;
 
 mod combine;
 pub mod fusion;
+mod leave_out;
 mod reciprocity;
 mod slices;
 pub mod uncertainty;
 
 use combine::{theta_i_weights, Combine};
+use leave_out::LeaveOut;
 use reciprocity::symmetrize;
 use slices::{
     finish_slice, prepare_slice, slice_reach, GriddedSlice, SliceGrid, SliceNodes, LOBE_CUT,
@@ -139,6 +142,12 @@ pub fn complete_subset(
         .iter()
         .flat_map(|f| f.alternatives.iter().map(|l| l.capped(samples)))
         .collect();
+    // The specular guide in half-vector angles, where leaving points out shows it predicts
+    // better ([`halfvec`]): the slices interpolate what it does not hold.
+    let guide = halfvec::fit(samples, lobe.as_ref());
+    if let Some(g) = &guide {
+        tracing::debug!("specular guide: weight {}, λ {}", g.weight, g.lambda);
+    }
     let doubt = fitted
         .as_ref()
         .zip(lobe.as_ref())
@@ -164,6 +173,8 @@ pub fn complete_subset(
     } else {
         Vec::new()
     };
+    // The rules along θi tried on the data: floors for the u of what they make.
+    let leave_out = LeaveOut::assess(&slices, lobe.as_ref(), guide.as_ref(), noise);
     if let Some(l) = &lobe {
         tracing::debug!(
             "retro lobe: shape {}, width {:.2}°, peak {:.3} at 40°, grazing growth {:.2}",
@@ -264,6 +275,7 @@ pub fn complete_subset(
                 *t,
                 nodes,
                 lobe.as_ref(),
+                guide.as_ref(),
                 &phr,
                 &tr,
                 tr_top,
@@ -346,7 +358,8 @@ pub fn complete_subset(
                     let (ra, rb) = (at(a), at(b));
                     for ((&j, out), u) in picked {
                         *out = wa * ra[j] + (1.0 - wa) * rb[j];
-                        *u = uncertainty::between(wa, ra[j], rb[j]);
+                        *u = uncertainty::between(wa, ra[j], rb[j])
+                            .max(leave_out.between(phr[j], tr[k], wa));
                     }
                 }
                 Combine::Grazing(a, b, dt_out) => {
@@ -356,7 +369,8 @@ pub fn complete_subset(
                         let slope =
                             ((rb[j] - ra[j]) / dt).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
                         *out = rb[j] + slope * dt_out;
-                        *u = uncertainty::beyond(slope, dt_out);
+                        *u = uncertainty::beyond(slope, dt_out)
+                            .max(leave_out.beyond(phr[j], tr[k], dt_out));
                     }
                 }
                 Combine::Constant(a) => {
@@ -365,11 +379,27 @@ pub fn complete_subset(
                     let dt = grazing_t(ti[i]) - grazing_t(grid(cover[a]).ti);
                     for ((&j, out), u) in picked {
                         *out = ra[j];
-                        *u = uncertainty::beyond(0.0, dt);
+                        *u = uncertainty::beyond(0.0, dt).max(leave_out.beyond(phr[j], tr[k], dt));
                     }
                 }
             }
         });
+    // The guide back at every needed cell: ln S = ln R + w·ln G, its angles from the axes'
+    // sines and cosines.
+    if let Some(g) = &guide {
+        let trig =
+            |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
+        let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
+        let phr_cos: Vec<f64> = j_out.iter().map(|&j| phr[j].to_radians().cos()).collect();
+        ext.par_chunks_mut(nj)
+            .zip(&pairs)
+            .for_each(|(row, &(i, k))| {
+                let ((si, ci), (sr, cr)) = (ti_sc[i], tr_sc[k]);
+                for (c, out) in phr_cos.iter().zip(row.iter_mut()) {
+                    *out += g.ln_at_cosines(si * sr * c + ci * cr, ci + cr);
+                }
+            });
+    }
     let sparse: Vec<bool> = ti
         .iter()
         .map(|&t| dropped_ti.iter().any(|&d| (d - t).abs() < 1e-6))
@@ -562,7 +592,9 @@ mod tests {
     fn prepare_on(phr_out: &[f64], tr_out: &[f64], ti: f64, nodes: &[Sample]) -> SliceNodes {
         let (all_phr, all_tr): (Vec<usize>, Vec<usize>) =
             ((0..phr_out.len()).collect(), (0..tr_out.len()).collect());
-        prepare_slice(ti, nodes, None, phr_out, tr_out, 89.0, &all_phr, &all_tr)
+        prepare_slice(
+            ti, nodes, None, None, phr_out, tr_out, 89.0, &all_phr, &all_tr,
+        )
     }
 
     #[test]

@@ -5,6 +5,7 @@
 use std::sync::Arc;
 
 use crate::angles::{angle_between, light_dir, view_dir_trig};
+use crate::interp::halfvec::Guide;
 use crate::interp::lobe::{grazing_t, RetroLobe};
 use crate::interp::pchip;
 use crate::interp::shepard::{
@@ -220,6 +221,7 @@ pub(super) fn prepare_slice(
     ti: f64,
     nodes: &[Sample],
     lobe: Option<&RetroLobe>,
+    guide: Option<&Guide>,
     phr_out: &[f64],
     tr_out: &[f64],
     tr_top: f64,
@@ -261,7 +263,8 @@ pub(super) fn prepare_slice(
             _ => 0.0,
         };
         let smooth = (s.q - l).max(SMOOTH_FLOOR * s.q).max(floor);
-        let v = smooth.ln();
+        // The remainder ln R = ln S − w·ln G: what the specular guide does not hold.
+        let v = smooth.ln() - guide.map_or(0.0, |g| g.ln_at(ti, s.phr, s.tr));
         tr_max = tr_max.max(s.tr);
         if s.tr == 0.0 {
             pole.push(v);

@@ -1,0 +1,534 @@
+//! The specular guide: ln S, the smooth part of q (q less the retro lobe), as a smooth function
+//! of the half-vector angles (θh, θd) alone, fitted to every measured point of every incidence
+//! at once.
+//!
+//! Why: a specular lobe is narrow in the instrument's angles — toward grazing a rough
+//! dielectric's q changes 18× over 10° of φr at θi = 80°, θr = 89° — but a smooth function of
+//! the half-vector's angle from the normal θh and of the angle θd between the half-vector and
+//! the light (microfacet models are products of a distribution in θh and a Fresnel and
+//! shadowing factor in θd). The completion interpolates ln R = ln S − w·ln G in the
+//! instrument's angles, R varying slowly where G holds the lobe, and adds w·ln G back at every
+//! output cell; G is defined up to θd = 90°, so the extension beyond the last measured θi gets
+//! the lobe's rise toward grazing from the incidences that did measure that θd.
+//!
+//! Method: G is bilinear on a fixed grid of nodes (θh dense near 0 where lobes are narrow, θd
+//! dense toward 90° where Fresnel rises). Its node values minimise
+//!   Σₙ (G(θhₙ, θdₙ) − ln Sₙ)² + λ·N·Σ (second differences of the node values)²,
+//! differences taken in index space along θh, along θd and mixed: a penalised least-squares
+//! surface (in the spirit of P-splines), whose normal equations are a banded SPD system solved
+//! by banded Cholesky (written here: 320 unknowns with a band of 33, a few hundred
+//! microseconds, no dense solver needed). Nodes without data follow the penalty: G continues
+//! linearly there. λ is chosen by 5-fold cross-validation over a fixed ladder.
+//!
+//! Whether G is used, and with which weight w ∈ {0, ½, 1}, is decided by the data: every point
+//! with a measured neighbour on each side along θr, along φr and along θi is predicted by
+//! linear interpolation of ln R between them, plus w·ln G at the point, G fitted without the
+//! point's fold; the w with the smallest summed absolute error is kept (w = 0 is today's
+//! interpolation of ln S). This linear leave-one-out is a proxy for the completion's own
+//! interpolants (cubic Shepard, PCHIP), cheap enough to run on every completion.
+//!
+//! Limits: G has no dependence on the azimuth of the half-vector (φd): anisotropy about it, and
+//! the retro lobe (which the lobe model holds), stay in the remainder. Beyond the measured θd
+//! G is a linear continuation, no more than what the nearest data support.
+
+use rayon::prelude::*;
+
+use crate::angles::half_angles;
+use crate::interp::lobe::RetroLobe;
+use crate::raw::Sample;
+
+/// θh nodes (degrees).
+const TH: [f64; 20] = [
+    0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 13.0, 16.0, 20.0, 25.0, 30.0, 36.0, 43.0, 50.0, 60.0,
+    70.0, 80.0, 90.0,
+];
+/// θd nodes (degrees).
+const TD: [f64; 16] = [
+    0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 65.0, 70.0, 74.0, 78.0, 81.0, 84.0, 86.0, 88.0, 90.0,
+];
+const NH: usize = TH.len();
+const ND: usize = TD.len();
+const N: usize = NH * ND;
+/// Half-bandwidth of the normal equations (θd fastest: a θh neighbour is ND away, a second
+/// difference along θh spans 2·ND).
+const BW: usize = 2 * ND;
+/// The penalty weights tried (per data point).
+const LAMBDAS: [f64; 6] = [1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0];
+const FOLDS: usize = 5;
+/// Weights of the guide tried by the gate.
+const WEIGHTS: [f64; 3] = [0.0, 0.5, 1.0];
+/// θd (degrees) below which the guide is held constant ([`Applied`]).
+const RETRO_HOLD: f64 = 7.5;
+/// θh (degrees, a node) from which on no guide is applied ([`Applied`]).
+const LOBE_EDGE: f64 = 30.0;
+/// Fewer points than this fit no guide.
+const MIN_POINTS: usize = 60;
+/// The smooth part is floored at this share of q, as in the slices (`slices::SMOOTH_FLOOR`).
+const FLOOR: f64 = 0.05;
+
+/// The fitted guide: w·ln G on the node grid.
+#[derive(Debug, Clone)]
+pub struct Guide {
+    /// w·G at the nodes, θd fastest.
+    values: Vec<f64>,
+    /// The weight the gate chose (for the log and the report).
+    pub weight: f64,
+    /// The penalty cross-validation chose.
+    pub lambda: f64,
+}
+
+impl Guide {
+    /// w·ln G at the direction pair `(ti, phr, tr)`.
+    pub fn ln_at(&self, ti: f64, phr: f64, tr: f64) -> f64 {
+        let (h, d) = half_angles(ti, phr, tr);
+        self.ln_at_half(h, d)
+    }
+
+    /// w·ln G from the cosine of the angle α between the light and the view and the sum of
+    /// the cosines of θi and θr (the table fill has both from precomputed trigonometry):
+    /// θd = α/2, and cos θh = (cos θi + cos θr) / |l + v| with |l + v|² = 2 + 2 cos α.
+    #[inline]
+    pub fn ln_at_cosines(&self, cos_alpha: f64, cos_sum: f64) -> f64 {
+        let cos_alpha = cos_alpha.clamp(-1.0, 1.0);
+        let norm = (2.0 + 2.0 * cos_alpha).sqrt();
+        if norm < 1e-12 {
+            return self.ln_at_half(90.0, 90.0);
+        }
+        let d = 0.5 * cos_alpha.acos().to_degrees();
+        let h = (cos_sum / norm).clamp(-1.0, 1.0).acos().to_degrees();
+        self.ln_at_half(h, d)
+    }
+
+    fn ln_at_half(&self, h: f64, d: f64) -> f64 {
+        Applied::at(h, d).value(&self.values)
+    }
+}
+
+/// What of G is applied at a direction pair: the lobe, G(θh, θd) − G(θh_lobe, θd) for θh below
+/// [`LOBE_EDGE`] and nothing past it, θd held at [`RETRO_HOLD`] or above.
+///
+/// Why only the lobe: past a few tens of degrees from the normal the half-vector plane holds
+/// the diffuse trend, which the slices interpolate as well without it, while toward the
+/// both-grazing retro corner (RL 30 m: θh ≈ 88°, θd ≈ 0.5°) G is a continuation whose slope in
+/// θh, taken into the remainder's slope along θi, swung the extension (on the tuning set the
+/// concrete's RL 30 m error went 17 → 46 % with the whole G applied). Why the hold: the plane
+/// holds no data inside the retro hole (θd < 1.25°); within 2·RETRO_HOLD of retro the lobe
+/// part is the value just outside, constant in the retro angle, and what varies there is left
+/// to the retro lobe's model.
+#[derive(Debug, Clone, Copy)]
+struct Applied {
+    at: Basis,
+    edge: Basis,
+    on: bool,
+}
+
+impl Applied {
+    fn at(h: f64, d: f64) -> Applied {
+        let d = d.max(RETRO_HOLD);
+        Applied {
+            at: Basis::at(h, d),
+            edge: Basis::at(LOBE_EDGE, d),
+            on: h < LOBE_EDGE,
+        }
+    }
+
+    fn value(&self, values: &[f64]) -> f64 {
+        if self.on {
+            eval(values, &self.at) - eval(values, &self.edge)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A point's four bilinear basis functions: node indices and weights.
+#[derive(Debug, Clone, Copy)]
+struct Basis {
+    idx: [usize; 4],
+    w: [f64; 4],
+}
+
+impl Basis {
+    fn at(th: f64, td: f64) -> Basis {
+        let (a, u) = locate(&TH, th);
+        let (b, v) = locate(&TD, td);
+        let i = a * ND + b;
+        Basis {
+            idx: [i, i + 1, i + ND, i + ND + 1],
+            w: [(1.0 - u) * (1.0 - v), (1.0 - u) * v, u * (1.0 - v), u * v],
+        }
+    }
+}
+
+/// The cell of `nodes` holding `x` (clamped to them) and the position within it.
+fn locate(nodes: &[f64], x: f64) -> (usize, f64) {
+    let last = nodes.len() - 1;
+    let x = x.clamp(nodes[0], nodes[last]);
+    let a = nodes
+        .partition_point(|&n| n <= x)
+        .saturating_sub(1)
+        .min(last - 1);
+    (a, (x - nodes[a]) / (nodes[a + 1] - nodes[a]))
+}
+
+fn eval(values: &[f64], b: &Basis) -> f64 {
+    (0..4).map(|r| b.w[r] * values[b.idx[r]]).sum()
+}
+
+/// A symmetric band matrix: `a[i * (BW + 1) + d]` holds entry (i, i − d).
+#[derive(Clone)]
+struct Band {
+    a: Vec<f64>,
+}
+
+impl Band {
+    fn zero() -> Band {
+        Band {
+            a: vec![0.0; N * (BW + 1)],
+        }
+    }
+
+    fn add(&mut self, i: usize, j: usize, v: f64) {
+        let (i, j) = if i >= j { (i, j) } else { (j, i) };
+        self.a[i * (BW + 1) + (i - j)] += v;
+    }
+
+    /// `self + k·other`.
+    fn plus(&self, other: &Band, k: f64) -> Band {
+        Band {
+            a: self
+                .a
+                .iter()
+                .zip(&other.a)
+                .map(|(x, y)| x + k * y)
+                .collect(),
+        }
+    }
+
+    /// Solves self·x = rhs by banded Cholesky; `None` if the matrix is not positive definite.
+    fn solve(mut self, rhs: &[f64]) -> Option<Vec<f64>> {
+        let w = BW + 1;
+        for i in 0..N {
+            let j0 = i.saturating_sub(BW);
+            for j in j0..=i {
+                let mut s = self.a[i * w + (i - j)];
+                for k in j0.max(j.saturating_sub(BW))..j {
+                    s -= self.a[i * w + (i - k)] * self.a[j * w + (j - k)];
+                }
+                if j == i {
+                    if s <= 0.0 || !s.is_finite() {
+                        return None;
+                    }
+                    self.a[i * w] = s.sqrt();
+                } else {
+                    self.a[i * w + (i - j)] = s / self.a[j * w];
+                }
+            }
+        }
+        let mut x = rhs.to_vec();
+        for i in 0..N {
+            let mut s = x[i];
+            for k in i.saturating_sub(BW)..i {
+                s -= self.a[i * w + (i - k)] * x[k];
+            }
+            x[i] = s / self.a[i * w];
+        }
+        for i in (0..N).rev() {
+            let mut s = x[i];
+            for k in i + 1..N.min(i + BW + 1) {
+                s -= self.a[k * w + (k - i)] * x[k];
+            }
+            x[i] = s / self.a[i * w];
+        }
+        Some(x)
+    }
+}
+
+/// The roughness penalty: squared second differences along θh and θd, and mixed ones.
+fn penalty() -> Band {
+    let mut p = Band::zero();
+    let mut stencil = |terms: &[(usize, f64)]| {
+        for &(i, ci) in terms {
+            for &(j, cj) in terms {
+                if i >= j {
+                    p.add(i, j, ci * cj);
+                }
+            }
+        }
+    };
+    for a in 0..NH {
+        for b in 0..ND {
+            let i = a * ND + b;
+            if a >= 1 && a + 1 < NH {
+                stencil(&[(i - ND, 1.0), (i, -2.0), (i + ND, 1.0)]);
+            }
+            if b >= 1 && b + 1 < ND {
+                stencil(&[(i - 1, 1.0), (i, -2.0), (i + 1, 1.0)]);
+            }
+            if a + 1 < NH && b + 1 < ND {
+                stencil(&[(i, 1.0), (i + 1, -1.0), (i + ND, -1.0), (i + ND + 1, 1.0)]);
+            }
+        }
+    }
+    // A trace of ridge keeps the system definite however few cells the data touch.
+    for i in 0..N {
+        p.add(i, i, 1e-9);
+    }
+    p
+}
+
+/// One point of the fit: where, its ln S, its fold.
+struct Point {
+    basis: Basis,
+    y: f64,
+    fold: usize,
+    /// What of the guide is applied to it.
+    applied: Applied,
+}
+
+/// The normal equations' data part (BᵀB and Bᵀy) of the points of one fold.
+struct Normal {
+    m: Band,
+    rhs: Vec<f64>,
+    count: usize,
+}
+
+impl Normal {
+    fn of<'a>(points: impl Iterator<Item = &'a Point>) -> Normal {
+        let mut m = Band::zero();
+        let mut rhs = vec![0.0; N];
+        let mut count = 0;
+        for p in points {
+            count += 1;
+            let b = &p.basis;
+            for r in 0..4 {
+                rhs[b.idx[r]] += b.w[r] * p.y;
+                for s in 0..4 {
+                    if b.idx[s] <= b.idx[r] {
+                        m.add(b.idx[r], b.idx[s], b.w[r] * b.w[s]);
+                    }
+                }
+            }
+        }
+        Normal { m, rhs, count }
+    }
+}
+
+/// ln S at a sample: q less the retro lobe, floored like the slices' smooth part.
+pub(crate) fn ln_smooth(s: &Sample, lobe: Option<&RetroLobe>) -> f64 {
+    let l = lobe.map_or(0.0, |l| l.value(s.ti, s.phr, s.tr));
+    (s.q - l).max(FLOOR * s.q).max(1e-300).ln()
+}
+
+/// Fits the guide to the tabulated samples (sorted by θi, φr, θr), `lobe` the retro lobe the
+/// completion takes out first. `None` when there are too few points or the gate keeps none.
+pub fn fit(samples: &[Sample], lobe: Option<&RetroLobe>) -> Option<Guide> {
+    let usable: Vec<&Sample> = samples.iter().filter(|s| s.q > 0.0).collect();
+    if usable.len() < MIN_POINTS {
+        return None;
+    }
+    let angles: Vec<(f64, f64)> = usable
+        .iter()
+        .map(|s| half_angles(s.ti, s.phr, s.tr))
+        .collect();
+    let points: Vec<Point> = usable
+        .iter()
+        .zip(&angles)
+        .enumerate()
+        .map(|(n, (s, &(h, d)))| {
+            Point {
+                basis: Basis::at(h, d),
+                y: ln_smooth(s, lobe),
+                // Interleaved folds: every fold samples every slice and ring.
+                fold: (n * 7) % FOLDS,
+                applied: Applied::at(h, d),
+            }
+        })
+        .collect();
+    let pen = penalty();
+    let folds: Vec<Normal> = (0..FOLDS)
+        .map(|f| Normal::of(points.iter().filter(|p| p.fold == f)))
+        .collect();
+    let mut total = Band::zero();
+    let mut rhs_total = vec![0.0; N];
+    for f in &folds {
+        total = total.plus(&f.m, 1.0);
+        for (t, r) in rhs_total.iter_mut().zip(&f.rhs) {
+            *t += r;
+        }
+    }
+    let without = |f: usize, lambda: f64| -> Option<Vec<f64>> {
+        let m = total.plus(&folds[f].m, -1.0);
+        let count = points.len() - folds[f].count;
+        let rhs: Vec<f64> = rhs_total
+            .iter()
+            .zip(&folds[f].rhs)
+            .map(|(t, r)| t - r)
+            .collect();
+        m.plus(&pen, lambda * count as f64).solve(&rhs)
+    };
+    // λ by cross-validation: the summed squared error of each fold predicted without it.
+    let tried: Vec<(f64, f64, Vec<Vec<f64>>)> = LAMBDAS
+        .par_iter()
+        .filter_map(|&lambda| {
+            let fits = (0..FOLDS)
+                .map(|f| without(f, lambda))
+                .collect::<Option<Vec<_>>>()?;
+            let sse: f64 = points
+                .iter()
+                .map(|p| (eval(&fits[p.fold], &p.basis) - p.y).powi(2))
+                .sum();
+            Some((sse, lambda, fits))
+        })
+        .collect();
+    // The smallest error, the first of equals (the order of the ladder, not of the threads).
+    let (_, lambda, fits) = tried
+        .into_iter()
+        .reduce(|a, b| if b.0 < a.0 { b } else { a })?;
+    let weight = gate(&usable, &points, &fits);
+    if weight == 0.0 {
+        return None;
+    }
+    let whole = total
+        .plus(&pen, lambda * points.len() as f64)
+        .solve(&rhs_total)?;
+    Some(Guide {
+        values: whole.iter().map(|v| weight * v).collect(),
+        weight,
+        lambda,
+    })
+}
+
+/// The weight of the guide that predicts left-out points best (module docs).
+fn gate(samples: &[&Sample], points: &[Point], fits: &[Vec<f64>]) -> f64 {
+    // Neighbour triples (before, point, after) along θr, φr and θi: indices into `samples`.
+    let mut triples: Vec<[usize; 3]> = Vec::new();
+    let mut lines = |key: &dyn Fn(&Sample) -> (i64, i64, i64)| {
+        let mut order: Vec<usize> = (0..samples.len()).collect();
+        order.sort_by_key(|&i| key(samples[i]));
+        for w in order.windows(3) {
+            let (a, b, c) = (key(samples[w[0]]), key(samples[w[1]]), key(samples[w[2]]));
+            if (a.0, a.1) == (b.0, b.1) && (b.0, b.1) == (c.0, c.1) {
+                triples.push([w[0], w[1], w[2]]);
+            }
+        }
+    };
+    let k = |v: f64| (v * 1000.0).round() as i64;
+    lines(&|s: &Sample| (k(s.ti), k(s.phr), k(s.tr)));
+    lines(&|s: &Sample| (k(s.ti), k(s.tr), k(s.phr)));
+    lines(&|s: &Sample| (k(s.phr), k(s.tr), k(s.ti)));
+    let coord = |t: &[usize; 3], s: usize| -> f64 {
+        let (a, b) = (samples[t[0]], samples[t[1]]);
+        // The coordinate that varies along the triple.
+        if a.tr != b.tr && a.ti == b.ti && a.phr == b.phr {
+            samples[s].tr
+        } else if a.phr != b.phr {
+            samples[s].phr
+        } else {
+            samples[s].ti
+        }
+    };
+    let mut best = (f64::INFINITY, 0.0);
+    for &w in &WEIGHTS {
+        let err: f64 = triples
+            .iter()
+            .map(|t| {
+                let g = &fits[points[t[1]].fold];
+                let guide = |i: usize| w * points[i].applied.value(g);
+                let r = |i: usize| points[i].y - guide(i);
+                let (x0, x1, x2) = (coord(t, t[0]), coord(t, t[1]), coord(t, t[2]));
+                let u = (x1 - x0) / (x2 - x0);
+                let pred = (1.0 - u) * r(t[0]) + u * r(t[2]) + guide(t[1]);
+                (pred - points[t[1]].y).abs()
+            })
+            .sum();
+        if err < best.0 {
+            best = (err, w);
+        }
+    }
+    best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn samples(q: impl Fn(f64, f64, f64) -> f64) -> Vec<Sample> {
+        let mut out = Vec::new();
+        for i in 0..=8 {
+            let ti = 10.0 * i as f64;
+            for j in 0..=18 {
+                let phr = 10.0 * j as f64;
+                for k in 0..=17 {
+                    let tr = 5.0 * k as f64;
+                    out.push(Sample {
+                        ti,
+                        phr,
+                        tr,
+                        q: q(ti, phr, tr),
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_specular_lobe_in_half_angles_is_kept_and_followed() {
+        // A Gaussian lobe in θh with a Fresnel-like rise in θd on a Lambertian base.
+        let truth = |ti: f64, phr: f64, tr: f64| {
+            let (h, d) = half_angles(ti, phr, tr);
+            0.02 + 0.5 * (-(h / 6.0).powi(2)).exp() * (1.0 + 4.0 * (d / 90.0).powi(6))
+        };
+        let data = samples(truth);
+        let g = fit(&data, None).expect("the lobe predicts left-out points");
+        assert!(g.weight >= 0.5, "weight {}", g.weight);
+        // Between the measured azimuths, across the lobe: the guide's change from the lobe's
+        // flank to near its peak is ln q's, within a few percent.
+        for (ti, tr) in [(40.0, 42.5), (60.0, 58.0), (30.0, 33.0)] {
+            let (peak, flank) = (176.0, 150.0);
+            let got = (g.ln_at(ti, peak, tr) - g.ln_at(ti, flank, tr)) / g.weight;
+            let want = (truth(ti, peak, tr) / truth(ti, flank, tr)).ln();
+            let e = (got - want).abs();
+            assert!(e < 0.15, "({ti}, {tr}): {got} against {want}");
+        }
+    }
+
+    #[test]
+    fn a_surface_that_is_not_a_function_of_half_angles_gets_no_guide_or_a_weak_one() {
+        // Backscatter in the azimuth alone: (θh, θd) cannot hold it.
+        let data = samples(|ti, phr, tr| {
+            0.05 * (1.0 + ((180.0 - phr) / 180.0) * (ti * tr / 4000.0)) * (1.0 + tr / 300.0)
+        });
+        assert!(fit(&data, None).is_none_or(|g| g.weight < 1.0));
+    }
+
+    #[test]
+    fn the_band_solver_solves() {
+        // A diagonally dominant band system with a known solution.
+        let mut m = Band::zero();
+        for i in 0..N {
+            m.add(i, i, 4.0);
+            if i >= 1 {
+                m.add(i, i - 1, -1.0);
+            }
+            if i >= BW {
+                m.add(i, i - BW, 0.5);
+            }
+        }
+        let x: Vec<f64> = (0..N).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut rhs = vec![0.0; N];
+        for i in 0..N {
+            for j in 0..N {
+                let (a, b) = if i >= j { (i, j) } else { (j, i) };
+                if a - b <= BW {
+                    rhs[i] += m.a[a * (BW + 1) + (a - b)] * x[j];
+                }
+            }
+        }
+        let got = m.solve(&rhs).expect("definite");
+        for (g, t) in got.iter().zip(&x) {
+            assert!((g - t).abs() < 1e-10);
+        }
+    }
+}

@@ -59,8 +59,7 @@ const FOLDS: usize = 5;
 const WEIGHTS: [f64; 3] = [0.0, 0.5, 1.0];
 /// θd (degrees) below which the guide is held constant ([`Applied`]).
 const RETRO_HOLD: f64 = 7.5;
-/// θh (degrees, a node) from which on no guide is applied ([`Applied`]).
-const LOBE_EDGE: f64 = 30.0;
+
 /// Fewer points than this fit no guide.
 const MIN_POINTS: usize = 60;
 /// The smooth part is floored at this share of q, as in the slices (`slices::SMOOTH_FLOOR`).
@@ -104,40 +103,29 @@ impl Guide {
     }
 }
 
-/// What of G is applied at a direction pair: the lobe, G(θh, θd) − G(θh_lobe, θd) for θh below
-/// [`LOBE_EDGE`] and nothing past it, θd held at [`RETRO_HOLD`] or above.
+/// Where G is applied at a direction pair: at (θh, θd) with θd held at [`RETRO_HOLD`] or
+/// above. The plane holds no data inside the retro hole (θd < 1.25°); within 2·RETRO_HOLD of
+/// retro the guide is its value just outside, constant in the retro angle, and what varies
+/// there is left to the retro lobe's model (the completion also combines along θi in ln S
+/// there: `complete::hemisphere`'s `PLAIN_FROM`).
 ///
-/// Why only the lobe: past a few tens of degrees from the normal the half-vector plane holds
-/// the diffuse trend, which the slices interpolate as well without it, while toward the
-/// both-grazing retro corner (RL 30 m: θh ≈ 88°, θd ≈ 0.5°) G is a continuation whose slope in
-/// θh, taken into the remainder's slope along θi, swung the extension (on the tuning set the
-/// concrete's RL 30 m error went 17 → 46 % with the whole G applied). Why the hold: the plane
-/// holds no data inside the retro hole (θd < 1.25°); within 2·RETRO_HOLD of retro the lobe
-/// part is the value just outside, constant in the retro angle, and what varies there is left
-/// to the retro lobe's model.
+/// All of G is applied, its smooth trend with it: applying only the lobe, G(θh, θd) −
+/// G(30°, θd), lost the rise toward grazing in θd that the diffuse part shares (the tuning
+/// asphalt's r-table p95 on the paper plan: 5.4 % with all of G, 62 % with the lobe only).
 #[derive(Debug, Clone, Copy)]
 struct Applied {
     at: Basis,
-    edge: Basis,
-    on: bool,
 }
 
 impl Applied {
     fn at(h: f64, d: f64) -> Applied {
-        let d = d.max(RETRO_HOLD);
         Applied {
-            at: Basis::at(h, d),
-            edge: Basis::at(LOBE_EDGE, d),
-            on: h < LOBE_EDGE,
+            at: Basis::at(h, d.max(RETRO_HOLD)),
         }
     }
 
     fn value(&self, values: &[f64]) -> f64 {
-        if self.on {
-            eval(values, &self.at) - eval(values, &self.edge)
-        } else {
-            0.0
-        }
+        eval(values, &self.at)
     }
 }
 

@@ -68,10 +68,20 @@ const ALT_SHARE: f64 = 0.01;
 /// out noise, and a change larger than noise could have made is the local quadratic's bias
 /// (a steep Fresnel rise toward grazing, a narrow peak), which the node's own value avoids.
 const SMOOTH_CLAMP: f64 = 2.0;
+/// Retro angles (degrees) within which the combination along θi is made in ln S, not in the
+/// guide's remainder ln R, and past which in ln R; a smoothstep between.
+const PLAIN_FROM: f64 = 10.0;
+const PLAIN_TO: f64 = 20.0;
 /// Largest |d ln S / dt| allowed when extending to grazing.
 const MAX_GRAZING_SLOPE: f64 = 1.0;
 
 pub use crate::table::Subset;
+
+/// The share of the combination in ln S at retro angle `alpha` ([`PLAIN_FROM`]).
+fn plain_share(alpha: f64) -> f64 {
+    let s = ((PLAIN_TO - alpha) / (PLAIN_TO - PLAIN_FROM)).clamp(0.0, 1.0);
+    s * s * (3.0 - 2.0 * s)
+}
 
 /// A completed table and the standard uncertainty of ln q of each of its cells
 /// ([`uncertainty`]), on the same axes.
@@ -385,18 +395,65 @@ pub fn complete_subset(
             }
         });
     // The guide back at every needed cell: ln S = ln R + w·ln G, its angles from the axes'
-    // sines and cosines.
+    // sines and cosines. Near retro the combination along θi is made in ln S itself instead
+    // (each slice's ln R plus the guide at that slice's θi), blended into the guided one
+    // between PLAIN_FROM and PLAIN_TO of retro angle: there the guide is a continuation
+    // toward the both-grazing corner, and its slope in θh, taken into the remainder's slope
+    // along θi, swung the extension (the tuning concrete's RL 30 m: 17 % without the guide,
+    // 46 % with it combined in ln R; the same 17 % with this).
     if let Some(g) = &guide {
         let trig =
             |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
         let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
         let phr_cos: Vec<f64> = j_out.iter().map(|&j| phr[j].to_radians().cos()).collect();
+        let cos_to = PLAIN_TO.to_radians().cos();
         ext.par_chunks_mut(nj)
+            .zip(across.par_chunks_mut(nj))
             .zip(&pairs)
-            .for_each(|(row, &(i, k))| {
+            .for_each(|((row, u_row), &(i, k))| {
                 let ((si, ci), (sr, cr)) = (ti_sc[i], tr_sc[k]);
-                for (c, out) in phr_cos.iter().zip(row.iter_mut()) {
-                    *out += g.ln_at_cosines(si * sr * c + ci * cr, ci + cr);
+                let (cover, per_ti) = combos[k].as_ref().expect("a column asked for");
+                let cells = j_out
+                    .iter()
+                    .zip(&phr_cos)
+                    .zip(row.iter_mut().zip(u_row.iter_mut()));
+                for ((&j, c), (out, u)) in cells {
+                    let cos_a = si * sr * c + ci * cr;
+                    let guided = *out + g.ln_at_cosines(cos_a, ci + cr);
+                    if cos_a < cos_to {
+                        *out = guided;
+                        continue;
+                    }
+                    let share = plain_share(cos_a.clamp(-1.0, 1.0).acos().to_degrees());
+                    // Slice s's ln S at this cell's (φr, θr).
+                    let ln_s = |s: usize| {
+                        let sl = grid(cover[s]);
+                        sl.ln_s[k * np + j] + g.ln_at(sl.ti, phr[j], tr[k])
+                    };
+                    let (plain, u_plain) = match per_ti[i] {
+                        Combine::Linear(a, b, wa) => {
+                            let (sa, sb) = (ln_s(a), ln_s(b));
+                            (
+                                wa * sa + (1.0 - wa) * sb,
+                                uncertainty::between(wa, sa, sb)
+                                    .max(leave_out.between(phr[j], tr[k], wa)),
+                            )
+                        }
+                        Combine::Grazing(a, b, dt_out) => {
+                            let (sa, sb) = (ln_s(a), ln_s(b));
+                            let dt = grazing_t(grid(cover[b]).ti) - grazing_t(grid(cover[a]).ti);
+                            let slope =
+                                ((sb - sa) / dt).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
+                            (
+                                sb + slope * dt_out,
+                                uncertainty::beyond(slope, dt_out)
+                                    .max(leave_out.beyond(phr[j], tr[k], dt_out)),
+                            )
+                        }
+                        Combine::Constant(a) => (ln_s(a), *u),
+                    };
+                    *out = share * plain + (1.0 - share) * guided;
+                    *u = share * u_plain + (1.0 - share) * *u;
                 }
             });
     }

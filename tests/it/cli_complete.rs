@@ -309,8 +309,16 @@ fn rtable_and_plots_of_a_completed_table() {
         .assert()
         .success();
     let without_u = |s: &str| {
+        // The list of road numbers the data do not decide needs the u too.
+        let s = match s.find("\nRoad numbers the data do not decide") {
+            Some(a) => {
+                let b = a + s[a..].find("\n# CIE").expect("the r-table after the flags");
+                format!("{}{}", &s[..a], &s[b..])
+            }
+            None => s.to_string(),
+        };
         let mut out = String::new();
-        let mut rest = s;
+        let mut rest = s.as_str();
         while let Some(i) = rest.find(" ± ") {
             out.push_str(&rest[..i]);
             let tail = &rest[i..];

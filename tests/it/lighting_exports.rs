@@ -512,6 +512,60 @@ fn assert_rtb_matches_tsv(rtb: &Rtb, tsv: &Tsv) {
     }
 }
 
+/// Issue 29: the dry run's Q0, S1 and RL 30 m, as its report prints them with their u, hold
+/// the simulated surface's true values (`Indicators::of` on the model itself) within ±2u
+/// (k = 2, in ln; the printed digits' rounding allowed), or the report says that number is
+/// not decided by the data. k = 2, not 1: one draw of a k = 1 interval misses a third of the
+/// time; the numbers (printed with --nocapture) are in docs/accuracy.md.
+fn road_numbers_hold_the_truth_within_their_u(report: &str, config: &str) {
+    let sample = config
+        .lines()
+        .find_map(|l| {
+            l.trim()
+                .strip_prefix("sample = \"")
+                .filter(|v| !v.starts_with("asphalt-sim"))
+        })
+        .and_then(|v| v.split('"').next())
+        .expect("the simulator's sample");
+    let model = gonio_sim::models::Model::preset(sample).expect("a preset");
+    let truth = gonio::road::Indicators::of(&|a: f64, b: f64, c: f64| model.q(a, b, c));
+    let printed = |row: &str| -> (f64, f64, f64) {
+        let cell = report
+            .lines()
+            .find(|l| l.starts_with(row))
+            .and_then(|l| l.rsplit('|').nth(1))
+            .unwrap_or_else(|| panic!("no row {row} in the report"))
+            .trim();
+        let (v, u) = cell
+            .split_once(" ± ")
+            .unwrap_or_else(|| panic!("{row}: {cell}"));
+        let decimals = v.split_once('.').map_or(0, |(_, f)| f.len());
+        let v: f64 = v.parse().unwrap();
+        let u: f64 = u.trim_end_matches(" %").parse::<f64>().unwrap() / 100.0;
+        (v, u, 0.5 * 10f64.powi(-(decimals as i32)) / v)
+    };
+    for (row, name, t) in [
+        ("| Q0", "Q0", truth.q0),
+        ("| S1", "S1", truth.s1),
+        ("| RL", "RL 30 m", truth.rl),
+    ] {
+        let (v, u, rounding) = printed(row);
+        let off = (v / t).ln().abs();
+        println!(
+            "dry run {name}: {v} ± {:.1} % against {t:.4} ({:+.1} %)",
+            100.0 * u,
+            100.0 * (v / t - 1.0)
+        );
+        let flagged = report.contains(&format!("- {name} ± "));
+        assert!(
+            off <= 2.0 * u + rounding + 0.0005 || flagged,
+            "{name}: the report reads {v} ± {:.1} %, the surface's truth is {t:.4} ({:+.1} %)",
+            100.0 * u,
+            100.0 * (v / t - 1.0)
+        );
+    }
+}
+
 /// The dry run from the shipped config (with `zemax = true`): its run directory holds
 /// `rtable.rtb`, named after the sample, with the standard axes, report.md's Q0 and, at every
 /// (β, tan γ), rtable.txt's r·10⁴ — and the Zemax file, which `gonio rtable` refuses to read
@@ -586,6 +640,7 @@ fn dry_run_directory_has_the_dialux_rtable() {
         }
     }
     assert_rtb_matches_tsv(&rtb, &read_tsv(&run.join("table.tsv")));
+    road_numbers_hold_the_truth_within_their_u(&report, &text);
     println!(
         "dry run {}: {} tan γ values {}…{}, {} β values {}…{}, Q0 {} (report {q0}), r(0,0) = {}",
         run.display(),

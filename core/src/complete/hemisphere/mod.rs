@@ -9,6 +9,11 @@
 //! 2. What remains, S = q − L (floored at 5 % of q, so noise at the peak cannot make it
 //!    negative), is smooth: it is interpolated in ln S, so values spanning decades keep their
 //!    ratios and the result is positive.
+//!    The specular guide G(θh, θd) ([`crate::interp::halfvec`]), a smooth surface in the
+//!    half-vector angles fitted to every incidence at once and kept only where leaving points
+//!    out shows it predicts better, is taken out first: the slices interpolate
+//!    ln R = ln S − w·ln G, and w·ln G is added back at every output cell (step 4), near retro
+//!    with the combination along θi made in ln S instead ([`PLAIN_FROM`]).
 //! 3. Per θi slice, ln S is gridded by cubic Shepard (each nodal cubic bounded by the data it
 //!    was fitted to, and each value limited to those of the point's enclosing nodes, see
 //!    `CubicShepard::eval_limited`) in the azimuthal-equidistant disk
@@ -25,7 +30,8 @@
 //!    θi = 90 never swing like a free spline.
 //! 5. ln S is averaged with its reciprocal partner wherever both cells are on the grid, each
 //!    weighted by the inverse of its variance, then q = S + L. ρ(θi) > 1 is reported.
-//! 6. Every cell gets its standard uncertainty of ln q ([`uncertainty`]).
+//! 6. Every cell gets its standard uncertainty of ln q ([`uncertainty`]), across θi at least
+//!    what the same rules miss when a measured slice is left out ([`leave_out`]).
 //!
 //! `--method smoothed` is the same with one step added between 2 and 3: per slice, ln S at each
 //! node is replaced by a local quadratic regression over its neighbours
@@ -400,7 +406,10 @@ pub fn complete_subset(
     // between PLAIN_FROM and PLAIN_TO of retro angle: there the guide is a continuation
     // toward the both-grazing corner, and its slope in θh, taken into the remainder's slope
     // along θi, swung the extension (the tuning concrete's RL 30 m: 17 % without the guide,
-    // 46 % with it combined in ln R; the same 17 % with this).
+    // 46 % with it combined in ln R; the same 17 % with this). (Choosing ln S's continuation
+    // everywhere past the last slice when leaving the top slices out showed it missed less
+    // toward grazing chose it on the tuning concrete's paper plan, and doubled its r-table's
+    // p95, 9.3 → 17.2 %: not kept.)
     if let Some(g) = &guide {
         let trig =
             |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };

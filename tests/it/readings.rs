@@ -246,3 +246,38 @@ fn gonio_complete_fuses_the_readings_file_and_the_flag() {
             "--method paper ignores the 2 reading(s)",
         ));
 }
+
+/// `[campaign.readings]` in a config file: a bad reading is refused before anything runs,
+/// with the file, the key and the unit in the error (exit 2), and no run directory made.
+#[test]
+fn bad_readings_in_a_config_are_refused_naming_the_key() {
+    let d = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        repo.join("config/dry-run-plan.txt"),
+        d.path().join("dry-run-plan.txt"),
+    )
+    .unwrap();
+    let base = std::fs::read_to_string(repo.join("config/dry-run.toml"))
+        .unwrap()
+        .replace("output = \"../runs\"", "output = \"runs\"");
+    for (readings, want) in [
+        ("rl30m = { value = -218.0, u = 0.05 }", "mcd·m⁻²·lx⁻¹"),
+        ("rl30m = { value = 218.0, u = 0.9 }", "50 %"),
+        ("rl30 = { value = 218.0, u = 0.05 }", "rl30"),
+    ] {
+        let cfg = d.path().join("c.toml");
+        std::fs::write(&cfg, format!("{base}\n[campaign.readings]\n{readings}\n")).unwrap();
+        let out = gonio().arg("run").arg(&cfg).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{readings}: {err}");
+        assert!(
+            err.contains("c.toml") && err.contains("readings") && err.contains(want),
+            "{readings}: {err}"
+        );
+        assert!(
+            !d.path().join("runs/dry-run").exists(),
+            "{readings}: a run began"
+        );
+    }
+}

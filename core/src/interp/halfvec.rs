@@ -16,9 +16,9 @@
 //!   Σₙ (G(θhₙ, θdₙ) − ln Sₙ)² + λ·N·Σ (second differences of the node values)²,
 //! differences taken in index space along θh, along θd and mixed: a penalised least-squares
 //! surface (in the spirit of P-splines), whose normal equations are a banded SPD system solved
-//! by banded Cholesky (written here: 320 unknowns with a band of 33, a few hundred
-//! microseconds, no dense solver needed). Nodes without data follow the penalty: G continues
-//! linearly there. λ is chosen by 5-fold cross-validation over a fixed ladder.
+//! by banded Cholesky (written here: 320 unknowns, half-bandwidth 32; a banded solve is all
+//! it needs, and it runs 31 times per completion, for the cross-validation). Nodes without
+//! data follow the penalty: G continues linearly there. λ is chosen by 5-fold cross-validation over a fixed ladder.
 //!
 //! Whether G is used, and with which weight w ∈ {0, ½, 1}, is decided by the data: every point
 //! with a measured neighbour on each side along θr, along φr and along θi is predicted by

@@ -155,7 +155,8 @@ impl IndicatorUncertainty {
     /// what would decide it — which points to measure, or a retroreflectometer reading. The
     /// geometry named is the one the number reads (`core/src/road.rs`).
     pub fn undecided(&self) -> Vec<String> {
-        let over = |u: f64| !(u <= UNDECIDED_U);
+        // NaN counts as over: a u that is not a number decides nothing.
+        let over = |u: f64| u.is_nan() || u > UNDECIDED_U;
         let said = |u: f64| {
             if u.is_finite() {
                 format!("± {:.1} %", 100.0 * u)

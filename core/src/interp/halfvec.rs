@@ -79,8 +79,8 @@ pub struct Guide {
 impl Guide {
     /// w·ln G at the direction pair `(ti, phr, tr)`.
     pub fn ln_at(&self, ti: f64, phr: f64, tr: f64) -> f64 {
-        let (h, d) = half_angles(ti, phr, tr);
-        self.ln_at_half(h, d)
+        let ((si, ci), (sr, cr)) = (ti.to_radians().sin_cos(), tr.to_radians().sin_cos());
+        self.ln_at_cosines(si * sr * phr.to_radians().cos() + ci * cr, ci + cr)
     }
 
     /// w·ln G from the cosine of the angle α between the light and the view and the sum of
@@ -93,8 +93,8 @@ impl Guide {
         if norm < 1e-12 {
             return self.ln_at_half(90.0, 90.0);
         }
-        let d = 0.5 * cos_alpha.acos().to_degrees();
-        let h = (cos_sum / norm).clamp(-1.0, 1.0).acos().to_degrees();
+        let d = 0.5 * acos_deg(cos_alpha);
+        let h = acos_deg(cos_sum / norm);
         self.ln_at_half(h, d)
     }
 
@@ -138,8 +138,8 @@ struct Basis {
 
 impl Basis {
     fn at(th: f64, td: f64) -> Basis {
-        let (a, u) = locate(&TH, th);
-        let (b, v) = locate(&TD, td);
+        let (a, u) = locate_fast(&TH, &TH_CELL, th);
+        let (b, v) = locate_fast(&TD, &TD_CELL, td);
         let i = a * ND + b;
         Basis {
             idx: [i, i + 1, i + ND, i + ND + 1],
@@ -149,6 +149,7 @@ impl Basis {
 }
 
 /// The cell of `nodes` holding `x` (clamped to them) and the position within it.
+#[cfg(test)]
 fn locate(nodes: &[f64], x: f64) -> (usize, f64) {
     let last = nodes.len() - 1;
     let x = x.clamp(nodes[0], nodes[last]);
@@ -157,6 +158,58 @@ fn locate(nodes: &[f64], x: f64) -> (usize, f64) {
         .saturating_sub(1)
         .min(last - 1);
     (a, (x - nodes[a]) / (nodes[a + 1] - nodes[a]))
+}
+
+/// Per whole degree 0…90, the cell of `nodes` (whole degrees, increasing, 0 and 90 among them)
+/// that holds it: the table fill locates millions of angles, and a binary search there cost
+/// more than the interpolation itself.
+const fn cells_by_degree<const K: usize>(nodes: &[f64; K]) -> [u8; 91] {
+    let mut out = [0u8; 91];
+    let mut d = 0;
+    while d < 91 {
+        let mut a = 0;
+        while a + 2 < K && nodes[a + 1] <= d as f64 {
+            a += 1;
+        }
+        out[d] = a as u8;
+        d += 1;
+    }
+    out
+}
+
+const TH_CELL: [u8; 91] = cells_by_degree(&TH);
+const TD_CELL: [u8; 91] = cells_by_degree(&TD);
+
+/// The cell of `nodes` holding `x` (clamped to 0…90°) and the position within it, by the
+/// tables above.
+#[inline]
+fn locate_fast(nodes: &[f64], cells: &[u8; 91], x: f64) -> (usize, f64) {
+    let x = x.clamp(0.0, 90.0);
+    let a = cells[x as usize] as usize;
+    (a, (x - nodes[a]) / (nodes[a + 1] - nodes[a]))
+}
+
+/// acos in degrees, to about 1e-6°: Abramowitz & Stegun 4.4.46, acos x = √(1 − x)·P(x) on
+/// [0, 1] (|error| ≤ 2·10⁻⁸ rad), and acos x = 180° − acos(−x) below. The table fill takes two
+/// per cell; the library's was a fifth of the completion's time.
+#[inline]
+pub(crate) fn acos_deg(x: f64) -> f64 {
+    const A: [f64; 8] = [
+        1.570_796_305_0,
+        -0.214_598_801_6,
+        0.088_978_987_4,
+        -0.050_174_304_6,
+        0.030_891_881_0,
+        -0.017_088_125_6,
+        0.006_670_090_1,
+        -0.001_262_491_1,
+    ];
+    let x = x.clamp(-1.0, 1.0);
+    let y = x.abs();
+    let p = A.iter().rev().fold(0.0, |acc, &c| acc * y + c);
+    let r = (1.0 - y).sqrt() * p;
+    let r = if x < 0.0 { std::f64::consts::PI - r } else { r };
+    r.to_degrees()
 }
 
 fn eval(values: &[f64], b: &Basis) -> f64 {
@@ -215,17 +268,21 @@ impl Band {
         }
         let mut x = rhs.to_vec();
         for i in 0..N {
-            let mut s = x[i];
-            for k in i.saturating_sub(BW)..i {
-                s -= self.a[i * w + (i - k)] * x[k];
-            }
+            let k0 = i.saturating_sub(BW);
+            let s = x[i]
+                - (k0..i)
+                    .zip(&x[k0..i])
+                    .map(|(k, xk)| self.a[i * w + (i - k)] * xk)
+                    .sum::<f64>();
             x[i] = s / self.a[i * w];
         }
         for i in (0..N).rev() {
-            let mut s = x[i];
-            for k in i + 1..N.min(i + BW + 1) {
-                s -= self.a[k * w + (k - i)] * x[k];
-            }
+            let k1 = N.min(i + BW + 1);
+            let s = x[i]
+                - (i + 1..k1)
+                    .zip(&x[i + 1..k1])
+                    .map(|(k, xk)| self.a[k * w + (k - i)] * xk)
+                    .sum::<f64>();
             x[i] = s / self.a[i * w];
         }
         Some(x)
@@ -492,6 +549,32 @@ mod tests {
     }
 
     #[test]
+    fn the_fast_lookups_agree_with_the_library() {
+        for i in 0..=20_000 {
+            let x = -1.0 + i as f64 / 10_000.0;
+            let e = (acos_deg(x) - x.acos().to_degrees()).abs();
+            assert!(e < 2e-6, "acos({x}): {e}°");
+        }
+        for i in 0..=9000 {
+            let x = i as f64 / 100.0;
+            assert_eq!(locate_fast(&TH, &TH_CELL, x), locate(&TH, x), "θh {x}");
+            assert_eq!(locate_fast(&TD, &TD_CELL, x), locate(&TD, x), "θd {x}");
+        }
+        // ln_at (from the angles) is ln_at_cosines (from the table fill's cosines), and the
+        // half-vector angles are the microfacet ones.
+        let data = samples(|ti, phr, tr| {
+            let (h, _) = half_angles(ti, phr, tr);
+            0.02 + 0.5 * (-(h / 6.0).powi(2)).exp()
+        });
+        let g = fit(&data, None).expect("a lobe in θh");
+        for (ti, phr, tr) in [(50.0, 170.0, 63.0), (80.0, 178.0, 89.0), (10.0, 90.0, 30.0)] {
+            let (h, d) = half_angles(ti, phr, tr);
+            let e = (g.ln_at(ti, phr, tr) - g.ln_at_half(h, d)).abs();
+            assert!(e < 1e-6, "({ti}, {phr}, {tr}): {e}");
+        }
+    }
+
+    #[test]
     fn the_band_solver_solves() {
         // A diagonally dominant band system with a known solution.
         let mut m = Band::zero();
@@ -505,15 +588,17 @@ mod tests {
             }
         }
         let x: Vec<f64> = (0..N).map(|i| (i as f64 * 0.37).sin()).collect();
-        let mut rhs = vec![0.0; N];
-        for i in 0..N {
-            for j in 0..N {
-                let (a, b) = if i >= j { (i, j) } else { (j, i) };
-                if a - b <= BW {
-                    rhs[i] += m.a[a * (BW + 1) + (a - b)] * x[j];
-                }
+        let entry = |i: usize, j: usize| {
+            let (a, b) = if i >= j { (i, j) } else { (j, i) };
+            if a - b <= BW {
+                m.a[a * (BW + 1) + (a - b)]
+            } else {
+                0.0
             }
-        }
+        };
+        let rhs: Vec<f64> = (0..N)
+            .map(|i| x.iter().enumerate().map(|(j, xj)| entry(i, j) * xj).sum())
+            .collect();
         let got = m.solve(&rhs).expect("definite");
         for (g, t) in got.iter().zip(&x) {
             assert!((g - t).abs() < 1e-10);

@@ -38,6 +38,9 @@ const NT: usize = TR_EDGES.len() + 1;
 /// Fewer errors than this in a bin: it takes its θr band's pooled value.
 const MIN_IN_BIN: usize = 3;
 
+/// A measured cell: its direction's key (φr, θr), θi, φr, θr, ln R.
+type Cell = ((i64, i64), f64, f64, f64, f64);
+
 /// The floors, per bin: u of ln q per unit Δt beyond the last slice, and u at the midpoint
 /// between two slices.
 #[derive(Debug, Clone)]
@@ -95,8 +98,8 @@ impl LeaveOut {
         guide: Option<&Guide>,
         sigma: f64,
     ) -> LeaveOut {
-        // (direction key, θi, ln R), sorted by direction then θi.
-        let mut cells: Vec<((i64, i64), f64, f64, f64, f64)> = slices
+        // (direction key, θi, φr, θr, ln R), sorted by direction then θi.
+        let mut cells: Vec<Cell> = slices
             .iter()
             .flat_map(|(_, nodes)| nodes.iter())
             .filter(|s| s.q > 0.0)

@@ -437,7 +437,8 @@ pub fn complete_subset(
                     // Slice s's ln S at this cell's (φr, θr).
                     let ln_s = |s: usize| {
                         let sl = grid(cover[s]);
-                        sl.ln_s[k * np + j] + g.ln_at(sl.ti, phr[j], tr[k])
+                        let (ss, cs) = sl.ti.to_radians().sin_cos();
+                        sl.ln_s[k * np + j] + g.ln_at_cosines(ss * sr * c + cs * cr, cs + cr)
                     };
                     let (plain, u_plain) = match per_ti[i] {
                         Combine::Linear(a, b, wa) => {

@@ -85,6 +85,13 @@ pub enum Command {
         /// Campaign configuration (TOML) with `schedule` keys.
         config: PathBuf,
     },
+    /// List the archive's runs (filters combine), show one, or compare two.
+    Runs(RunsArgs),
+    /// The run archive: `gonio archive rebuild CONFIG` makes it anew from the run directories.
+    Archive {
+        #[command(subcommand)]
+        action: ArchiveAction,
+    },
     /// Show the daemon, each campaign's next run and its last runs.
     Status {
         /// Campaign configuration (TOML).
@@ -93,6 +100,87 @@ pub enum Command {
         #[arg(long, default_value_t = 5)]
         last: usize,
     },
+}
+
+/// `gonio archive`'s actions.
+#[derive(Subcommand)]
+pub enum ArchiveAction {
+    /// Recreate `<output>/archive.sqlite` from the run directories of CONFIG.
+    Rebuild {
+        /// Campaign configuration (TOML): its output directory and campaigns.
+        config: PathBuf,
+    },
+}
+
+/// `gonio runs`' arguments.
+#[derive(Args)]
+pub struct RunsArgs {
+    /// `show RUN` or `compare RUN RUN` (a run id, `campaign/run-id` or a run directory);
+    /// without it, the list.
+    #[command(subcommand)]
+    pub action: Option<RunsAction>,
+    /// The config whose archive to read (its `output`).
+    #[arg(long, global = true, conflicts_with = "output")]
+    pub config: Option<PathBuf>,
+    /// The output directory holding `archive.sqlite` (default `runs`).
+    #[arg(long, global = true)]
+    pub output: Option<PathBuf>,
+    /// Only this sample.
+    #[arg(long)]
+    pub sample: Option<String>,
+    /// Only this campaign.
+    #[arg(long)]
+    pub campaign: Option<String>,
+    /// Only runs started on or after this date (`2026-12-01`) or time (`2026-12-01T08:00Z`).
+    #[arg(long)]
+    pub since: Option<String>,
+    /// Only runs in this state: running, interrupted, acquired, completed, failed.
+    #[arg(long, value_parser = ["running", "interrupted", "acquired", "completed", "failed"])]
+    pub state: Option<String>,
+    /// Comma-separated values, a header line first.
+    #[arg(long, conflicts_with = "json")]
+    pub csv: bool,
+    /// A JSON array of the archive's rows.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `gonio runs show|compare`.
+#[derive(Subcommand)]
+pub enum RunsAction {
+    /// One run in full: counts, times, road numbers with u, its files.
+    Show {
+        /// Run id, `campaign/run-id` or run directory.
+        run: String,
+    },
+    /// Two runs side by side: road numbers and the r-table, differences in units of u.
+    Compare {
+        /// The first run.
+        a: String,
+        /// The second run.
+        b: String,
+    },
+}
+
+impl From<RunsArgs> for gonio::commands::RunsJob {
+    fn from(a: RunsArgs) -> Self {
+        use gonio::archive::query::Format;
+        gonio::commands::RunsJob {
+            config: a.config,
+            output: a.output,
+            filter: (a.sample, a.campaign, a.since, a.state),
+            format: match (a.csv, a.json) {
+                (true, _) => Format::Csv,
+                (_, true) => Format::Json,
+                _ => Format::Text,
+            },
+            action: match a.action {
+                None => gonio::commands::RunsAction::List,
+                Some(RunsAction::Show { run }) => gonio::commands::RunsAction::Show(run),
+                Some(RunsAction::Compare { a, b }) => gonio::commands::RunsAction::Compare(a, b),
+            },
+        }
+    }
 }
 
 /// `gonio complete`'s arguments.

@@ -700,3 +700,148 @@ pub fn run_campaign(
         crate::run::run(cfg, campaign, opts, cancel, progress.as_mut()).await
     })
 }
+
+/// What `gonio runs` does.
+#[derive(Debug, Clone)]
+pub enum RunsAction {
+    /// The filtered list.
+    List,
+    /// One run in full.
+    Show(String),
+    /// Two runs compared.
+    Compare(String, String),
+}
+
+/// `gonio runs`: where the archive is, the filter (sample, campaign, since, state), the format
+/// and the action.
+#[derive(Debug, Clone)]
+pub struct RunsJob {
+    /// The config whose archive to read.
+    pub config: Option<PathBuf>,
+    /// Or the output directory holding it (default `runs`).
+    pub output: Option<PathBuf>,
+    /// Sample, campaign, since (as typed), state.
+    pub filter: (
+        Option<String>,
+        Option<String>,
+        Option<String>,
+        Option<String>,
+    ),
+    /// How to print a list.
+    pub format: crate::archive::query::Format,
+    /// What to do.
+    pub action: RunsAction,
+}
+
+/// The archive `gonio runs` reads: a config's, or the one in an output directory (rebuilt from
+/// the directories below it when missing or unusable).
+fn open_archive(
+    config: Option<&Path>,
+    output: Option<&Path>,
+) -> Result<crate::archive::Archive, CommandError> {
+    use crate::archive;
+    let (path, roots) = match config {
+        Some(c) => {
+            let cfg =
+                crate::config::Config::load(c).map_err(|e| CommandError::Usage(e.to_string()))?;
+            (archive::path_of(&cfg), archive::roots_of(&cfg))
+        }
+        None => {
+            let out = output.unwrap_or(Path::new("runs"));
+            if !out.is_dir() {
+                return Err(CommandError::Usage(format!(
+                    "{}: no such output directory (give --output DIR or --config FILE)",
+                    out.display()
+                )));
+            }
+            let roots = std::fs::read_dir(out)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+                .map(|e| e.path())
+                .collect();
+            (out.join(archive::FILE_NAME), roots)
+        }
+    };
+    archive::Archive::open_or_rebuild(&path, &roots)
+        .map(|(a, _)| a)
+        .map_err(|e| CommandError::Usage(e.to_string()))
+}
+
+/// Finds a run by id (unique across campaigns), `campaign/run-id` or directory.
+fn find_run(
+    a: &crate::archive::Archive,
+    what: &str,
+) -> Result<crate::archive::RunEntry, CommandError> {
+    let all = a
+        .list(&Default::default())
+        .map_err(|e| CommandError::Usage(e.to_string()))?;
+    let wanted = std::path::absolute(what).ok();
+    let hits: Vec<_> = all
+        .into_iter()
+        .filter(|r| {
+            r.run_id == what
+                || format!("{}/{}", r.campaign, r.run_id) == what
+                || wanted.as_ref() == Some(&r.dir)
+        })
+        .collect();
+    match hits.len() {
+        1 => Ok(hits.into_iter().next().expect("one")),
+        0 => Err(CommandError::Usage(format!(
+            "no run {what:?} in the archive (`gonio runs` lists them)"
+        ))),
+        _ => Err(CommandError::Usage(format!(
+            "run id {what:?} is in several campaigns: say which, e.g. {}/{what}",
+            hits[0].campaign
+        ))),
+    }
+}
+
+/// Runs `gonio runs`: the text to print.
+pub fn runs(job: RunsJob) -> Result<String, CommandError> {
+    let archive = open_archive(job.config.as_deref(), job.output.as_deref())?;
+    match job.action {
+        RunsAction::List => {
+            let (sample, campaign, since, state) = job.filter;
+            let since = since
+                .map(|s| crate::archive::query::parse_since(&s))
+                .transpose()
+                .map_err(CommandError::Usage)?;
+            let filter = crate::archive::query::Filter {
+                sample,
+                campaign,
+                since,
+                state,
+            };
+            let runs = archive
+                .list(&filter)
+                .map_err(|e| CommandError::Usage(e.to_string()))?;
+            Ok(crate::archive::query::format_list(&runs, job.format))
+        }
+        RunsAction::Show(run) => {
+            let r = find_run(&archive, &run)?;
+            Ok(match job.format {
+                crate::archive::query::Format::Json => {
+                    serde_json::to_string_pretty(&r).unwrap_or_default() + "\n"
+                }
+                _ => crate::archive::query::format_show(&r),
+            })
+        }
+        RunsAction::Compare(a, b) => {
+            let (a, b) = (find_run(&archive, &a)?, find_run(&archive, &b)?);
+            crate::archive::query::format_compare(&a, &b).map_err(CommandError::Usage)
+        }
+    }
+}
+
+/// Runs `gonio archive rebuild CONFIG`: a line saying what it holds.
+pub fn archive_rebuild(config: &Path) -> Result<String, CommandError> {
+    let cfg =
+        crate::config::Config::load(config).map_err(|e| CommandError::Usage(e.to_string()))?;
+    let (path, n) = crate::archive::rebuild(&cfg).map_err(|e| CommandError::Write {
+        path: crate::archive::path_of(&cfg),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    Ok(format!("{}: {n} runs indexed", path.display()))
+}

@@ -14,6 +14,7 @@
 //! - [`run`]: one acquisition run: plan, journals, completion, report (one file per concern).
 //! - [`journal`]: append-only fsynced journals, torn-line recovery.
 //! - [`rundir`]: run directories, their lock and their state file.
+//! - [`archive`]: the run archive (SQLite), an index of every run directory.
 //! - [`lockfile`]: flock'd lock files naming their holder (daemon, run directories).
 //! - [`progress`]: progress bar or log lines.
 //! - [`plot`]: PNG plots: θi slices with raw points, ρ(θi), the r-table.
@@ -30,6 +31,7 @@ pub use gonio_core::{
     setting, table, tabulate, ParseNameError,
 };
 
+pub mod archive;
 pub mod commands;
 pub mod config;
 pub mod daemon;

@@ -125,6 +125,10 @@ fn main() -> ExitCode {
                 |()| {},
             )
         }
+        Command::Runs(args) => finish(commands::runs(args.into()), input, |t| out!("{t}")),
+        Command::Archive {
+            action: cli::ArchiveAction::Rebuild { config },
+        } => finish(commands::archive_rebuild(&config), input, |t| outln!("{t}")),
         Command::Status { config, last } => finish(
             Config::load(&config),
             |_| true,

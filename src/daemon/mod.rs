@@ -868,6 +868,12 @@ pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
     let cfg = Config::load(config_path)?;
     check_startup(&cfg)?;
     let held = lock(&cfg).map_err(|e| ConfigError::new(&cfg.source, None, e.to_string()))?;
+    if let Some(n) = crate::archive::sync_config(&cfg) {
+        tracing::info!(
+            "archive {}: {n} runs",
+            crate::archive::path_of(&cfg).display()
+        );
+    }
     // The handlers are in place before the daemon says it started: a signal sent on that line
     // must not find the default action (death without a word, SIGHUP included).
     use tokio::signal::unix::{signal, SignalKind};

@@ -244,6 +244,14 @@ pub async fn run(
             )
         })?,
     };
+    blocking(|| {
+        crate::archive::record(
+            &crate::archive::path_of(cfg),
+            &crate::archive::roots_of(cfg),
+            &dir,
+            &state,
+        )
+    });
     check_active_resume(cfg, campaign, &dir, &state)?;
     // An active run: every round's plan so far, and the loop that plans the next ones.
     let rounds = match (&campaign.planner, &state.active) {
@@ -284,6 +292,7 @@ pub async fn run(
         if !interrupted && state.sessions <= 1 && rundir::journaled_nothing(&dir) {
             match rundir::remove(&dir) {
                 Ok(()) => {
+                    blocking(|| crate::archive::forget(&crate::archive::path_of(cfg), &dir));
                     tracing::info!(
                         "run {} failed before measuring anything: its directory is removed",
                         dir.display()
@@ -299,10 +308,25 @@ pub async fn run(
             Status::Failed
         };
         state.message = Some(e.to_string());
-        rundir::write_state(&dir, &state, true).map_err(io(&dir.join(files::STATE)))?;
+        save_state(cfg, &dir, &state)?;
         return Err(e);
     }
-    finish(campaign, dir, state, lock, &cancel, &cfg.source).await
+    finish(cfg, campaign, dir, state, lock, &cancel).await
+}
+
+/// Writes a run's changed state durably, then indexes it in the archive (whose errors are
+/// logged, never the run's: the run directory is the record).
+fn save_state(cfg: &Config, dir: &Path, state: &RunState) -> Result<(), RunError> {
+    rundir::write_state(dir, state, true).map_err(io(&dir.join(files::STATE)))?;
+    blocking(|| {
+        crate::archive::record(
+            &crate::archive::path_of(cfg),
+            &crate::archive::roots_of(cfg),
+            dir,
+            state,
+        )
+    });
+    Ok(())
 }
 
 /// A run directory, its state and plan, and the lock held on it for the run's life.

@@ -13,17 +13,16 @@ use super::*;
 /// other process takes the run up while it may still be writing an output (each atomically);
 /// once the process exits, the thread is gone with it.
 pub(super) async fn finish(
+    cfg: &Config,
     campaign: &Campaign,
     dir: PathBuf,
     mut state: RunState,
     lock: rundir::RunLock,
     cancel: &CancellationToken,
-    config: &Path,
 ) -> Result<RunOutcome, RunError> {
     state.status = Status::Acquired;
     state.message = None;
-    let state_file = dir.join(files::STATE);
-    rundir::write_state(&dir, &state, true).map_err(io(&state_file))?;
+    save_state(cfg, &dir, &state)?;
     let lock = std::sync::Arc::new(lock);
     let (tx, rx) = tokio::sync::oneshot::channel();
     {
@@ -45,14 +44,14 @@ pub(super) async fn finish(
     let failed = |mut state: RunState, status: Status, e: RunError| {
         state.status = status;
         state.message = Some(e.to_string());
-        rundir::write_state(&dir, &state, true).map_err(io(&state_file))?;
+        save_state(cfg, &dir, &state)?;
         Err(e)
     };
     match made {
         None => {
             let e = RunError::Interrupted {
                 campaign: campaign.name.clone(),
-                config: config.to_path_buf(),
+                config: cfg.source.clone(),
             };
             failed(state, Status::Interrupted, e)
         }
@@ -65,7 +64,7 @@ pub(super) async fn finish(
             done.status = Status::Completed;
             done.message = None;
             done.finished = Some(jiff::Timestamp::now());
-            rundir::write_state(&dir, &done, true).map_err(io(&state_file))?;
+            save_state(cfg, &dir, &done)?;
             Ok(RunOutcome { dir, state: done })
         }
     }

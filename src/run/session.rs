@@ -73,6 +73,7 @@ pub(super) async fn acquire(
 
     let (_, inst_cfg) = cfg.instrument_of(campaign);
     let mut session = Session {
+        cfg,
         dir,
         state,
         raw_j: &mut raw_j,
@@ -116,6 +117,8 @@ pub(super) async fn acquire(
 
 /// One session of measurements on an open instrument: what it writes to.
 pub(super) struct Session<'a> {
+    /// The config, for the archive.
+    cfg: &'a Config,
     dir: &'a Path,
     state: &'a mut RunState,
     raw_j: &'a mut Journal,
@@ -193,7 +196,7 @@ impl Session<'_> {
             state.instrument_secs,
             inst.instrument_time().await?.unwrap_or(0.0),
         );
-        rundir::write_state(dir, state, true).map_err(io(&dir.join(files::STATE)))?;
+        save_state(self.cfg, dir, state)?;
         for (i, p) in todo.iter().enumerate() {
             if !limits.reachable(p.ti, p.phr, p.tr) {
                 let why = format!(
@@ -332,7 +335,15 @@ mod tests {
             .to_vec();
         let mut state = RunState::new("c", "s", "id", todo.len(), jiff::Timestamp::now());
         let mut progress = crate::progress::Log::new();
+        std::fs::write(d.path().join("p.txt"), "# plan\n20 0 21\n").unwrap();
+        let cfg = Config::parse(
+            "output = \"out\"\n[instruments.sim]\nport = \"sim\"\n[[campaign]]\nname = \"c\"\n\
+             instrument = \"sim\"\nsample = \"s\"\nplan = \"p.txt\"\n",
+            &d.path().join("c.toml"),
+        )
+        .unwrap();
         let mut session = Session {
+            cfg: &cfg,
             dir: d.path(),
             state: &mut state,
             raw_j: &mut raw_j,

@@ -6,6 +6,7 @@
 mod support;
 
 mod active_run;
+mod archive;
 mod cli_complete;
 mod cli_plan;
 mod daemon;

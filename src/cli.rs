@@ -309,7 +309,8 @@ fn colour_wanted(stderr_is_terminal: bool, no_color: Option<std::ffi::OsString>)
     stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
 }
 
-/// Logs to stderr through the progress bar's writer: text (no time, no target) or JSON, at
+/// Logs to stderr through the progress bar's writer: text (UTC time to the microsecond, no
+/// target) or JSON, at
 /// `info` unless `RUST_LOG` says otherwise.
 pub fn init_logging(format: LogFormat) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
@@ -326,6 +327,6 @@ pub fn init_logging(format: LogFormat) {
         .with_env_filter(filter);
     match format {
         LogFormat::Json => builder.json().init(),
-        LogFormat::Text => builder.without_time().with_target(false).init(),
+        LogFormat::Text => builder.with_target(false).init(),
     }
 }

@@ -57,6 +57,16 @@ pub fn parse_since(text: &str) -> Result<jiff::Timestamp, String> {
         })
 }
 
+/// The state for a person: `running` as written, unless the run's lock is free — the process
+/// that wrote it died (kill -9, power cut) — which shows as `stopped (died)`.
+pub fn shown_state(r: &RunEntry) -> String {
+    if r.state == "running" && !crate::lockfile::is_held(&r.dir.join(files::LOCK)) {
+        "stopped (died)".into()
+    } else {
+        r.state.clone()
+    }
+}
+
 fn with_u(v: Option<Valued>, digits: usize) -> String {
     match v {
         Some(Valued { value, u: Some(u) }) => format!("{value:.digits$}±{:.1}%", 100.0 * u),
@@ -137,7 +147,7 @@ pub fn format_list(runs: &[RunEntry], format: Format) -> String {
                     r.run_id.clone(),
                     r.campaign.clone(),
                     r.sample.clone(),
-                    r.state.clone(),
+                    shown_state(r),
                     format!("{}/{}", r.measured, r.planned),
                     with_u(r.road.q0, 4),
                     with_u(r.road.s1, 3),
@@ -183,8 +193,8 @@ pub fn format_show(r: &RunEntry) -> String {
     let _ = writeln!(s, "  started:     {}", r.started);
     let _ = writeln!(s, "  finished:    {}", opt(&r.finished));
     let state = match &r.cause {
-        Some(c) => format!("{} ({c})", r.state),
-        None => r.state.clone(),
+        Some(c) => format!("{} ({c})", shown_state(r)),
+        None => shown_state(r),
     };
     let _ = writeln!(s, "  state:       {state}");
     let _ = writeln!(

@@ -794,7 +794,7 @@ impl<C: Connector> Instrument<C> {
                             last: why,
                         });
                     }
-                    tracing::debug!("repeating ({ti}, {phr}, {tr}): {why}");
+                    tracing::info!("retry: repeating ({ti}, {phr}, {tr}) after {why}");
                 }
                 Err(e) => {
                     links += 1;
@@ -920,6 +920,7 @@ impl<C: Connector> Instrument<C> {
                     let r = r.trim().to_string();
                     if Fetch::parse(&r).is_err() {
                         // Noise, or another query's line: realign, read again.
+                        tracing::info!("retry: FETC? answered '{r}', not a value; reading again");
                         if let Err(LinkError::Disconnected(why)) = self.resync().await? {
                             return Err(StepError::Link(why));
                         }
@@ -933,8 +934,11 @@ impl<C: Connector> Instrument<C> {
                 Err(e @ (LinkError::Disconnected(_) | LinkError::Unsendable(_))) => {
                     return Err(e.into())
                 }
-                Err(_) => {
+                Err(e) => {
                     let errors = self.errors().await?;
+                    if self.fetch.is_some() {
+                        tracing::info!("retry: FETC? got no reply ({e}); reading again");
+                    }
                     if self.fetch.is_none()
                         && errors.iter().any(|e| e.code == protocol::UNDEFINED_HEADER)
                     {

@@ -529,6 +529,33 @@ pub fn surface_name(input: &Path, name: Option<&str>) -> String {
         .unwrap_or_else(|| crate::formats::rtb::name_of(input))
 }
 
+/// What a table's axes span, when they do not cover the whole hemisphere (θi from ≤ 5° to
+/// ≥ 80°, φr from ≤ 5° to ≥ 175°, θr from ≤ 5° to ≥ 80°): a scene's partial table
+/// (`complete --scene`), whose lookups outside its axes would return its edge values.
+/// Method and limit: the axes alone decide (a table is a full grid of its axes); a full table
+/// on a grid that stops short of those bounds is taken for a partial one too.
+pub fn partial_span(t: &crate::table::BrdfTable) -> Option<String> {
+    let span = |a: &[f64]| {
+        (
+            a.first().copied().unwrap_or(0.0),
+            a.last().copied().unwrap_or(0.0),
+        )
+    };
+    let (ti, phr, tr) = (span(&t.ti), span(&t.phr), span(&t.tr));
+    let full = ti.0 <= 5.0
+        && ti.1 >= 80.0
+        && phr.0 <= 5.0
+        && phr.1 >= 175.0
+        && tr.0 <= 5.0
+        && tr.1 >= 80.0;
+    (!full).then(|| {
+        format!(
+            "θi {}–{}°, φr {}–{}°, θr {}–{}°",
+            ti.0, ti.1, phr.0, phr.1, tr.0, tr.1
+        )
+    })
+}
+
 /// Runs `gonio rtable`: the road-lighting numbers of a completed table (returned as text for
 /// the terminal), and the r-table as text (`output`) and as a DIALux file (`rtb`, the surface
 /// named `name`, by default after the table file).
@@ -542,6 +569,42 @@ pub fn rtable_file(
     distinct_outputs(&[table], &outputs)?;
     let (t, u) =
         crate::formats::read_table_with_u(table).map_err(|e| CommandError::Usage(e.to_string()))?;
+    // A scene's partial table: its r-table holds only where the table has the observer's
+    // cells (θr = 89°, every φr, θi up to the r-table's last tan γ); otherwise it is refused,
+    // and the output says what it is.
+    let mut partial_note = String::new();
+    if let Some(span) = partial_span(&t) {
+        let covers = |a: &[f64], lo: f64, hi: f64| {
+            a.first().is_some_and(|&f| f <= lo + 1e-9) && a.last().is_some_and(|&l| l >= hi - 1e-9)
+        };
+        let last_gamma = crate::road::tan_gamma()
+            .last()
+            .map_or(85.0, |g| g.atan().to_degrees());
+        let obs = crate::road::OBSERVER_TR;
+        if !(covers(&t.tr, obs, obs)
+            && covers(&t.phr, 0.0, 180.0)
+            && covers(&t.ti, 0.0, last_gamma))
+        {
+            return Err(CommandError::Usage(format!(
+                "{}: a partial table ({span}) that lacks cells of the r-table (θr = {obs}°, φr \
+                 0–180°, θi 0–{last_gamma:.1}°): its road numbers would be its edge values",
+                table.display()
+            )));
+        }
+        let rl_ok = covers(&t.ti, 88.76, 88.76) && covers(&t.tr, 87.71, 87.71);
+        partial_note = format!(
+            "note: {} is a partial table ({span}), as `complete --scene` writes: the r-table, \
+             Q0, S1 and S2 are read from its cells{}\n\n",
+            table.display(),
+            if rl_ok {
+                ""
+            } else {
+                "; Qd and RL are NOT (their geometry, θr = 87.71°, is outside it: the values \
+                 shown are its edge values)"
+            }
+        );
+        tracing::warn!("{}", partial_note.trim_end());
+    }
     let rt = crate::road::RTable::of(&|a, b, c| t.lookup(a, b, c));
     // A table whose values where the road numbers read them are negative or not finite (an
     // edited file, or the paper method's spline swinging below zero at grazing) gives no
@@ -592,7 +655,7 @@ pub fn rtable_file(
         })?;
     }
     Ok(format!(
-        "{}\n{}{}",
+        "{partial_note}{}\n{}{}",
         ind.to_markdown_with(ind_u.as_ref()),
         rt.to_text(),
         readings_section(table, &t, u.as_ref())?
@@ -646,12 +709,21 @@ pub fn plot_file(
     raw_file: Option<&Path>,
     output: &Path,
 ) -> Result<Vec<PathBuf>, CommandError> {
-    let t = crate::formats::read_table(table).map_err(|e| CommandError::Usage(e.to_string()))?;
+    let (t, u) =
+        crate::formats::read_table_with_u(table).map_err(|e| CommandError::Usage(e.to_string()))?;
+    if let Some(span) = partial_span(&t) {
+        return Err(CommandError::Usage(format!(
+            "{}: a partial table ({span}), as `complete --scene` writes: plots of the whole \
+             hemisphere and of ρ(θi) would read its missing cells as its edge values; plot the \
+             full table instead",
+            table.display()
+        )));
+    }
     let samples = match raw_file {
         Some(r) => raw::read_raw(r, Layout::Paper)?,
         None => Vec::new(),
     };
-    crate::plot::write_all(output, &t, &samples).map_err(|e| CommandError::Write {
+    crate::plot::write_all_with(output, &t, u.as_ref(), &samples).map_err(|e| CommandError::Write {
         path: output.to_path_buf(),
         source: std::io::Error::other(e),
     })

@@ -88,7 +88,7 @@ pub(super) fn write_outputs(
     crate::formats::rtb::write(&rtb_path, &rtable, q0, &campaign.sample).map_err(io(&rtb_path))?;
     // Plots are a convenience: a failure is logged, the run is completed all the same.
     let plots = dir.join(files::PLOTS);
-    let mut pngs = match crate::plot::write_all(&plots, &table, &samples) {
+    let mut pngs = match crate::plot::write_all_with(&plots, &table, u.as_ref(), &samples) {
         Ok(p) => p,
         Err(e) => {
             tracing::warn!("plots not written: {e}");
@@ -97,7 +97,7 @@ pub(super) fn write_outputs(
     };
     if let Some(a) = state.active.as_ref().filter(|a| !a.rounds.is_empty()) {
         let path = plots.join(files::ROUNDS_PLOT);
-        let written = crate::plot::rounds_png(&a.rounds)
+        let written = crate::plot::rounds_png(a)
             .map_err(|e| e.to_string())
             .and_then(|png| crate::atomic::write_fast(&path, &png).map_err(|e| e.to_string()));
         match written {

@@ -159,3 +159,54 @@ fn complete_with_a_scene_as_a_process() {
         .code(2)
         .stderr(predicate::str::contains("motorway").and(predicate::str::contains("rtable")));
 }
+
+/// A scene's partial table is refused by `gonio plot` (its hemisphere would be its edge
+/// values) and labelled by `gonio rtable`, which says which numbers it does not hold; one
+/// lacking the r-table's cells is refused by `rtable` too.
+#[test]
+fn plot_refuses_and_rtable_labels_a_partial_table() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/paper/raw.txt");
+    let (rt, rl) = (d.path().join("rt.tsv"), d.path().join("rl.tsv"));
+    for (scene, out) in [("rtable", &rt), ("rl30m", &rl)] {
+        Command::cargo_bin("gonio")
+            .unwrap()
+            .args([
+                "complete",
+                raw.to_str().unwrap(),
+                "--scene",
+                scene,
+                "--table",
+            ])
+            .arg(out)
+            .assert()
+            .success();
+    }
+    Command::cargo_bin("gonio")
+        .unwrap()
+        .arg("plot")
+        .arg(&rt)
+        .arg("-o")
+        .arg(d.path().join("plots"))
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains(
+            "a partial table (θi 0–86°, φr 0–180°, θr 89–89°)",
+        ));
+    assert!(!d.path().join("plots").exists());
+    Command::cargo_bin("gonio")
+        .unwrap()
+        .arg("rtable")
+        .arg(&rt)
+        .assert()
+        .success()
+        .stdout(predicate::str::starts_with("note: "))
+        .stdout(predicate::str::contains("Qd and RL are NOT"));
+    Command::cargo_bin("gonio")
+        .unwrap()
+        .arg("rtable")
+        .arg(&rl)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("lacks cells of the r-table"));
+}

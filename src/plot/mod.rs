@@ -16,19 +16,21 @@ use std::sync::Once;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
+pub mod hemisphere;
+
 use crate::raw::Sample;
 use crate::road::RTable;
 use crate::table::BrdfTable;
 
-const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 const FAMILY: &str = "sans-serif";
 
 /// Size of a θi slice plot.
 pub const SLICE_SIZE: (u32, u32) = (1080, 450);
 /// Width of the hemisphere map with its colour bar (the left part of a slice plot).
-const MAP_WIDTH: u32 = 560;
+const MAP_WIDTH: u32 = 620;
 /// Width of the colour bar, at the right of the map.
-const BAR_WIDTH: u32 = 90;
+const BAR_WIDTH: u32 = 80;
 /// Size of the ρ(θi) and r-table plots.
 pub const CHART_SIZE: (u32, u32) = (700, 450);
 
@@ -273,101 +275,95 @@ pub fn map_xy(phr: f64, tr: f64) -> (f64, f64) {
     (tr * p.cos(), tr * p.sin())
 }
 
-/// The raw points and completed surface at lighting angle `ti` (PNG bytes).
+/// The colour scale of a run's slice plots: log10 q from the lowest to the highest positive
+/// value over every slice drawn (one scale, so the slices compare at a glance).
+pub fn common_scale(table: &BrdfTable, tis: &[f64]) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for &ti in tis {
+        for k in 0..=90 {
+            for j in 0..=90 {
+                let q = table.lookup(ti, j as f64 * 2.0, k as f64);
+                if q > 0.0 && q.is_finite() {
+                    lo = lo.min(q.log10());
+                    hi = hi.max(q.log10());
+                }
+            }
+        }
+    }
+    if !lo.is_finite() {
+        return (-3.0, 0.0);
+    }
+    if hi - lo < 1e-6 {
+        return (lo - 0.05, hi + 0.05);
+    }
+    (lo, hi)
+}
+
+/// How a slice is drawn: the log10-q colour scale (None: the slice's own) and the table's u
+/// (for the contours).
+#[derive(Default, Clone, Copy)]
+pub struct SliceStyle<'a> {
+    /// log10 q at the bottom and the top of the colour bar.
+    pub scale: Option<(f64, f64)>,
+    /// The table's u (ln q, k = 1).
+    pub u: Option<&'a BrdfTable>,
+}
+
+/// The half-width of the retro cone the instrument cannot reach (the lab's limits).
+const RETRO_MIN: f64 = 2.5;
+
+/// The raw points and completed surface at lighting angle `ti` (PNG bytes), on the slice's own
+/// colour scale.
 pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, PlotError> {
-    let measured: Vec<&Sample> = raw.iter().filter(|p| (p.ti - ti).abs() < 1e-6).collect();
+    slice_png_with(table, raw, ti, SliceStyle::default())
+}
+
+/// [`slice_png`] with a given colour scale and u contours.
+pub fn slice_png_with(
+    table: &BrdfTable,
+    raw: &[Sample],
+    ti: f64,
+    style: SliceStyle,
+) -> Result<Vec<u8>, PlotError> {
+    let measured: Vec<Sample> = raw
+        .iter()
+        .filter(|p| (p.ti - ti).abs() < 1e-6)
+        .copied()
+        .collect();
+    let (lo, hi) = style.scale.unwrap_or_else(|| common_scale(table, &[ti]));
     render(&format!("slice θi = {ti}"), SLICE_SIZE, |root| {
         let (left, right) = root.split_horizontally(MAP_WIDTH);
         let (map, bar) = left.split_horizontally(MAP_WIDTH - BAR_WIDTH);
-        // Left: log10 q on the projected half disk.
-        let step = 1.5;
-        let n = (90.0 / step) as i32;
-        let mut cells = Vec::new();
-        for ix in -n..n {
-            for iy in 0..n {
-                let (x, y) = ((ix as f64 + 0.5) * step, (iy as f64 + 0.5) * step);
-                let tr = x.hypot(y);
-                if tr > 90.0 {
-                    continue;
-                }
-                let phr = y.atan2(x).to_degrees();
-                cells.push((x, y, table.lookup(ti, phr, tr)));
-            }
-        }
-        let logs: Vec<f64> = cells
-            .iter()
-            .filter(|c| c.2 > 0.0)
-            .map(|c| c.2.log10())
-            .collect();
-        let (lo, hi) = logs
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        let (lo, hi) = if lo.is_finite() {
-            (lo, hi)
-        } else {
-            (-3.0, 0.0)
-        };
-        let span = (hi - lo).max(1e-9);
-        let mut chart = ChartBuilder::on(&map)
-            .caption(
-                format!("θi = {ti}°: q over the viewing hemisphere"),
-                (FAMILY, 18),
-            )
-            .margin(12)
-            .x_label_area_size(34)
-            .y_label_area_size(40)
-            .build_cartesian_2d(-90f64..90f64, 0f64..90f64)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("θr·cos φr (°)   ← specular side | retro side →")
-            .y_desc("θr·sin φr (°)")
-            .label_style((FAMILY, 12))
-            .draw()?;
-        let h = step / 2.0;
-        chart.draw_series(cells.iter().map(|&(x, y, q)| {
-            let t = if q > 0.0 {
+        let span = (hi - lo).max(1e-12);
+        let value = |phr: f64, tr: f64| table.lookup(ti, phr, tr);
+        let scale = |q: f64| {
+            if q > 0.0 {
                 (q.log10() - lo) / span
             } else {
                 0.0
-            };
-            Rectangle::new([(x - h, y - h), (x + h, y + h)], ramp(t).filled())
-        }))?;
-        chart.draw_series(
-            measured
-                .iter()
-                .map(|p| Circle::new(map_xy(p.phr, p.tr), 2, BLACK.filled())),
+            }
+        };
+        hemisphere::draw_map(
+            root,
+            &map,
+            &hemisphere::MapSpec {
+                caption: format!("θi = {ti}°: q over the viewing hemisphere"),
+                ti,
+                value: &value,
+                scale: &scale,
+                measured: &measured,
+                u: style.u,
+                retro_min: RETRO_MIN,
+            },
         )?;
-        // The colour bar: the ramp against q, labelled like the log axes.
-        let bar_hi = if hi - lo < 1e-6 { lo + 1e-6 } else { hi };
-        let mut cb = ChartBuilder::on(&bar)
-            .margin_top(40)
-            .margin_bottom(46)
-            .margin_left(8)
-            .margin_right(4)
-            .right_y_label_area_size(56)
-            .caption("q (sr⁻¹)", (FAMILY, 12))
-            .build_cartesian_2d(0f64..1f64, lo..bar_hi)?
-            .set_secondary_coord(0f64..1f64, LogAxis::new(lo, bar_hi));
-        cb.configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .disable_y_axis()
-            .draw()?;
-        cb.configure_secondary_axes()
-            .y_label_formatter(&|t| tick_label(*t))
-            .label_style((FAMILY, 11))
-            .draw()?;
-        let steps = 64;
-        cb.draw_series((0..steps).map(|i| {
-            let (a, b) = (i as f64 / steps as f64, (i + 1) as f64 / steps as f64);
-            Rectangle::new(
-                [(0.0, lo + a * (bar_hi - lo)), (1.0, lo + b * (bar_hi - lo))],
-                ramp((a + b) / 2.0).filled(),
-            )
-        }))?;
+        hemisphere::draw_bar(
+            &bar,
+            "q (sr⁻¹)\nlog scale",
+            (lo, hi),
+            &log_ticks(lo, hi),
+            &tick_label,
+        )?;
         // Right: the lighting plane, θr negative on the specular side (φr = 180), log10 q on
         // a linear axis with our own ticks.
         let signed = |phr: f64, tr: f64| if phr > 90.0 { -tr } else { tr };
@@ -549,45 +545,162 @@ pub fn rtable_png(t: &RTable) -> Result<Vec<u8>, PlotError> {
 }
 
 /// An active run's targeted uncertainties (relative, k = 1, log scale) against the instrument
-/// time spent, one line per quantity, one point per round (PNG bytes).
-pub fn rounds_png(rounds: &[crate::active::RoundRecord]) -> Result<Vec<u8>, PlotError> {
+/// time spent, one series per quantity (its own colour, marker and width, the widest drawn
+/// first so that a series on top of another leaves it showing as an outline), one point per
+/// round; each quantity's target as a dashed line in its colour, the budget as a vertical line
+/// (PNG bytes).
+pub fn rounds_png(a: &crate::active::ActiveState) -> Result<Vec<u8>, PlotError> {
     use crate::active::Quantity;
+    let rounds = &a.rounds;
     let x_top = rounds
         .iter()
         .map(|r| r.instrument_secs / 3600.0)
-        .fold(0.0, f64::max)
+        .fold(a.hours, f64::max)
         .max(1e-3)
-        * 1.05;
+        * 1.08;
+    let targets: Vec<(usize, f64)> = Quantity::ALL
+        .iter()
+        .enumerate()
+        .filter_map(|(n, &q)| a.targets.of(q).map(|t| (n, 100.0 * t)))
+        .collect();
     let values = rounds
         .iter()
         .flat_map(|r| Quantity::ALL.map(|q| 100.0 * r.u.get(q)))
+        .chain(targets.iter().map(|t| t.1))
         .filter(|v| v.is_finite() && *v > 0.0);
     let yr = log_range(values);
-    let lines = Quantity::ALL
-        .into_iter()
-        .enumerate()
-        .map(|(n, q)| LogLine {
-            label: q.label().to_string(),
-            colour: LINE_COLOURS[n % LINE_COLOURS.len()],
-            points: rounds
+    let (ylo, yhi) = (yr.start.log10(), yr.end.log10());
+    let n = Quantity::ALL.len();
+    render("rounds", CHART_SIZE, |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption("Targeted uncertainties after each round", (FAMILY, 20))
+            .margin(14)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f64..x_top, LogAxis::new(ylo, yhi))?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(238, 238, 238))
+            .x_desc("instrument time (h)")
+            .y_desc("relative standard uncertainty (%), log scale")
+            .y_label_formatter(&|t| tick_label(*t))
+            .label_style((FAMILY, 12))
+            .draw()?;
+        let mut all = Vec::new();
+        for (k, q) in Quantity::ALL.into_iter().enumerate() {
+            let colour = LINE_COLOURS[k % LINE_COLOURS.len()];
+            let width = (2 * (n - k)) as u32; // widest first
+            let pts: Vec<(f64, f64)> = rounds
                 .iter()
                 .map(|r| (r.instrument_secs / 3600.0, 100.0 * r.u.get(q)))
                 .filter(|p| p.1.is_finite() && p.1 > 0.0)
                 .map(|(x, v)| (x, v.log10()))
-                .collect(),
-            dots: true,
-        })
+                .collect();
+            all.extend(
+                pts.iter()
+                    .map(|&(x, y)| (x / x_top, (y - ylo) / (yhi - ylo).max(1e-12))),
+            );
+            let style = ShapeStyle::from(&colour).stroke_width(width);
+            chart
+                .draw_series(LineSeries::new(pts.clone(), style))?
+                .label(q.label())
+                .legend(move |(x, y)| {
+                    PathElement::new(
+                        [(x, y), (x + 16, y)],
+                        ShapeStyle::from(&colour).stroke_width(3),
+                    )
+                });
+            let size = 3 + (n - k) as i32;
+            match k % 4 {
+                0 => {
+                    chart.draw_series(pts.iter().map(|&p| Circle::new(p, size, colour.filled())))?
+                }
+                1 => chart.draw_series(
+                    pts.iter()
+                        .map(|&p| TriangleMarker::new(p, size + 1, colour.filled())),
+                )?,
+                2 => chart.draw_series(
+                    pts.iter()
+                        .map(|&p| Cross::new(p, size, colour.stroke_width(2))),
+                )?,
+                _ => chart.draw_series(
+                    pts.iter()
+                        .map(|&p| Circle::new(p, size, colour.stroke_width(2))),
+                )?,
+            };
+        }
+        for &(k, t) in &targets {
+            let colour = LINE_COLOURS[k % LINE_COLOURS.len()];
+            chart.draw_series(DashedLineSeries::new(
+                [(0.0, t.log10()), (x_top, t.log10())],
+                8,
+                5,
+                colour.stroke_width(2),
+            ))?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!("target {}", Quantity::ALL[k].label()),
+                (x_top * 0.01, t.log10()),
+                (FAMILY, 11).into_font().color(&colour),
+            )))?;
+        }
+        chart.draw_series(std::iter::once(PathElement::new(
+            [(a.hours, ylo), (a.hours, yhi)],
+            BLACK.stroke_width(2),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            format!("budget {} h", a.hours),
+            (a.hours, yhi),
+            (FAMILY, 12).into_font().color(&BLACK),
+        )))?;
+        draw_legend(&mut chart, legend_corner(&all, 0.25, 0.3))?;
+        Ok(())
+    })
+}
+
+/// The relative uncertainty e^u − 1 of the table over the hemisphere at `ti`, linear from 0 to
+/// `top` (a fraction; one top for all slices of a run), with the measured directions and the
+/// retro hole (PNG bytes).
+pub fn uncertainty_png(
+    u: &BrdfTable,
+    raw: &[Sample],
+    ti: f64,
+    top: f64,
+) -> Result<Vec<u8>, PlotError> {
+    let measured: Vec<Sample> = raw
+        .iter()
+        .filter(|p| (p.ti - ti).abs() < 1e-6)
+        .copied()
         .collect();
-    let chart = LogChart {
-        name: "rounds",
-        caption: "Targeted uncertainties after each round",
-        x_top,
-        x_desc: "instrument time (h)",
-        y_desc: "relative standard uncertainty (%), log scale",
-        log_y: (yr.start.log10(), yr.end.log10()),
-        legend: (0.25, 0.3),
-    };
-    log_lines_png(&chart, lines)
+    let top = top.max(1e-3);
+    render(&format!("u θi = {ti}"), (MAP_WIDTH, SLICE_SIZE.1), |root| {
+        let (map, bar) = root.split_horizontally(MAP_WIDTH - BAR_WIDTH);
+        let value = |phr: f64, tr: f64| u.lookup(ti, phr, tr).exp_m1();
+        let scale = |v: f64| v / top;
+        hemisphere::draw_map(
+            root,
+            &map,
+            &hemisphere::MapSpec {
+                caption: format!("θi = {ti}°: relative u of q (k = 1)"),
+                ti,
+                value: &value,
+                scale: &scale,
+                measured: &measured,
+                u: None,
+                retro_min: RETRO_MIN,
+            },
+        )?;
+        let step = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5]
+            .into_iter()
+            .find(|s| top / s <= 6.0)
+            .unwrap_or(1.0);
+        let ticks: Vec<f64> = (0..=((top / step) as usize))
+            .map(|i| i as f64 * step)
+            .collect();
+        hemisphere::draw_bar(&bar, "u (%)\nlinear", (0.0, top), &ticks, &|v| {
+            format!("{:.0}", 100.0 * v)
+        })?;
+        Ok(())
+    })
 }
 
 /// The lighting angles worth a slice plot: the raw data's own θi, or every 10° without raw.
@@ -610,16 +723,57 @@ fn slice_angles(table: &BrdfTable, raw: &[Sample]) -> Vec<f64> {
 /// Writes every plot into `dir` (created if needed): `slice-ti-<θi>.png` per lighting angle,
 /// `rho.png`, `rtable.png`. Returns the files written.
 pub fn write_all(dir: &Path, table: &BrdfTable, raw: &[Sample]) -> Result<Vec<PathBuf>, PlotError> {
+    write_all_with(dir, table, None, raw)
+}
+
+/// [`write_all`], the slices on one colour scale and, with the table's u, its contours on the
+/// slices and a `u-ti-<θi>.png` map per lighting angle (one scale too).
+pub fn write_all_with(
+    dir: &Path,
+    table: &BrdfTable,
+    u: Option<&BrdfTable>,
+    raw: &[Sample],
+) -> Result<Vec<PathBuf>, PlotError> {
     std::fs::create_dir_all(dir).map_err(|source| PlotError::Write {
         path: dir.to_path_buf(),
         source,
     })?;
+    let tis = slice_angles(table, raw);
+    let style = SliceStyle {
+        scale: Some(common_scale(table, &tis)),
+        u,
+    };
     let mut jobs: Vec<(PathBuf, Vec<u8>)> = Vec::new();
-    for ti in slice_angles(table, raw) {
+    for &ti in &tis {
         jobs.push((
             dir.join(format!("slice-ti-{ti}.png")),
-            slice_png(table, raw, ti)?,
+            slice_png_with(table, raw, ti, style)?,
         ));
+    }
+    if let Some(u) = u {
+        // The top of the u scale: the 99th percentile of the slices' cells (a few extreme
+        // cells at grazing would squash the rest into one colour), from 5 % to 100 %.
+        let mut all: Vec<f64> = tis
+            .iter()
+            .flat_map(|&ti| {
+                (0..=45).flat_map(move |k| {
+                    (0..=45).map(move |j| u.lookup(ti, j as f64 * 4.0, k as f64 * 2.0).exp_m1())
+                })
+            })
+            .filter(|v| v.is_finite())
+            .collect();
+        all.sort_by(f64::total_cmp);
+        let top = all
+            .get(all.len() * 99 / 100)
+            .copied()
+            .unwrap_or(0.1)
+            .clamp(0.05, 1.0);
+        for &ti in &tis {
+            jobs.push((
+                dir.join(format!("u-ti-{ti}.png")),
+                uncertainty_png(u, raw, ti, top)?,
+            ));
+        }
     }
     jobs.push((dir.join("rho.png"), rho_png(table)?));
     let rt = RTable::of(&|a, b, c| table.lookup(a, b, c));
@@ -690,7 +844,21 @@ mod tests {
             (slice_png(&t, &raw, 40.0).unwrap(), SLICE_SIZE),
             (rho_png(&t).unwrap(), CHART_SIZE),
             (rtable_png(&rt).unwrap(), CHART_SIZE),
-            (rounds_png(&rounds).unwrap(), CHART_SIZE),
+            (
+                rounds_png(&crate::active::ActiveState {
+                    hours: 4.0,
+                    targets: crate::active::Targets {
+                        rl30m: Some(0.1),
+                        ..Default::default()
+                    },
+                    round: 3,
+                    planned_secs: 3000.0,
+                    rounds,
+                    stop: None,
+                })
+                .unwrap(),
+                CHART_SIZE,
+            ),
         ] {
             let (w, h, px) = decode(&bytes);
             assert_eq!((w, h), size);
@@ -733,6 +901,28 @@ mod tests {
         );
         // And the coordinates say the same: φr = 0 at positive x, φr = 180 at negative x.
         assert!(map_xy(0.0, 45.0).0 > 0.0 && map_xy(180.0, 45.0).0 < 0.0);
+    }
+
+    #[test]
+    fn the_hemisphere_is_drawn_to_equal_aspect_and_smoothly() {
+        // The painted half disk (the ramp's colours, left of the bar) is twice as wide as high
+        // — rings of constant θr are circles — and has many colours (no 2° cells).
+        let (t, raw) = lambert_like();
+        let (w, _, px) = decode(&slice_png(&t, &raw, 40.0).unwrap());
+        let (mut x0, mut x1, mut y0, mut y1) = (u32::MAX, 0, u32::MAX, 0);
+        let mut colours = std::collections::BTreeSet::new();
+        for (i, c) in px.chunks(3).enumerate() {
+            let (x, y) = (i as u32 % w, i as u32 / w);
+            // The ramp's colours: blue above red, not grey (axes, text, white).
+            let ramp_like = c[2] as i32 - c[0] as i32 > 20 || (c[1] > 150 && c[2] < 120);
+            if x < MAP_WIDTH - BAR_WIDTH && ramp_like {
+                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+                colours.insert([c[0], c[1], c[2]]);
+            }
+        }
+        let (dx, dy) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
+        assert!((dx / dy - 2.0).abs() < 0.04, "{dx} × {dy} px");
+        assert!(colours.len() > 100, "{} colours", colours.len());
     }
 
     #[test]

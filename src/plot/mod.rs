@@ -319,6 +319,14 @@ pub fn slice_png(table: &BrdfTable, raw: &[Sample], ti: f64) -> Result<Vec<u8>, 
     slice_png_with(table, raw, ti, SliceStyle::default())
 }
 
+/// The raw samples measured at lighting angle `ti`.
+fn at_ti(raw: &[Sample], ti: f64) -> Vec<Sample> {
+    raw.iter()
+        .filter(|p| (p.ti - ti).abs() < 1e-6)
+        .copied()
+        .collect()
+}
+
 /// [`slice_png`] with a given colour scale and u contours.
 pub fn slice_png_with(
     table: &BrdfTable,
@@ -326,11 +334,7 @@ pub fn slice_png_with(
     ti: f64,
     style: SliceStyle,
 ) -> Result<Vec<u8>, PlotError> {
-    let measured: Vec<Sample> = raw
-        .iter()
-        .filter(|p| (p.ti - ti).abs() < 1e-6)
-        .copied()
-        .collect();
+    let measured = at_ti(raw, ti);
     let (lo, hi) = style.scale.unwrap_or_else(|| common_scale(table, &[ti]));
     render(&format!("slice θi = {ti}"), SLICE_SIZE, |root| {
         let (left, right) = root.split_horizontally(MAP_WIDTH);
@@ -666,11 +670,7 @@ pub fn uncertainty_png(
     ti: f64,
     top: f64,
 ) -> Result<Vec<u8>, PlotError> {
-    let measured: Vec<Sample> = raw
-        .iter()
-        .filter(|p| (p.ti - ti).abs() < 1e-6)
-        .copied()
-        .collect();
+    let measured = at_ti(raw, ti);
     let top = top.max(1e-3);
     render(&format!("u θi = {ti}"), (MAP_WIDTH, SLICE_SIZE.1), |root| {
         let (map, bar) = root.split_horizontally(MAP_WIDTH - BAR_WIDTH);

@@ -17,6 +17,7 @@
 //! - [`archive`]: the run archive (SQLite), an index of every run directory.
 //! - [`lockfile`]: flock'd lock files naming their holder (daemon, run directories).
 //! - [`progress`]: progress bar or log lines.
+//! - [`report_html`]: `report.html`, the self-contained report page.
 //! - [`plot`]: PNG plots: θi slices with raw points, ρ(θi), the r-table.
 //! - [`schedule`]: cron schedules in a time zone.
 //! - [`daemon`]: scheduled campaigns, one run at a time per instrument; `gonio status`.
@@ -41,6 +42,7 @@ pub mod journal;
 pub mod lockfile;
 pub mod plot;
 pub mod progress;
+pub mod report_html;
 pub mod run;
 pub mod rundir;
 pub mod schedule;

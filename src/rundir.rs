@@ -3,7 +3,7 @@
 //! Files: `plan.txt` (the plan as run; an active run's later rounds in `plan-round-N.txt`),
 //! `raw.txt` and `failed.txt` (the journals), `state.json`
 //! (this module), then `table.bsdf`, `table.tsv`, `rtable.txt`, `rtable.rtb`, `report.md`,
-//! `plots/` (and `table-zemax.bsdf` on request) once completed. `state.json` says `completed`
+//! `plots/`, `report.html` (and `table-zemax.bsdf` on request) once completed. `state.json` says `completed`
 //! only once every one of them is durable.
 
 use std::path::{Path, PathBuf};
@@ -174,6 +174,8 @@ pub mod files {
     pub const TSV: &str = "table.tsv";
     /// Human-readable report.
     pub const REPORT: &str = "report.md";
+    /// The report as one self-contained page (plots embedded), which the web page serves.
+    pub const REPORT_HTML: &str = "report.html";
     /// The CIE r-table of the completed table.
     pub const RTABLE: &str = "rtable.txt";
     /// The r-table as a DIALux r-table file (RTable.v1).
@@ -263,12 +265,16 @@ fn creation_key(id: &str) -> (String, u64) {
 
 /// The outputs every completed run has (the plots aside, which are rebuilt by `gonio plot`):
 /// a run marked completed without one of them is finished again on resume.
-pub const REQUIRED_OUTPUTS: [&str; 5] = [
+///
+/// `report.html` is written last of them, after the plots it embeds: a run completed by an
+/// older gonio, without it, counts as missing an output and the next resume writes it.
+pub const REQUIRED_OUTPUTS: [&str; 6] = [
     files::BSDF,
     files::TSV,
     files::REPORT,
     files::RTABLE,
     files::RTB,
+    files::REPORT_HTML,
 ];
 
 /// The first of [`REQUIRED_OUTPUTS`] missing from `dir`, if any.

@@ -143,6 +143,12 @@ fn ramp(t: f64) -> RGBColor {
     RGBColor(c(0), c(1), c(2))
 }
 
+/// [`ramp`] as RGB bytes, for pages that shade with the plots' colours.
+pub fn ramp_rgb(t: f64) -> (u8, u8, u8) {
+    let c = ramp(t);
+    (c.0, c.1, c.2)
+}
+
 /// Tick positions (log10 q) for a log axis spanning `lo..hi` (log10 units): decades when it
 /// spans several, 1-2-5 over one to three, every digit below — so that even a narrow range
 /// gets at least three labelled ticks (plotters' own log axis gives one or none there).

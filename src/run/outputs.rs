@@ -105,6 +105,22 @@ pub(super) fn write_outputs(
             Err(e) => tracing::warn!("{}: not written: {e}", path.display()),
         }
     }
+    // The page embeds the plots: written after them, the last output before `completed`.
+    let html_path = dir.join(files::REPORT_HTML);
+    let indicators = crate::road::Indicators::of_table(&table);
+    let indicators_u = u
+        .as_ref()
+        .map(|u| crate::road::Indicators::uncertainty_of(&table, u));
+    let rho: Vec<(f64, f64)> = table.ti.iter().copied().zip(table.rho_all()).collect();
+    let html = crate::report_html::render(&crate::report_html::ReportInput {
+        state,
+        indicators: &indicators,
+        indicators_u: indicators_u.as_ref(),
+        rtable: &rtable,
+        rho: &rho,
+        dir,
+    });
+    crate::atomic::write(&html_path, html.as_bytes()).map_err(io(&html_path))?;
     if !pngs.is_empty() {
         let synced = pngs
             .iter()

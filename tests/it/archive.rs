@@ -75,6 +75,16 @@ fn runs_are_indexed_listed_shown_compared_and_rebuilt() {
         assert!(r["road"]["q0"]["value"].as_f64().unwrap() > 0.0);
         let files = r["outputs"].as_array().unwrap();
         assert!(files.iter().any(|f| f == "table.tsv"), "{files:?}");
+        // report.html: self-contained, the r-table as a table, every plot embedded.
+        let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
+        assert!(html.contains("<table class=\"rtable\""));
+        let pngs = files
+            .iter()
+            .filter(|f| f.as_str().unwrap().ends_with(".png"))
+            .count();
+        assert!(pngs >= 3);
+        assert_eq!(html.matches("src=\"data:image/png;base64,").count(), pngs);
+        assert!(!html.contains("src=\"http") && !html.contains("href=\"http"));
     }
     // The default method states u, the paper's none.
     let a0 = rows.iter().find(|r| r["campaign"] == "a").unwrap();

@@ -14,20 +14,10 @@ use base64::Engine as _;
 use crate::road::{IndicatorUncertainty, Indicators, RTable};
 use crate::rundir::{files, RunState};
 
-/// Escapes text for HTML element content and attribute values.
+/// Escapes text for HTML element content and (double-quoted) attribute values; characters
+/// outside printable ASCII become numeric references.
 pub fn escape(s: &str) -> String {
-    let mut o = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => o.push_str("&amp;"),
-            '<' => o.push_str("&lt;"),
-            '>' => o.push_str("&gt;"),
-            '"' => o.push_str("&quot;"),
-            '\'' => o.push_str("&#39;"),
-            c => o.push(c),
-        }
-    }
-    o
+    crate::formats::radiance::xml_text(s)
 }
 
 /// The page's style sheet (inline).

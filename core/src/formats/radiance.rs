@@ -512,8 +512,9 @@ fn push_leaf_value(out: &mut Vec<u8>, v: f64) {
 }
 
 /// `s` with XML's special characters as entities and everything outside printable ASCII as
-/// a numeric character reference: the file stays ASCII whatever the sample's name.
-fn xml_text(s: &str) -> String {
+/// a numeric character reference: the file stays ASCII whatever the sample's name (HTML reads
+/// it the same; gonio's report page uses it too).
+pub fn xml_text(s: &str) -> String {
     let mut o = String::with_capacity(s.len());
     for c in s.chars() {
         match c {

@@ -278,8 +278,8 @@ mod tests {
     #[test]
     fn text_is_escaped_and_images_are_inline() {
         assert_eq!(
-            escape("<a href=\"x\">&'"),
-            "&lt;a href=&quot;x&quot;&gt;&amp;&#39;"
+            escape("<a href=\"x\">&é"),
+            "&lt;a href=&quot;x&quot;&gt;&amp;&#233;"
         );
         let tag = img(b"\x89PNG", "a<b");
         assert!(tag.starts_with("<img alt=\"a&lt;b\" src=\"data:image/png;base64,iVBORw==\""));

@@ -4,6 +4,11 @@
 //! output = "runs"                 # run directories go below this (relative to the file)
 //! timezone = "Europe/Paris"       # schedules are read in this zone (default UTC)
 //!
+//! [web]                           # the daemon's read-only page (optional)
+//! listen = "127.0.0.1:8470"       # default; another address than loopback needs a token
+//! # enabled = false               # no page
+//! # token = "a-shared-secret-16+" # required off loopback: Authorization: Bearer, or ?token=
+//!
 //! [instruments.sim]
 //! port = "sim"                    # "sim": the embedded simulator on a PTY; else a device path
 //! # parity = "even"               # serial ports: "none" (8N1, default), "even", "odd"
@@ -92,6 +97,9 @@ pub struct Config {
     /// Campaigns.
     #[serde(rename = "campaign", default)]
     pub campaigns: Vec<Campaign>,
+    /// The daemon's read-only web page (`[web]`).
+    #[serde(default)]
+    pub web: WebConfig,
     /// The file this was read from.
     #[serde(skip)]
     pub source: PathBuf,
@@ -99,6 +107,79 @@ pub struct Config {
     /// it on every turn of its loop).
     #[serde(skip)]
     zone: Option<jiff::tz::TimeZone>,
+}
+
+/// `[web]`: the daemon's read-only page, on loopback unless told otherwise.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WebConfig {
+    /// Serve it (default true).
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Address and port (default `127.0.0.1:8470`). An address other than loopback needs a
+    /// `token`.
+    #[serde(default = "default_listen")]
+    pub listen: String,
+    /// A shared secret every request must carry (`Authorization: Bearer TOKEN`, or
+    /// `?token=TOKEN`, which the page then keeps in its links); at least 16 characters.
+    #[serde(default)]
+    pub token: Option<String>,
+    /// `listen`, parsed when the config is loaded.
+    #[serde(skip)]
+    pub addr: Option<std::net::SocketAddr>,
+}
+
+impl Default for WebConfig {
+    fn default() -> Self {
+        WebConfig {
+            enabled: true,
+            listen: default_listen(),
+            token: None,
+            addr: None,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn default_listen() -> String {
+    "127.0.0.1:8470".into()
+}
+
+impl WebConfig {
+    /// Checks `listen` and the token rule; the error names the key under `[web]`.
+    fn check(&mut self) -> Result<(), (String, String)> {
+        let addr: std::net::SocketAddr = self.listen.parse().map_err(|_| {
+            (
+                "web.listen".to_string(),
+                format!(
+                    "'{}' is not an address and port (e.g. \"127.0.0.1:8470\", \"[::1]:8470\")",
+                    self.listen
+                ),
+            )
+        })?;
+        if let Some(t) = &self.token {
+            if t.chars().count() < 16 || t.chars().any(|c| c.is_whitespace() || c.is_control()) {
+                return Err((
+                    "web.token".into(),
+                    "a token is at least 16 characters, without spaces".into(),
+                ));
+            }
+        }
+        if self.enabled && !addr.ip().is_loopback() && self.token.is_none() {
+            return Err((
+                "web.listen".into(),
+                format!(
+                    "{addr} is reachable from other machines: set web.token (every request must \
+                     then carry it), or listen on 127.0.0.1"
+                ),
+            ));
+        }
+        self.addr = Some(addr);
+        Ok(())
+    }
 }
 
 fn default_output() -> PathBuf {
@@ -471,6 +552,7 @@ impl Config {
         cfg.output = normalize(&base.join(&cfg.output));
         let tz = crate::schedule::time_zone(&cfg.timezone)
             .map_err(|e| at("timezone".into(), e.to_string()))?;
+        cfg.web.check().map_err(|(k, m)| at(k, m))?;
         if cfg.instruments.is_empty() {
             return Err(at(
                 "instruments".into(),

@@ -21,6 +21,7 @@
 //! - [`plot`]: PNG plots: θi slices with raw points, ρ(θi), the r-table.
 //! - [`schedule`]: cron schedules in a time zone.
 //! - [`daemon`]: scheduled campaigns, one run at a time per instrument; `gonio status`.
+//! - [`web`]: the daemon's read-only web page (dashboard, runs, metrics, JSON).
 //! - [`commands`]: the work behind each CLI command.
 #![deny(missing_docs)]
 
@@ -46,3 +47,4 @@ pub mod report_html;
 pub mod run;
 pub mod rundir;
 pub mod schedule;
+pub mod web;

@@ -913,17 +913,68 @@ pub async fn serve(config_path: &Path) -> Result<(), DaemonError> {
         tracing::warn!("signal received: no new runs; interrupting the current ones");
         let _ = tx.send(Control::Stop).await;
     });
+    let web_stop = CancellationToken::new();
+    let web = start_web(&cfg, web_stop.clone()).await;
     let ran = Daemon::new(cfg, CampaignRunner, SystemClock)
         .holding(held)
         .run(rx)
         .await;
     signals.abort();
+    web_stop.cancel();
+    if let Some(task) = web {
+        let _ = task.await;
+    }
     match ran {
         Ok(()) => {
             tracing::info!("daemon stopped");
             Ok(())
         }
         Err(why) => Err(why.into()),
+    }
+}
+
+/// Starts the web page of `cfg` (unless `[web] enabled = false`) until `stop`: its queue read
+/// from `daemon-state.json`. An address that cannot be bound is logged as an error and the
+/// daemon runs on without the page (it measures; the page only shows). The page keeps the
+/// config it started with: a SIGHUP reload reaches it at the next start.
+async fn start_web(cfg: &Config, stop: CancellationToken) -> Option<tokio::task::JoinHandle<()>> {
+    if !cfg.web.enabled {
+        return None;
+    }
+    let (output, tz, since) = (cfg.output.clone(), cfg.time_zone(), Timestamp::now());
+    let queue: crate::web::QueueSource = std::sync::Arc::new(move || {
+        let state: DaemonState = std::fs::read_to_string(output.join(STATE_FILE))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        crate::web::Queue {
+            daemon_since: Some(since),
+            running: state
+                .running
+                .into_iter()
+                .map(|r| (r.instrument, r.campaign, r.since))
+                .collect(),
+            queued: state
+                .queued
+                .into_iter()
+                .map(|q| (q.instrument, q.campaign, q.why.describe(&tz)))
+                .collect(),
+        }
+    });
+    match crate::web::serve(cfg.clone(), queue, stop).await {
+        Ok((addr, task)) => {
+            tracing::info!("web page at http://{addr}/");
+            Some(task)
+        }
+        Err(e) => {
+            tracing::error!(
+                "web page not served: cannot listen on {} ({e}); the daemon runs on without it \
+                 (web.listen in {})",
+                cfg.web.listen,
+                cfg.source.display()
+            );
+            None
+        }
     }
 }
 

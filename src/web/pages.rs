@@ -10,7 +10,7 @@ use crate::report_html::{escape, STYLE};
 fn page(title: &str, body: &str) -> String {
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\
-         <style>{STYLE} nav a{{margin-right:1em}} .live{{font-weight:bold}}</style></head>\
+         <style>{STYLE} nav a{{margin-right:1em}} .live{{font-weight:bold}} td,th{{text-align:left}}</style></head>\
          <body><nav><a href=\"/\">dashboard</a><a href=\"/runs\">runs</a>\
          <a href=\"/metrics\">metrics</a><a href=\"/api/status\">api</a></nav>\n<h1>{}</h1>\n\
          {body}</body></html>\n",
@@ -126,7 +126,13 @@ fn history_svg(title: &str, points: &[(f64, f64, Option<f64>)]) -> String {
             y(p.1)
         );
     }
-    for (t, anchor) in [(t0, "start"), (t1, "end")] {
+    // One time label when the runs are within the same minute (two would overlap).
+    let ends: &[(f64, &str)] = if t1 - t0 < 60.0 {
+        &[(t0, "middle")]
+    } else {
+        &[(t0, "start"), (t1, "end")]
+    };
+    for &(t, anchor) in ends {
         let label = jiff::Timestamp::from_millisecond((t * 1e3) as i64)
             .map(|t| t.strftime("%Y-%m-%d %H:%M").to_string())
             .unwrap_or_default();
@@ -199,7 +205,12 @@ pub fn runs(list: &[RunEntry], filter: &crate::archive::query::Filter) -> String
              <td>{}</td><td>{}/{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             escape(&r.sample),
             escape(&crate::archive::query::shown_state(r)),
-            escape(&r.started),
+            escape(
+                &r.started
+                    .parse::<jiff::Timestamp>()
+                    .map(|t| t.strftime("%Y-%m-%d %H:%M:%S UTC").to_string())
+                    .unwrap_or_else(|_| r.started.clone())
+            ),
             r.measured,
             r.planned,
             escape(&with_u(r.road.q0, 4)),

@@ -22,3 +22,4 @@ mod run_campaign;
 mod scene;
 mod smoothing;
 mod stress;
+mod web;

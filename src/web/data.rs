@@ -197,17 +197,22 @@ pub fn archive(cfg: &Config) -> Result<Archive, String> {
     .map_err(|e| e.to_string())
 }
 
+/// The archive's runs matching `f`; none while the output directory does not exist yet (the
+/// page creates nothing).
+pub fn list(cfg: &Config, f: &crate::archive::query::Filter) -> Result<Vec<RunEntry>, String> {
+    if !cfg.output.is_dir() {
+        return Ok(Vec::new());
+    }
+    archive(cfg)?.list(f).map_err(|e| e.to_string())
+}
+
 /// The archive's run `campaign/run_id`.
 pub fn find(cfg: &Config, campaign: &str, run_id: &str) -> Result<Option<RunEntry>, String> {
-    let a = archive(cfg)?;
     let f = crate::archive::query::Filter {
         campaign: Some(campaign.to_string()),
         ..Default::default()
     };
-    Ok(a.list(&f)
-        .map_err(|e| e.to_string())?
-        .into_iter()
-        .find(|r| r.run_id == run_id))
+    Ok(list(cfg, &f)?.into_iter().find(|r| r.run_id == run_id))
 }
 
 /// `/metrics`: Prometheus text exposition (version 0.0.4) of the archive's runs, the live runs
@@ -215,9 +220,7 @@ pub fn find(cfg: &Config, campaign: &str, run_id: &str) -> Result<Option<RunEntr
 pub fn metrics(cfg: &Config, queue: &Queue) -> Result<String, String> {
     use std::collections::BTreeMap;
     use std::fmt::Write as _;
-    let runs = archive(cfg)?
-        .list(&Default::default())
-        .map_err(|e| e.to_string())?;
+    let runs = list(cfg, &Default::default())?;
     let live: BTreeMap<PathBuf, RunState> = live_runs(cfg)
         .into_iter()
         .map(|(d, s)| (std::path::absolute(&d).unwrap_or(d), s))

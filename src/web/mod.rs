@@ -188,9 +188,7 @@ fn list(
     cfg: &Config,
     f: &crate::archive::query::Filter,
 ) -> Result<Vec<crate::archive::RunEntry>, Response> {
-    data::archive(cfg)
-        .and_then(|a| a.list(f).map_err(|e| e.to_string()))
-        .map_err(internal)
+    data::list(cfg, f).map_err(internal)
 }
 
 async fn api_runs(State(w): State<Shared>, Query(q): Query<RunsQuery>) -> Response {

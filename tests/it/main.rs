@@ -14,6 +14,7 @@ mod driver_misbehaving;
 mod fuzz_parsers;
 mod hardening;
 mod lighting_exports;
+mod load;
 mod logs;
 mod paper_fidelity;
 mod readings;

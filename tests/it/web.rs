@@ -452,3 +452,57 @@ fn web_settings_are_checked_with_the_config() {
         assert!(err.contains(key) && err.contains(says), "{web}: {err}");
     }
 }
+
+/// With a token, every route answers 401 without it and 200 with it (header or query).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_token_guards_every_request() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("plan.txt"), "# plan\n10 180 10\n").unwrap();
+    let p = d.path().join("c.toml");
+    std::fs::write(
+        &p,
+        "[web]\nlisten = \"127.0.0.1:0\"\ntoken = \"0123456789abcdef\"\n[instruments.sim]\n\
+         port = \"sim\"\n[[campaign]]\nname = \"a\"\nsample = \"s\"\nplan = \"plan.txt\"\n\
+         schedule = \"0 * * * *\"\n",
+    )
+    .unwrap();
+    let cfg = gonio::config::Config::load(&p).unwrap();
+    let stop = tokio_util::sync::CancellationToken::new();
+    let queue: gonio::web::QueueSource = std::sync::Arc::new(gonio::web::Queue::default);
+    let (addr, task) = gonio::web::serve(cfg, queue, stop.clone()).await.unwrap();
+    let port = addr.port();
+    let codes = tokio::task::spawn_blocking(move || {
+        let mut v = Vec::new();
+        for path in [
+            "/",
+            "/api/status",
+            "/runs",
+            "/metrics",
+            "/runs/a/x/files/state.json",
+        ] {
+            v.push((path, try_get(port, path, &[]).unwrap().0, 401));
+            let with = format!(
+                "{path}{}token=0123456789abcdef",
+                if path.contains('?') { "&" } else { "?" }
+            );
+            let want = if path.contains("/files/") { 404 } else { 200 };
+            v.push((path, try_get(port, &with, &[]).unwrap().0, want));
+            let bearer = try_get(port, path, &["Authorization: Bearer 0123456789abcdef"])
+                .unwrap()
+                .0;
+            v.push((path, bearer, want));
+            let wrong = try_get(port, path, &["Authorization: Bearer 0123456789abcdeX"])
+                .unwrap()
+                .0;
+            v.push((path, wrong, 401));
+        }
+        v
+    })
+    .await
+    .unwrap();
+    for (path, got, want) in codes {
+        assert_eq!(got, want, "{path}");
+    }
+    stop.cancel();
+    task.await.unwrap();
+}

@@ -3,6 +3,9 @@
 
 use super::*;
 
+/// The completions running at once in this process: one (see [`finish`]).
+static COMPLETIONS: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(1);
+
 /// After the acquisition: the completion and every output, and only then `completed`, so that
 /// a kill at any moment before leaves the run `acquired` (or `interrupted`), which the next
 /// resume completes ([`rundir::to_resume`]).
@@ -25,19 +28,29 @@ pub(super) async fn finish(
     save_state(cfg, &dir, &state)?;
     let lock = std::sync::Arc::new(lock);
     let (tx, rx) = tokio::sync::oneshot::channel();
-    {
+    // One completion at a time in the process (the daemon's instruments finish their runs
+    // independently): each holds its table, u and the interpolation's working set, tens of MB
+    // at the default grid, and uses every core already. A run waiting here is `acquired`.
+    let permit = tokio::select! {
+        _ = cancel.cancelled() => None,
+        p = COMPLETIONS.acquire() => p.ok(),
+    };
+    if let Some(permit) = permit {
         let (campaign, run_dir, mut state, lock) =
             (campaign.clone(), dir.clone(), state.clone(), lock.clone());
         std::thread::Builder::new()
             .name("completion".into())
             .spawn(move || {
-                let _held = lock;
+                let _held = (lock, permit);
                 let made = write_outputs(&campaign, &run_dir, &mut state).map(|()| state);
                 let _ = tx.send(made);
             })
             .map_err(io(&dir))?;
     }
+    // Biased: cancelled while waiting for the permit, `tx` is gone unsent, and that must read
+    // as the interruption it is, not as a completion lost.
     let made = tokio::select! {
+        biased;
         _ = cancel.cancelled() => None,
         r = rx => Some(r),
     };

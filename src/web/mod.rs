@@ -266,7 +266,7 @@ async fn file(
 ) -> Response {
     let read = blocking(move || {
         let e = entry(&w.cfg, &c, &r)?;
-        if !e.outputs.iter().any(|f| *f == path) {
+        if !e.outputs.contains(&path) {
             return Err(not_found());
         }
         let dir = std::fs::canonicalize(&e.dir).map_err(|_| not_found())?;

@@ -191,11 +191,11 @@ pub fn runs(list: &[RunEntry], filter: &crate::archive::query::Filter) -> String
             }
         }
     }
-    let _ = write!(
+    let _ = writeln!(
         b,
         "<h2>{} runs</h2><table id=\"runs\"><tr><th>campaign</th><th>run</th><th>sample</th>\
          <th>state</th><th>started</th><th>points</th><th>Q0</th><th>S1</th><th>RL</th>\
-         <th>class</th></tr>\n",
+         <th>class</th></tr>",
         list.len()
     );
     for r in list.iter().rev() {
@@ -230,14 +230,14 @@ pub fn run(r: &RunEntry, rtable: Option<&crate::road::RTable>) -> String {
     let base = format!("/runs/{}/{}/files", escape(&r.campaign), escape(&r.run_id));
     let mut b = String::new();
     let opt = |o: &Option<String>| escape(o.as_deref().unwrap_or("–"));
-    let _ = write!(
+    let _ = writeln!(
         b,
         "<table id=\"facts\"><tr><th>sample</th><td>{}</td></tr><tr><th>state</th><td>{}{}</td>\
          </tr><tr><th>started</th><td>{}</td></tr><tr><th>finished</th><td>{}</td></tr>\
          <tr><th>points</th><td>{} planned, {} measured, {} failed, {} skipped</td></tr>\
          <tr><th>instrument</th><td>{}</td></tr><tr><th>plan</th><td>{}</td></tr>\
          <tr><th>retries / reconnects</th><td>{} / {}</td></tr><tr><th>method</th><td>{}</td>\
-         </tr></table>\n",
+         </tr></table>",
         escape(&r.sample),
         escape(&crate::archive::query::shown_state(r)),
         r.cause
@@ -265,11 +265,11 @@ pub fn run(r: &RunEntry, rtable: Option<&crate::road::RTable>) -> String {
             "<p><a id=\"report\" href=\"{base}/report.html\">the full report (report.html)</a></p>"
         );
     }
-    let _ = write!(
+    let _ = writeln!(
         b,
         "<h2>Road lighting</h2><table id=\"road\"><tr><th>Q0</th><td>{}</td></tr><tr><th>S1</th>\
          <td>{}</td></tr><tr><th>S2</th><td>{}</td></tr><tr><th>Qd</th><td>{}</td></tr>\
-         <tr><th>RL</th><td>{}</td></tr><tr><th>class</th><td>{}</td></tr></table>\n",
+         <tr><th>RL</th><td>{}</td></tr><tr><th>class</th><td>{}</td></tr></table>",
         escape(&with_u(r.road.q0, 4)),
         escape(&with_u(r.road.s1, 3)),
         escape(&with_u(r.road.s2, 3)),

@@ -952,12 +952,20 @@ async fn start_web(cfg: &Config, stop: CancellationToken) -> Option<tokio::task:
             running: state
                 .running
                 .into_iter()
-                .map(|r| (r.instrument, r.campaign, r.since))
+                .map(|r| crate::web::RunningJob {
+                    instrument: r.instrument,
+                    campaign: r.campaign,
+                    since: r.since,
+                })
                 .collect(),
             queued: state
                 .queued
                 .into_iter()
-                .map(|q| (q.instrument, q.campaign, q.why.describe(&tz)))
+                .map(|q| crate::web::QueuedJob {
+                    instrument: q.instrument,
+                    campaign: q.campaign,
+                    why: q.why.describe(&tz),
+                })
                 .collect(),
         }
     });

@@ -93,6 +93,21 @@ pub fn draw_map<DB: DrawingBackend>(
             U_LEVELS.iter().filter(|&&l| rel >= l).count()
         })
     };
+    // "Far from data" on a 1° grid of the map (then looked up per pixel): the test against
+    // every measured direction per pixel cost seconds per run in unoptimised builds.
+    let far_grid: Vec<bool> = (0..=90)
+        .flat_map(|iy| (-90..=90).map(move |ix| (ix as f64, iy as f64)))
+        .map(|(gx, gy)| {
+            !dirs.is_empty()
+                && dirs
+                    .iter()
+                    .all(|&(dx, dy)| (dx - gx).hypot(dy - gy) > FAR_DEG)
+        })
+        .collect();
+    let far_at = |x: f64, y: f64| {
+        let (ix, iy) = ((x.round() + 90.0) as usize, y.round() as usize);
+        far_grid[iy.min(90) * 181 + ix.min(180)]
+    };
     // Row by row, keeping the previous row's u bands for the contours.
     let width = (xr.end - xr.start) as usize;
     let mut above: Vec<Option<usize>> = vec![None; width];
@@ -109,10 +124,7 @@ pub fn draw_map<DB: DrawingBackend>(
             let phr = y.atan2(x).to_degrees().clamp(0.0, 180.0);
             let mut c = ramp((spec.scale)((spec.value)(phr, tr)));
             let b = band(phr, tr);
-            let far = !dirs.is_empty()
-                && dirs
-                    .iter()
-                    .all(|&(dx, dy)| (dx - x).hypot(dy - y) > FAR_DEG);
+            let far = far_at(x, y);
             if far && (px + py) % 5 == 0 {
                 c = WHITE;
             }

@@ -16,10 +16,32 @@ use crate::rundir::{self, files, RunState, Status as RunStatus};
 pub struct Queue {
     /// When the daemon started.
     pub daemon_since: Option<jiff::Timestamp>,
-    /// (instrument, campaign, since) of each run in progress.
-    pub running: Vec<(String, String, jiff::Timestamp)>,
-    /// (instrument, campaign, why) of each queued run, in queue order.
-    pub queued: Vec<(String, String, String)>,
+    /// Each run in progress.
+    pub running: Vec<RunningJob>,
+    /// Each queued run, in queue order.
+    pub queued: Vec<QueuedJob>,
+}
+
+/// A run in progress, as the daemon started it.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunningJob {
+    /// Its instrument.
+    pub instrument: String,
+    /// Its campaign.
+    pub campaign: String,
+    /// When it started.
+    pub since: jiff::Timestamp,
+}
+
+/// A run waiting for its instrument.
+#[derive(Debug, Clone, Serialize)]
+pub struct QueuedJob {
+    /// The instrument it waits for.
+    pub instrument: String,
+    /// Its campaign.
+    pub campaign: String,
+    /// Why it runs, in words (`due 2026-…`, `resuming an unfinished run`).
+    pub why: String,
 }
 
 /// Where the page reads the daemon's queue from.
@@ -93,8 +115,8 @@ pub struct Status {
     pub daemon_since: Option<String>,
     /// Instruments.
     pub instruments: Vec<InstrumentView>,
-    /// Queued runs: (instrument, campaign, why).
-    pub queue: Vec<(String, String, String)>,
+    /// Queued runs.
+    pub queue: Vec<QueuedJob>,
     /// Campaigns and their next runs.
     pub campaigns: Vec<CampaignView>,
     /// Runs in progress.
@@ -158,8 +180,8 @@ pub fn status(cfg: &Config, queue: &Queue) -> Status {
             busy: queue
                 .running
                 .iter()
-                .find(|r| &r.0 == name)
-                .map(|r| r.1.clone()),
+                .find(|r| &r.instrument == name)
+                .map(|r| r.campaign.clone()),
         })
         .collect();
     let campaigns = cfg

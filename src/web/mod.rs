@@ -36,7 +36,7 @@ use serde::Deserialize;
 use tokio_util::sync::CancellationToken;
 
 use crate::config::Config;
-pub use data::{Queue, QueueSource};
+pub use data::{Queue, QueueSource, QueuedJob, RunningJob};
 
 /// What the handlers share.
 pub struct Web {

@@ -47,7 +47,7 @@ async function tick() {
       <progress max="${r.planned}" value="${r.done + r.failed + r.skipped}"></progress>
       ${r.active ? `<p class="active">active: ${esc(r.active)}</p>` : ''}</div>`).join('') : '<p>none</p>';
     rows('instruments', ['instrument', 'port', 'running'], s.instruments, i => [esc(i.name), esc(i.port), esc(i.busy ?? 'idle')]);
-    rows('queue', ['instrument', 'campaign', 'why'], s.queue, q => q.map(esc));
+    rows('queue', ['instrument', 'campaign', 'why'], s.queue, q => [esc(q.instrument), esc(q.campaign), esc(q.why)]);
     rows('campaigns', ['campaign', 'sample', 'instrument', 'schedule', 'next run (' + esc(s.campaigns[0]?.timezone ?? '') + ')'], s.campaigns,
       c => [`<a href="/runs?campaign=${encodeURIComponent(c.name)}">${esc(c.name)}</a>`, `<a href="/runs?sample=${encodeURIComponent(c.sample)}">${esc(c.sample)}</a>`, esc(c.instrument), esc(c.schedule ?? '–'), esc(c.next ?? '–')]);
   } catch (e) { document.getElementById('now').textContent = 'no answer (' + e + ')'; }

@@ -417,6 +417,15 @@ async fn the_page_in_a_real_browser() {
     assert!(samples
         .iter()
         .any(|s| s.0 == "gonio_running_runs" && s.1 >= 1.0));
+    // /api/status: named fields, no positional arrays.
+    let (_, body) = get(web_port, "/api/status");
+    let s: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    for q in s["queue"].as_array().unwrap() {
+        assert!(q["instrument"].is_string() && q["campaign"].is_string() && q["why"].is_string());
+    }
+    let live = &s["running"].as_array().unwrap()[0];
+    assert_eq!(live["campaign"], "live");
+    assert!(live["done"].as_u64().unwrap() >= later);
     browser.close().await.unwrap();
     eprintln!("browser test: {:.1} s", started.elapsed().as_secs_f64());
 }

@@ -657,10 +657,17 @@ pub fn rounds_png(a: &crate::active::ActiveState) -> Result<Vec<u8>, PlotError> 
             [(a.hours, ylo), (a.hours, yhi)],
             BLACK.stroke_width(2),
         )))?;
+        // Left of the line, which may stand at the right edge.
         chart.draw_series(std::iter::once(Text::new(
-            format!("budget {} h", a.hours),
+            format!("budget {} h ", a.hours),
             (a.hours, yhi),
-            (FAMILY, 12).into_font().color(&BLACK),
+            (FAMILY, 12)
+                .into_font()
+                .color(&BLACK)
+                .pos(plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Right,
+                    plotters::style::text_anchor::VPos::Top,
+                )),
         )))?;
         draw_legend(&mut chart, legend_corner(&all, 0.25, 0.3))?;
         Ok(())

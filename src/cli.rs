@@ -159,6 +159,9 @@ pub enum RunsAction {
         a: String,
         /// The second run.
         b: String,
+        /// Every r-table cell (default: the 15 that differ most).
+        #[arg(long)]
+        all: bool,
     },
 }
 
@@ -177,7 +180,9 @@ impl From<RunsArgs> for gonio::commands::RunsJob {
             action: match a.action {
                 None => gonio::commands::RunsAction::List,
                 Some(RunsAction::Show { run }) => gonio::commands::RunsAction::Show(run),
-                Some(RunsAction::Compare { a, b }) => gonio::commands::RunsAction::Compare(a, b),
+                Some(RunsAction::Compare { a, b, all }) => {
+                    gonio::commands::RunsAction::Compare(a, b, all)
+                }
             },
         }
     }

@@ -780,8 +780,8 @@ pub enum RunsAction {
     List,
     /// One run in full.
     Show(String),
-    /// Two runs compared.
-    Compare(String, String),
+    /// Two runs compared (every r-table cell when the flag is set).
+    Compare(String, String, bool),
 }
 
 /// `gonio runs`: where the archive is, the filter (sample, campaign, since, state), the format
@@ -900,9 +900,10 @@ pub fn runs(job: RunsJob) -> Result<String, CommandError> {
                 _ => crate::archive::query::format_show(&r),
             })
         }
-        RunsAction::Compare(a, b) => {
+        RunsAction::Compare(a, b, all) => {
             let (a, b) = (find_run(&archive, &a)?, find_run(&archive, &b)?);
-            crate::archive::query::format_compare(&a, &b).map_err(CommandError::Usage)
+            let cells = if all { usize::MAX } else { 15 };
+            crate::archive::query::format_compare(&a, &b, cells).map_err(CommandError::Usage)
         }
     }
 }

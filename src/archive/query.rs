@@ -233,6 +233,15 @@ pub fn z_score(a: f64, ua: Option<f64>, b: f64, ub: Option<f64>) -> Option<f64> 
     (a > 0.0 && b > 0.0 && s > 0.0).then(|| (b / a).ln() / s)
 }
 
+/// "the 15" or "all 580, the".
+fn shown_count(n: usize, shown: usize) -> String {
+    if shown >= n {
+        format!("all {n}, the")
+    } else {
+        format!("the {shown}")
+    }
+}
+
 /// An r-table read back from `rtable.txt` (r·10⁴ as written, integers).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RTableText {
@@ -301,8 +310,8 @@ fn rtable_u(dir: &Path, t: &RTableText) -> Option<Vec<Vec<f64>>> {
 
 /// `gonio runs compare A B`: the road numbers side by side with z, then the r-table cells
 /// (r·10⁴ of A and B, the relative difference, z when both tables state u), largest |z| (or
-/// difference) first, and how many cells differ by more than 2 u.
-pub fn format_compare(a: &RunEntry, b: &RunEntry) -> Result<String, String> {
+/// difference) first, the first `cells` of them, and how many differ by more than 2 u.
+pub fn format_compare(a: &RunEntry, b: &RunEntry, cells_shown: usize) -> Result<String, String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -376,9 +385,15 @@ pub fn format_compare(a: &RunEntry, b: &RunEntry) -> Result<String, String> {
         "\nr-table (r·10⁴, {} cells): {}",
         cells.len(),
         if ua.is_some() && ub.is_some() {
-            format!("{beyond} differ by more than 2 u; the 15 largest |z| first")
+            format!(
+                "{beyond} differ by more than 2 u; {} largest |z| first",
+                shown_count(cells.len(), cells_shown)
+            )
         } else {
-            "no u column in a table: the 15 largest relative differences first".into()
+            format!(
+                "no u column in a table: {} largest relative differences first",
+                shown_count(cells.len(), cells_shown)
+            )
         }
     );
     let _ = writeln!(
@@ -386,7 +401,7 @@ pub fn format_compare(a: &RunEntry, b: &RunEntry) -> Result<String, String> {
         "{:>6} {:>6} {:>8} {:>8} {:>9} {:>8}",
         "β", "tan γ", "A", "B", "B/A-1", "z (u)"
     );
-    for c in cells.iter().take(15) {
+    for c in cells.iter().take(cells_shown) {
         let _ = writeln!(
             s,
             "{:>6} {:>6} {:>8} {:>8} {:>9} {:>8}",

@@ -120,6 +120,14 @@ fn runs_are_indexed_listed_shown_compared_and_rebuilt() {
         cmp.contains("z (u)") && cmp.contains("r-table (r·10⁴, 580 cells)"),
         "{cmp}"
     );
+    assert!(cmp.contains("the 15 largest |z| first"), "{cmp}");
+    let (ok, all, _) = runs(&["--config", c, "compare", &ids[0], &ids[1], "--all"]);
+    assert!(
+        ok && all.contains("all 580, the largest |z| first"),
+        "{all}"
+    );
+    // Header lines, road numbers, then one line per cell.
+    assert!(all.lines().count() > 580, "{}", all.lines().count());
 
     // Bad input: named, exit 2.
     let out = gonio()

@@ -529,6 +529,33 @@ pub fn surface_name(input: &Path, name: Option<&str>) -> String {
         .unwrap_or_else(|| crate::formats::rtb::name_of(input))
 }
 
+/// What a table's axes span, when they do not cover the whole hemisphere (θi from ≤ 5° to
+/// ≥ 80°, φr from ≤ 5° to ≥ 175°, θr from ≤ 5° to ≥ 80°): a scene's partial table
+/// (`complete --scene`), whose lookups outside its axes would return its edge values.
+/// Method and limit: the axes alone decide (a table is a full grid of its axes); a full table
+/// on a grid that stops short of those bounds is taken for a partial one too.
+pub fn partial_span(t: &crate::table::BrdfTable) -> Option<String> {
+    let span = |a: &[f64]| {
+        (
+            a.first().copied().unwrap_or(0.0),
+            a.last().copied().unwrap_or(0.0),
+        )
+    };
+    let (ti, phr, tr) = (span(&t.ti), span(&t.phr), span(&t.tr));
+    let full = ti.0 <= 5.0
+        && ti.1 >= 80.0
+        && phr.0 <= 5.0
+        && phr.1 >= 175.0
+        && tr.0 <= 5.0
+        && tr.1 >= 80.0;
+    (!full).then(|| {
+        format!(
+            "θi {}–{}°, φr {}–{}°, θr {}–{}°",
+            ti.0, ti.1, phr.0, phr.1, tr.0, tr.1
+        )
+    })
+}
+
 /// Runs `gonio rtable`: the road-lighting numbers of a completed table (returned as text for
 /// the terminal), and the r-table as text (`output`) and as a DIALux file (`rtb`, the surface
 /// named `name`, by default after the table file).
@@ -542,6 +569,42 @@ pub fn rtable_file(
     distinct_outputs(&[table], &outputs)?;
     let (t, u) =
         crate::formats::read_table_with_u(table).map_err(|e| CommandError::Usage(e.to_string()))?;
+    // A scene's partial table: its r-table holds only where the table has the observer's
+    // cells (θr = 89°, every φr, θi up to the r-table's last tan γ); otherwise it is refused,
+    // and the output says what it is.
+    let mut partial_note = String::new();
+    if let Some(span) = partial_span(&t) {
+        let covers = |a: &[f64], lo: f64, hi: f64| {
+            a.first().is_some_and(|&f| f <= lo + 1e-9) && a.last().is_some_and(|&l| l >= hi - 1e-9)
+        };
+        let last_gamma = crate::road::tan_gamma()
+            .last()
+            .map_or(85.0, |g| g.atan().to_degrees());
+        let obs = crate::road::OBSERVER_TR;
+        if !(covers(&t.tr, obs, obs)
+            && covers(&t.phr, 0.0, 180.0)
+            && covers(&t.ti, 0.0, last_gamma))
+        {
+            return Err(CommandError::Usage(format!(
+                "{}: a partial table ({span}) that lacks cells of the r-table (θr = {obs}°, φr \
+                 0–180°, θi 0–{last_gamma:.1}°): its road numbers would be its edge values",
+                table.display()
+            )));
+        }
+        let rl_ok = covers(&t.ti, 88.76, 88.76) && covers(&t.tr, 87.71, 87.71);
+        partial_note = format!(
+            "note: {} is a partial table ({span}), as `complete --scene` writes: the r-table, \
+             Q0, S1 and S2 are read from its cells{}\n\n",
+            table.display(),
+            if rl_ok {
+                ""
+            } else {
+                "; Qd and RL are NOT (their geometry, θr = 87.71°, is outside it: the values \
+                 shown are its edge values)"
+            }
+        );
+        tracing::warn!("{}", partial_note.trim_end());
+    }
     let rt = crate::road::RTable::of(&|a, b, c| t.lookup(a, b, c));
     // A table whose values where the road numbers read them are negative or not finite (an
     // edited file, or the paper method's spline swinging below zero at grazing) gives no
@@ -592,7 +655,7 @@ pub fn rtable_file(
         })?;
     }
     Ok(format!(
-        "{}\n{}{}",
+        "{partial_note}{}\n{}{}",
         ind.to_markdown_with(ind_u.as_ref()),
         rt.to_text(),
         readings_section(table, &t, u.as_ref())?
@@ -646,12 +709,21 @@ pub fn plot_file(
     raw_file: Option<&Path>,
     output: &Path,
 ) -> Result<Vec<PathBuf>, CommandError> {
-    let t = crate::formats::read_table(table).map_err(|e| CommandError::Usage(e.to_string()))?;
+    let (t, u) =
+        crate::formats::read_table_with_u(table).map_err(|e| CommandError::Usage(e.to_string()))?;
+    if let Some(span) = partial_span(&t) {
+        return Err(CommandError::Usage(format!(
+            "{}: a partial table ({span}), as `complete --scene` writes: plots of the whole \
+             hemisphere and of ρ(θi) would read its missing cells as its edge values; plot the \
+             full table instead",
+            table.display()
+        )));
+    }
     let samples = match raw_file {
         Some(r) => raw::read_raw(r, Layout::Paper)?,
         None => Vec::new(),
     };
-    crate::plot::write_all(output, &t, &samples).map_err(|e| CommandError::Write {
+    crate::plot::write_all_with(output, &t, u.as_ref(), &samples).map_err(|e| CommandError::Write {
         path: output.to_path_buf(),
         source: std::io::Error::other(e),
     })
@@ -699,4 +771,150 @@ pub fn run_campaign(
         };
         crate::run::run(cfg, campaign, opts, cancel, progress.as_mut()).await
     })
+}
+
+/// What `gonio runs` does.
+#[derive(Debug, Clone)]
+pub enum RunsAction {
+    /// The filtered list.
+    List,
+    /// One run in full.
+    Show(String),
+    /// Two runs compared (every r-table cell when the flag is set).
+    Compare(String, String, bool),
+}
+
+/// `gonio runs`: where the archive is, the filter (sample, campaign, since, state), the format
+/// and the action.
+#[derive(Debug, Clone)]
+pub struct RunsJob {
+    /// The config whose archive to read.
+    pub config: Option<PathBuf>,
+    /// Or the output directory holding it (default `runs`).
+    pub output: Option<PathBuf>,
+    /// Sample, campaign, since (as typed), state.
+    pub filter: (
+        Option<String>,
+        Option<String>,
+        Option<String>,
+        Option<String>,
+    ),
+    /// How to print a list.
+    pub format: crate::archive::query::Format,
+    /// What to do.
+    pub action: RunsAction,
+}
+
+/// The archive `gonio runs` reads: a config's, or the one in an output directory (rebuilt from
+/// the directories below it when missing or unusable).
+fn open_archive(
+    config: Option<&Path>,
+    output: Option<&Path>,
+) -> Result<crate::archive::Archive, CommandError> {
+    use crate::archive;
+    let (path, roots) = match config {
+        Some(c) => {
+            let cfg =
+                crate::config::Config::load(c).map_err(|e| CommandError::Usage(e.to_string()))?;
+            (archive::path_of(&cfg), archive::roots_of(&cfg))
+        }
+        None => {
+            let out = output.unwrap_or(Path::new("runs"));
+            if !out.is_dir() {
+                return Err(CommandError::Usage(format!(
+                    "{}: no such output directory (give --output DIR or --config FILE)",
+                    out.display()
+                )));
+            }
+            let roots = std::fs::read_dir(out)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+                .map(|e| e.path())
+                .collect();
+            (out.join(archive::FILE_NAME), roots)
+        }
+    };
+    archive::Archive::open_or_rebuild(&path, &roots)
+        .map(|(a, _)| a)
+        .map_err(|e| CommandError::Usage(e.to_string()))
+}
+
+/// Finds a run by id (unique across campaigns), `campaign/run-id` or directory.
+fn find_run(
+    a: &crate::archive::Archive,
+    what: &str,
+) -> Result<crate::archive::RunEntry, CommandError> {
+    let all = a
+        .list(&Default::default())
+        .map_err(|e| CommandError::Usage(e.to_string()))?;
+    let wanted = std::path::absolute(what).ok();
+    let hits: Vec<_> = all
+        .into_iter()
+        .filter(|r| {
+            r.run_id == what
+                || format!("{}/{}", r.campaign, r.run_id) == what
+                || wanted.as_ref() == Some(&r.dir)
+        })
+        .collect();
+    match hits.len() {
+        1 => Ok(hits.into_iter().next().expect("one")),
+        0 => Err(CommandError::Usage(format!(
+            "no run {what:?} in the archive (`gonio runs` lists them)"
+        ))),
+        _ => Err(CommandError::Usage(format!(
+            "run id {what:?} is in several campaigns: say which, e.g. {}/{what}",
+            hits[0].campaign
+        ))),
+    }
+}
+
+/// Runs `gonio runs`: the text to print.
+pub fn runs(job: RunsJob) -> Result<String, CommandError> {
+    let archive = open_archive(job.config.as_deref(), job.output.as_deref())?;
+    match job.action {
+        RunsAction::List => {
+            let (sample, campaign, since, state) = job.filter;
+            let since = since
+                .map(|s| crate::archive::query::parse_since(&s))
+                .transpose()
+                .map_err(CommandError::Usage)?;
+            let filter = crate::archive::query::Filter {
+                sample,
+                campaign,
+                since,
+                state,
+            };
+            let runs = archive
+                .list(&filter)
+                .map_err(|e| CommandError::Usage(e.to_string()))?;
+            Ok(crate::archive::query::format_list(&runs, job.format))
+        }
+        RunsAction::Show(run) => {
+            let r = find_run(&archive, &run)?;
+            Ok(match job.format {
+                crate::archive::query::Format::Json => {
+                    serde_json::to_string_pretty(&r).unwrap_or_default() + "\n"
+                }
+                _ => crate::archive::query::format_show(&r),
+            })
+        }
+        RunsAction::Compare(a, b, all) => {
+            let (a, b) = (find_run(&archive, &a)?, find_run(&archive, &b)?);
+            let cells = if all { usize::MAX } else { 15 };
+            crate::archive::query::format_compare(&a, &b, cells).map_err(CommandError::Usage)
+        }
+    }
+}
+
+/// Runs `gonio archive rebuild CONFIG`: a line saying what it holds.
+pub fn archive_rebuild(config: &Path) -> Result<String, CommandError> {
+    let cfg =
+        crate::config::Config::load(config).map_err(|e| CommandError::Usage(e.to_string()))?;
+    let (path, n) = crate::archive::rebuild(&cfg).map_err(|e| CommandError::Write {
+        path: crate::archive::path_of(&cfg),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    Ok(format!("{}: {n} runs indexed", path.display()))
 }

@@ -14,11 +14,14 @@
 //! - [`run`]: one acquisition run: plan, journals, completion, report (one file per concern).
 //! - [`journal`]: append-only fsynced journals, torn-line recovery.
 //! - [`rundir`]: run directories, their lock and their state file.
+//! - [`archive`]: the run archive (SQLite), an index of every run directory.
 //! - [`lockfile`]: flock'd lock files naming their holder (daemon, run directories).
 //! - [`progress`]: progress bar or log lines.
+//! - [`report_html`]: `report.html`, the self-contained report page.
 //! - [`plot`]: PNG plots: θi slices with raw points, ρ(θi), the r-table.
 //! - [`schedule`]: cron schedules in a time zone.
 //! - [`daemon`]: scheduled campaigns, one run at a time per instrument; `gonio status`.
+//! - [`web`]: the daemon's read-only web page (dashboard, runs, metrics, JSON).
 //! - [`commands`]: the work behind each CLI command.
 #![deny(missing_docs)]
 
@@ -30,6 +33,7 @@ pub use gonio_core::{
     setting, table, tabulate, ParseNameError,
 };
 
+pub mod archive;
 pub mod commands;
 pub mod config;
 pub mod daemon;
@@ -39,6 +43,8 @@ pub mod journal;
 pub mod lockfile;
 pub mod plot;
 pub mod progress;
+pub mod report_html;
 pub mod run;
 pub mod rundir;
 pub mod schedule;
+pub mod web;

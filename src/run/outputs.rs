@@ -3,6 +3,9 @@
 
 use super::*;
 
+/// The completions running at once in this process: one (see [`finish`]).
+static COMPLETIONS: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(1);
+
 /// After the acquisition: the completion and every output, and only then `completed`, so that
 /// a kill at any moment before leaves the run `acquired` (or `interrupted`), which the next
 /// resume completes ([`rundir::to_resume`]).
@@ -13,46 +16,55 @@ use super::*;
 /// other process takes the run up while it may still be writing an output (each atomically);
 /// once the process exits, the thread is gone with it.
 pub(super) async fn finish(
+    cfg: &Config,
     campaign: &Campaign,
     dir: PathBuf,
     mut state: RunState,
     lock: rundir::RunLock,
     cancel: &CancellationToken,
-    config: &Path,
 ) -> Result<RunOutcome, RunError> {
     state.status = Status::Acquired;
     state.message = None;
-    let state_file = dir.join(files::STATE);
-    rundir::write_state(&dir, &state, true).map_err(io(&state_file))?;
+    save_state(cfg, &dir, &state)?;
     let lock = std::sync::Arc::new(lock);
     let (tx, rx) = tokio::sync::oneshot::channel();
-    {
+    // One completion at a time in the process (the daemon's instruments finish their runs
+    // independently): each holds its table, u and the interpolation's working set, tens of MB
+    // at the default grid, and uses every core already. A run waiting here is `acquired`.
+    let permit = tokio::select! {
+        _ = cancel.cancelled() => None,
+        p = COMPLETIONS.acquire() => p.ok(),
+    };
+    if let Some(permit) = permit {
         let (campaign, run_dir, mut state, lock) =
             (campaign.clone(), dir.clone(), state.clone(), lock.clone());
         std::thread::Builder::new()
             .name("completion".into())
             .spawn(move || {
-                let _held = lock;
+                let _held = (lock, permit);
                 let made = write_outputs(&campaign, &run_dir, &mut state).map(|()| state);
                 let _ = tx.send(made);
             })
             .map_err(io(&dir))?;
     }
+    // Biased: cancelled while waiting for the permit, `tx` is gone unsent, and that must read
+    // as the interruption it is, not as a completion lost.
     let made = tokio::select! {
+        biased;
         _ = cancel.cancelled() => None,
         r = rx => Some(r),
     };
     let failed = |mut state: RunState, status: Status, e: RunError| {
         state.status = status;
         state.message = Some(e.to_string());
-        rundir::write_state(&dir, &state, true).map_err(io(&state_file))?;
+        save_state(cfg, &dir, &state)?;
         Err(e)
     };
     match made {
         None => {
             let e = RunError::Interrupted {
                 campaign: campaign.name.clone(),
-                config: config.to_path_buf(),
+                config: cfg.source.clone(),
             };
             failed(state, Status::Interrupted, e)
         }
@@ -65,7 +77,7 @@ pub(super) async fn finish(
             done.status = Status::Completed;
             done.message = None;
             done.finished = Some(jiff::Timestamp::now());
-            rundir::write_state(&dir, &done, true).map_err(io(&state_file))?;
+            save_state(cfg, &dir, &done)?;
             Ok(RunOutcome { dir, state: done })
         }
     }
@@ -89,7 +101,7 @@ pub(super) fn write_outputs(
     crate::formats::rtb::write(&rtb_path, &rtable, q0, &campaign.sample).map_err(io(&rtb_path))?;
     // Plots are a convenience: a failure is logged, the run is completed all the same.
     let plots = dir.join(files::PLOTS);
-    let mut pngs = match crate::plot::write_all(&plots, &table, &samples) {
+    let mut pngs = match crate::plot::write_all_with(&plots, &table, u.as_ref(), &samples) {
         Ok(p) => p,
         Err(e) => {
             tracing::warn!("plots not written: {e}");
@@ -98,7 +110,7 @@ pub(super) fn write_outputs(
     };
     if let Some(a) = state.active.as_ref().filter(|a| !a.rounds.is_empty()) {
         let path = plots.join(files::ROUNDS_PLOT);
-        let written = crate::plot::rounds_png(&a.rounds)
+        let written = crate::plot::rounds_png(a)
             .map_err(|e| e.to_string())
             .and_then(|png| crate::atomic::write_fast(&path, &png).map_err(|e| e.to_string()));
         match written {
@@ -106,6 +118,22 @@ pub(super) fn write_outputs(
             Err(e) => tracing::warn!("{}: not written: {e}", path.display()),
         }
     }
+    // The page embeds the plots: written after them, the last output before `completed`.
+    let html_path = dir.join(files::REPORT_HTML);
+    let indicators = crate::road::Indicators::of_table(&table);
+    let indicators_u = u
+        .as_ref()
+        .map(|u| crate::road::Indicators::uncertainty_of(&table, u));
+    let rho: Vec<(f64, f64)> = table.ti.iter().copied().zip(table.rho_all()).collect();
+    let html = crate::report_html::render(&crate::report_html::ReportInput {
+        state,
+        indicators: &indicators,
+        indicators_u: indicators_u.as_ref(),
+        rtable: &rtable,
+        rho: &rho,
+        dir,
+    });
+    crate::atomic::write(&html_path, html.as_bytes()).map_err(io(&html_path))?;
     if !pngs.is_empty() {
         let synced = pngs
             .iter()

@@ -6,6 +6,7 @@
 mod support;
 
 mod active_run;
+mod archive;
 mod cli_complete;
 mod cli_plan;
 mod daemon;
@@ -13,6 +14,8 @@ mod driver_misbehaving;
 mod fuzz_parsers;
 mod hardening;
 mod lighting_exports;
+mod load;
+mod logs;
 mod paper_fidelity;
 mod readings;
 mod rtable_join;
@@ -20,3 +23,4 @@ mod run_campaign;
 mod scene;
 mod smoothing;
 mod stress;
+mod web;

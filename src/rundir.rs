@@ -266,15 +266,16 @@ fn creation_key(id: &str) -> (String, u64) {
 /// The outputs every completed run has (the plots aside, which are rebuilt by `gonio plot`):
 /// a run marked completed without one of them is finished again on resume.
 ///
-/// `report.html` is written last of them, after the plots it embeds: a run completed by an
-/// older gonio, without it, counts as missing an output and the next resume writes it.
-pub const REQUIRED_OUTPUTS: [&str; 6] = [
+/// `report.html` is written with them, after the plots it embeds and before `completed`, but
+/// is not required: a run completed by an older gonio has none, and finishing it again would
+/// complete its data anew with today's method and overwrite the tables it was delivered with.
+/// A missing page is only a missing view (the web page serves report.md's facts without it).
+pub const REQUIRED_OUTPUTS: [&str; 5] = [
     files::BSDF,
     files::TSV,
     files::REPORT,
     files::RTABLE,
     files::RTB,
-    files::REPORT_HTML,
 ];
 
 /// The first of [`REQUIRED_OUTPUTS`] missing from `dir`, if any.

@@ -5,6 +5,9 @@
 
 use crate::interp::lobe::grazing_t;
 
+/// Largest |d ln S / dt| allowed when extending to grazing.
+pub(super) const MAX_GRAZING_SLOPE: f64 = 1.0;
+
 /// Smallest distance in the grazing variable t over which the extension's slope is taken
 /// (t(80°) − t(70°) = 0.65: the paper's last two slices are far enough apart).
 const SLOPE_BASE: f64 = 0.4;

@@ -23,7 +23,7 @@
 //! directions (a scattered adaptive plan) gives few triples, and then only the rules' own u
 //! (`uncertainty::beyond`, `between`) applies.
 
-use super::combine::{theta_i_weights, Combine};
+use super::combine::{theta_i_weights, Combine, MAX_GRAZING_SLOPE};
 use crate::interp::halfvec::{self, Guide};
 use crate::interp::lobe::{grazing_t, RetroLobe};
 use crate::raw::Sample;
@@ -126,8 +126,7 @@ impl LeaveOut {
             if let Combine::Grazing(a, c, dt) = theta_i_weights(&ti[..n - 1], ti[n - 1]) {
                 let base = grazing_t(ti[c]) - grazing_t(ti[a]);
                 if dt > 0.0 && base > 0.0 {
-                    let slope = ((r[c] - r[a]) / base)
-                        .clamp(-super::MAX_GRAZING_SLOPE, super::MAX_GRAZING_SLOPE);
+                    let slope = ((r[c] - r[a]) / base).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
                     let e = r[n - 1] - (r[c] + slope * dt);
                     let k = dt / base;
                     let noise = var * (1.0 + (1.0 + k).powi(2) + k * k);

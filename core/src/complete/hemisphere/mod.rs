@@ -56,7 +56,7 @@ mod reciprocity;
 mod slices;
 pub mod uncertainty;
 
-use combine::{theta_i_weights, Combine};
+use combine::{theta_i_weights, Combine, MAX_GRAZING_SLOPE};
 use leave_out::LeaveOut;
 use reciprocity::symmetrize;
 use slices::{
@@ -78,8 +78,6 @@ const SMOOTH_CLAMP: f64 = 2.0;
 /// guide's remainder ln R, and past which in ln R; a smoothstep between.
 const PLAIN_FROM: f64 = 10.0;
 const PLAIN_TO: f64 = 20.0;
-/// Largest |d ln S / dt| allowed when extending to grazing.
-const MAX_GRAZING_SLOPE: f64 = 1.0;
 
 pub use crate::table::Subset;
 

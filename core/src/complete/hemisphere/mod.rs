@@ -408,11 +408,12 @@ pub fn complete_subset(
     // everywhere past the last slice when leaving the top slices out showed it missed less
     // toward grazing chose it on the tuning concrete's paper plan, and doubled its r-table's
     // p95, 9.3 → 17.2 %: not kept.)
+    // The axes' sines and cosines, for the guide here and the retro angle of the table fill.
+    let trig =
+        |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
+    let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
+    let phr_cos: Vec<f64> = phr.iter().map(|v| v.to_radians().cos()).collect();
     if let Some(g) = &guide {
-        let trig =
-            |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
-        let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
-        let phr_cos: Vec<f64> = j_out.iter().map(|&j| phr[j].to_radians().cos()).collect();
         let cos_to = PLAIN_TO.to_radians().cos();
         ext.par_chunks_mut(nj)
             .zip(across.par_chunks_mut(nj))
@@ -420,11 +421,9 @@ pub fn complete_subset(
             .for_each(|((row, u_row), &(i, k))| {
                 let ((si, ci), (sr, cr)) = (ti_sc[i], tr_sc[k]);
                 let (cover, per_ti) = combos[k].as_ref().expect("a column asked for");
-                let cells = j_out
-                    .iter()
-                    .zip(&phr_cos)
-                    .zip(row.iter_mut().zip(u_row.iter_mut()));
-                for ((&j, c), (out, u)) in cells {
+                let cells = j_out.iter().zip(row.iter_mut().zip(u_row.iter_mut()));
+                for (&j, (out, u)) in cells {
+                    let c = phr_cos[j];
                     let cos_a = si * sr * c + ci * cr;
                     let guided = *out + g.ln_at_cosines(cos_a, ci + cr);
                     if cos_a < cos_to {
@@ -481,13 +480,9 @@ pub fn complete_subset(
         &tr_of_ti,
         &sparse,
     );
-    // q = S + L on the output cells. The retro angle comes from precomputed sines and cosines
-    // of the axes (cos α = sin θi sin θr cos φr + cos θi cos θr), and only cells within the
-    // lobe's reach pay for an arc cosine.
-    let trig =
-        |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
-    let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
-    let phr_cos: Vec<f64> = phr.iter().map(|v| v.to_radians().cos()).collect();
+    // q = S + L on the output cells. The retro angle comes from the axes' sines and cosines
+    // (cos α = sin θi sin θr cos φr + cos θi cos θr), and only cells within the lobe's reach
+    // pay for an arc cosine.
     let (ti_t, tr_t): (Vec<f64>, Vec<f64>) = (
         ti.iter().map(|&v| grazing_t(v)).collect(),
         tr.iter().map(|&v| grazing_t(v)).collect(),

@@ -398,6 +398,11 @@ pub fn complete_subset(
                 }
             }
         });
+    // The axes' sines and cosines, for the guide's pass below and the table fill's retro angle.
+    let trig =
+        |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
+    let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
+    let phr_cos: Vec<f64> = phr.iter().map(|v| v.to_radians().cos()).collect();
     // The guide back at every needed cell: ln S = ln R + w·ln G, its angles from the axes'
     // sines and cosines. Near retro the combination along θi is made in ln S itself instead
     // (each slice's ln R plus the guide at that slice's θi), blended into the guided one
@@ -408,11 +413,6 @@ pub fn complete_subset(
     // everywhere past the last slice when leaving the top slices out showed it missed less
     // toward grazing chose it on the tuning concrete's paper plan, and doubled its r-table's
     // p95, 9.3 → 17.2 %: not kept.)
-    // The axes' sines and cosines, for the guide here and the retro angle of the table fill.
-    let trig =
-        |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
-    let (ti_sc, tr_sc) = (trig(&ti), trig(&tr));
-    let phr_cos: Vec<f64> = phr.iter().map(|v| v.to_radians().cos()).collect();
     if let Some(g) = &guide {
         let cos_to = PLAIN_TO.to_radians().cos();
         ext.par_chunks_mut(nj)

@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 use assert_cmd::Command;
 use predicates::prelude::*;
 
+use crate::support::shipped_dry_run;
+
 fn gonio() -> Command {
     Command::cargo_bin("gonio").unwrap()
 }
@@ -573,18 +575,10 @@ fn road_numbers_hold_the_truth_within_their_u(report: &str, config: &str) {
 #[test]
 fn dry_run_directory_has_the_dialux_rtable() {
     let d = tempfile::tempdir().unwrap();
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(repo.join("config/dry-run.toml"))
-        .unwrap()
-        .replace("output = \"../runs\"", "output = \"runs\"")
-        .replace("grid = \"default\"", "grid = \"default\"\nzemax = true");
+    let text =
+        shipped_dry_run(d.path()).replace("grid = \"default\"", "grid = \"default\"\nzemax = true");
     assert!(text.contains("zemax = true"));
     std::fs::write(d.path().join("dry-run.toml"), &text).unwrap();
-    std::fs::copy(
-        repo.join("config/dry-run-plan.txt"),
-        d.path().join("dry-run-plan.txt"),
-    )
-    .unwrap();
     gonio()
         .arg("run")
         .arg(d.path().join("dry-run.toml"))
@@ -1148,20 +1142,12 @@ fn radiance_reads_the_paper_fixture_as_the_table() {
 fn radiance_reads_a_dry_run_marking_as_the_table() {
     let Some(r) = Radiance::find() else { return };
     let d = tempfile::tempdir().unwrap();
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(repo.join("config/dry-run.toml"))
-        .unwrap()
-        .replace("output = \"../runs\"", "output = \"runs\"")
+    let text = shipped_dry_run(d.path())
         .replace("sample = \"asphalt\"", "sample = \"marking\"")
         .replace("sample = \"asphalt-sim\"", "sample = \"marking-sim\"")
         .replace("grid = \"default\"", "grid = \"default\"\nradiance = true");
     assert!(text.contains("radiance = true") && text.contains("\"marking\""));
     std::fs::write(d.path().join("dry-run.toml"), &text).unwrap();
-    std::fs::copy(
-        repo.join("config/dry-run-plan.txt"),
-        d.path().join("dry-run-plan.txt"),
-    )
-    .unwrap();
     gonio()
         .arg("run")
         .arg(d.path().join("dry-run.toml"))

@@ -252,15 +252,7 @@ fn gonio_complete_fuses_the_readings_file_and_the_flag() {
 #[test]
 fn bad_readings_in_a_config_are_refused_naming_the_key() {
     let d = tempfile::tempdir().unwrap();
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    std::fs::copy(
-        repo.join("config/dry-run-plan.txt"),
-        d.path().join("dry-run-plan.txt"),
-    )
-    .unwrap();
-    let base = std::fs::read_to_string(repo.join("config/dry-run.toml"))
-        .unwrap()
-        .replace("output = \"../runs\"", "output = \"runs\"");
+    let base = crate::support::shipped_dry_run(d.path());
     for (readings, want) in [
         ("rl30m = { value = -218.0, u = 0.05 }", "mcd·m⁻²·lx⁻¹"),
         ("rl30m = { value = 218.0, u = 0.9 }", "50 %"),

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use gonio::raw::{read_plan, read_raw, Layout};
 use gonio::rundir::{read_state, Status};
 
-use crate::support::{gonio, quiet_run, run_ok};
+use crate::support::{gonio, quiet_run, run_ok, shipped_dry_run};
 
 /// A config in `dir` running `plan` on the embedded simulator with `sim` settings.
 fn config(dir: &Path, plan: &str, sim: &str, driver: &str) -> PathBuf {
@@ -121,17 +121,8 @@ fn assert_complete_table(run: &Path) {
 #[test]
 fn dry_run_from_the_shipped_config() {
     let d = tempfile::tempdir().unwrap();
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     // The shipped config, with its output moved into the temporary directory.
-    let text = std::fs::read_to_string(repo.join("config/dry-run.toml"))
-        .unwrap()
-        .replace("output = \"../runs\"", "output = \"runs\"");
-    std::fs::write(d.path().join("dry-run.toml"), text).unwrap();
-    std::fs::copy(
-        repo.join("config/dry-run-plan.txt"),
-        d.path().join("dry-run-plan.txt"),
-    )
-    .unwrap();
+    std::fs::write(d.path().join("dry-run.toml"), shipped_dry_run(d.path())).unwrap();
     let out = gonio()
         .arg("run")
         .arg(d.path().join("dry-run.toml"))

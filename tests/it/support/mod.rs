@@ -32,6 +32,20 @@ pub fn run_ok(cfg: &Path, args: &[&str]) {
     );
 }
 
+/// The shipped dry run set up in `dir`: its plan copied there, and its config's text with the
+/// output moved into `dir` (`runs/`), for the caller to edit and write.
+pub fn shipped_dry_run(dir: &Path) -> String {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        repo.join("config/dry-run-plan.txt"),
+        dir.join("dry-run-plan.txt"),
+    )
+    .unwrap();
+    std::fs::read_to_string(repo.join("config/dry-run.toml"))
+        .unwrap()
+        .replace("output = \"../runs\"", "output = \"runs\"")
+}
+
 /// `gonio run CFG ARGS…` to be spawned in the background, its output discarded.
 pub fn quiet_run(cfg: &Path, args: &[&str]) -> Command {
     let mut c = gonio();

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::complete::{self, Options};
+use crate::complete::{self, Options, Warning};
 use crate::formats::{bsdf, radiance, tsv, zemax};
 use crate::raw::{self, Layout};
 use crate::tabulate;
@@ -85,8 +85,8 @@ impl CommandError {
 pub struct CompleteSummary {
     /// Lines to print.
     pub lines: Vec<String>,
-    /// Warnings to log.
-    pub warnings: Vec<String>,
+    /// Warnings to log: the input's, then the completion's.
+    pub warnings: Vec<Warning>,
 }
 
 fn write_with(path: &Path, f: impl FnOnce() -> std::io::Result<()>) -> Result<(), CommandError> {
@@ -211,18 +211,15 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
     let mut input_warnings = Vec::new();
     let zeros = samples.iter().filter(|s| s.q == 0.0).count();
     if zeros > 0 && zeros < samples.len() {
-        input_warnings.push(format!(
-            "{zeros} of {} measurements read q = 0 (a dark reading, or a line cut short): \
-             the completion takes them as the floor, far below their neighbours",
-            samples.len()
-        ));
+        input_warnings.push(Warning::ZeroValues {
+            zeros,
+            input: samples.len(),
+        });
     }
     if raw::ends_in_unterminated_line(&text) {
-        input_warnings.push(format!(
-            "{}: the last line has no newline; if this is the journal of a run that crashed, \
-             that line may be torn (`gonio run --resume` cuts it off)",
-            job.raw.display()
-        ));
+        input_warnings.push(Warning::UnterminatedLine {
+            raw: job.raw.clone(),
+        });
     }
     let readings = gather_readings(&job.raw, &job.readings)?;
     let started = Instant::now();
@@ -277,17 +274,12 @@ pub fn complete_file(job: &CompleteJob) -> Result<CompleteSummary, CommandError>
         .worst_duplicate
         .filter(|d| d.relative > DUPLICATE_WARNING)
     {
-        let ratio = if d.low.q > 0.0 {
-            format!("×{:.3}", d.high / d.low.q)
-        } else {
-            "from zero".to_string()
-        };
-        input_warnings.push(format!(
-            "repeated measurements disagree: ({}, {}, {}), the widest, was measured {} times \
-             with values from {:e} to {:e} ({ratio}); averaged into one node, but a spread \
-             that wide is an outlier or a sample that changed, not noise",
-            d.low.ti, d.low.phr, d.low.tr, d.count, d.low.q, d.high
-        ));
+        input_warnings.push(Warning::RepeatsDisagree {
+            at: (d.low.ti, d.low.phr, d.low.tr),
+            count: d.count,
+            low: d.low.q,
+            high: d.high,
+        });
     }
     if let Some(n) = tab.noise {
         let hint = if n.sigma >= 0.005 && job.options.method == complete::Method::Hemisphere {

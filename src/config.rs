@@ -48,7 +48,7 @@ use crate::instrument::driver::DriverSettings;
 use crate::instrument::profile::MotionProfile;
 
 /// The embedded simulator's settings (`[instruments.NAME.simulator]`), defined with it.
-pub use crate::embedded_sim::SimulatorConfig;
+pub use crate::embedded_sim::{SimSettings, SimulatorConfig};
 
 /// A configuration that cannot be used: the file, the key's path in it (when one key is at
 /// fault, e.g. `instruments.sim.driver.timeout_secs`), and what is wrong.
@@ -82,31 +82,39 @@ impl std::fmt::Display for ConfigError {
     }
 }
 
-/// The whole configuration file.
-#[derive(Debug, Clone, Deserialize)]
+/// The configuration file as written: read into a [`Config`], which is checked and resolved.
+#[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Config {
-    /// Where run directories are created (absolute after loading).
+struct ConfigFile {
     #[serde(default = "default_output")]
+    output: PathBuf,
+    instruments: BTreeMap<String, InstrumentFile>,
+    #[serde(default = "default_timezone")]
+    timezone: String,
+    #[serde(rename = "campaign", default)]
+    campaigns: Vec<CampaignFile>,
+    #[serde(default)]
+    web: WebConfig,
+}
+
+/// A configuration, checked and resolved: paths absolute, names looked up, patterns parsed.
+/// Nothing in it is parsed again.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Where run directories are created (absolute).
     pub output: PathBuf,
     /// Instruments by name.
     pub instruments: BTreeMap<String, InstrumentConfig>,
-    /// Time zone of the schedules (IANA name).
-    #[serde(default = "default_timezone")]
+    /// Time zone of the schedules (IANA name, as written).
     pub timezone: String,
+    /// `timezone`, parsed (the daemon asks for it on every turn of its loop).
+    zone: jiff::tz::TimeZone,
     /// Campaigns.
-    #[serde(rename = "campaign", default)]
     pub campaigns: Vec<Campaign>,
     /// The daemon's read-only web page (`[web]`).
-    #[serde(default)]
     pub web: WebConfig,
     /// The file this was read from.
-    #[serde(skip)]
     pub source: PathBuf,
-    /// `timezone`, parsed once when the config is loaded (never again: the daemon asks for
-    /// it on every turn of its loop).
-    #[serde(skip)]
-    zone: Option<jiff::tz::TimeZone>,
 }
 
 /// `[web]`: the daemon's read-only page, on loopback unless told otherwise.
@@ -217,7 +225,7 @@ use crate::instrument::serial::LineParity;
 #[derive(Debug, Clone)]
 pub enum Port {
     /// The embedded simulator (`port = "sim"`), with its settings.
-    Sim(SimulatorConfig),
+    Sim(SimSettings),
     /// A serial device path (a real port, or a simulator's PTY link), and the line's parity.
     Serial {
         /// The device path.
@@ -228,8 +236,7 @@ pub enum Port {
 }
 
 /// One instrument.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(try_from = "InstrumentFile")]
+#[derive(Debug, Clone)]
 pub struct InstrumentConfig {
     /// Where it is.
     pub port: Port,
@@ -239,28 +246,38 @@ pub struct InstrumentConfig {
     pub profile: crate::instrument::profile::MotionProfile,
 }
 
-impl TryFrom<InstrumentFile> for InstrumentConfig {
-    type Error = String;
-
-    fn try_from(f: InstrumentFile) -> Result<InstrumentConfig, String> {
-        let port = match (f.port.as_str(), f.simulator) {
-            ("sim", _) if f.parity != LineParity::None => {
-                return Err(
-                    "parity: only for a serial port (the embedded simulator has no line)".into(),
+impl InstrumentFile {
+    /// The instrument, its settings checked; an error names the key below `[instruments.NAME]`.
+    fn resolve(self) -> Result<InstrumentConfig, (String, String)> {
+        let bad = |key: &str, message: &str| Err((key.to_string(), message.to_string()));
+        let port = match (self.port.as_str(), self.simulator) {
+            ("sim", _) if self.parity != LineParity::None => {
+                return bad(
+                    "parity",
+                    "only for a serial port (the embedded simulator has no line)",
                 )
             }
-            ("sim", sim) => Port::Sim(sim.unwrap_or_default()),
-            (_, Some(_)) => return Err("simulator: only allowed with port = \"sim\"".into()),
-            ("", None) => return Err("port: empty".into()),
+            ("sim", sim) => Port::Sim(
+                crate::embedded_sim::resolve(&sim.unwrap_or_default())
+                    .map_err(|e| (e.key, e.message))?,
+            ),
+            (_, Some(_)) => return bad("simulator", "only allowed with port = \"sim\""),
+            ("", None) => return bad("port", "empty"),
             (path, None) => Port::Serial {
                 path: PathBuf::from(path),
-                parity: f.parity,
+                parity: self.parity,
             },
         };
+        self.driver
+            .validate()
+            .map_err(|e| (format!("driver.{}", e.key), e.message))?;
+        self.profile
+            .validate()
+            .map_err(|e| (format!("profile.{}", e.key), e.message))?;
         Ok(InstrumentConfig {
             port,
-            driver: f.driver,
-            profile: f.profile,
+            driver: self.driver,
+            profile: self.profile,
         })
     }
 }
@@ -272,41 +289,73 @@ impl InstrumentConfig {
     }
 }
 
-/// One measurement campaign.
+/// One measurement campaign as the file writes it (`[[campaign]]`); resolved into a
+/// [`Campaign`].
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct CampaignFile {
+    name: String,
+    #[serde(default)]
+    instrument: Option<String>,
+    sample: String,
+    #[serde(default)]
+    plan: Option<PathBuf>,
+    #[serde(default)]
+    planner: Option<PlannerConfig>,
+    #[serde(default)]
+    schedule: Option<String>,
+    #[serde(default)]
+    catch_up: bool,
+    #[serde(default)]
+    output: Option<PathBuf>,
+    #[serde(default)]
+    completion: CompletionConfig,
+    #[serde(default)]
+    readings: Option<ReadingsConfig>,
+}
+
+/// Where a campaign's plan comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlanSource {
+    /// A plan file (`plan = "…"`, absolute), measured as written.
+    File(PathBuf),
+    /// The planner, when a run starts (`[campaign.planner]`; the plan is saved in the run
+    /// directory).
+    Planner(PlannerConfig),
+}
+
+impl PlanSource {
+    /// The planner's settings, if the plan is made by it.
+    pub fn planner(&self) -> Option<&PlannerConfig> {
+        match self {
+            PlanSource::Planner(p) => Some(p),
+            PlanSource::File(_) => None,
+        }
+    }
+}
+
+/// One measurement campaign, resolved.
+#[derive(Debug, Clone)]
 pub struct Campaign {
     /// Name (a directory under `output`).
     pub name: String,
-    /// Instrument key; may be omitted when there is only one.
-    #[serde(default)]
-    pub instrument: Option<String>,
+    /// Instrument key (a key of [`Config::instruments`]; the only one when the file names
+    /// none).
+    pub instrument: String,
     /// The physical sample's name.
     pub sample: String,
-    /// Plan file (absolute after loading); exclusive with `planner`.
-    #[serde(default)]
-    pub plan: Option<PathBuf>,
-    /// Plan made by the planner when a run starts; exclusive with `plan`.
-    #[serde(default)]
-    pub planner: Option<PlannerConfig>,
-    /// When the daemon runs it (cron pattern in the config's time zone).
-    #[serde(default)]
-    pub schedule: Option<String>,
+    /// Where the plan comes from.
+    pub plan: PlanSource,
+    /// When the daemon runs it (cron pattern in the config's time zone), parsed.
+    pub schedule: Option<crate::schedule::Schedule>,
     /// Whether the daemon runs a time missed while it was down once on start.
-    #[serde(default)]
     pub catch_up: bool,
-    /// Where this campaign's run directories go (relative to the file; absolute after
-    /// loading), instead of the config's `output`.
-    #[serde(default)]
+    /// Where this campaign's run directories go (absolute), instead of the config's
+    /// `output`.
     pub output: Option<PathBuf>,
     /// Completion settings.
-    #[serde(default)]
     pub completion: CompletionConfig,
-    /// `schedule`, parsed once when the config is loaded.
-    #[serde(skip)]
-    cron: Option<crate::schedule::Schedule>,
     /// Readings of other instruments fused into the completion (`[campaign.readings]`).
-    #[serde(default)]
     pub readings: Option<ReadingsConfig>,
 }
 
@@ -533,7 +582,7 @@ impl Config {
         let at = |key: String, message: String| ConfigError::new(path, Some(key), message);
         // The path to the offending key comes first (`campaign[0].completion.method: …`), then
         // the TOML parser's own message with the line and the value.
-        let mut cfg: Config = serde_path_to_error::deserialize(toml::Deserializer::new(text))
+        let file: ConfigFile = serde_path_to_error::deserialize(toml::Deserializer::new(text))
             .map_err(|e| {
                 let at = e.path().to_string();
                 let inner = e.into_inner().to_string();
@@ -548,36 +597,28 @@ impl Config {
             base
         };
         let base = std::fs::canonicalize(&base).unwrap_or(base);
-        cfg.source = path.to_path_buf();
-        cfg.output = normalize(&base.join(&cfg.output));
-        let tz = crate::schedule::time_zone(&cfg.timezone)
+        let tz = crate::schedule::time_zone(&file.timezone)
             .map_err(|e| at("timezone".into(), e.to_string()))?;
-        cfg.web.check().map_err(|(k, m)| at(k, m))?;
-        if cfg.instruments.is_empty() {
+        let mut web = file.web;
+        web.check().map_err(|(k, m)| at(k, m))?;
+        if file.instruments.is_empty() {
             return Err(at(
                 "instruments".into(),
                 "at least one instrument is needed".into(),
             ));
         }
-        for (name, inst) in &cfg.instruments {
+        let mut instruments = BTreeMap::new();
+        for (name, inst) in file.instruments {
             let key = format!("instruments.{name}");
-            check_name(name).map_err(|e| at(key.clone(), e.to_string()))?;
-            inst.driver
-                .validate()
-                .map_err(|e| at(format!("{key}.driver.{}", e.key), e.message))?;
-            inst.profile
-                .validate()
-                .map_err(|e| at(format!("{key}.profile.{}", e.key), e.message))?;
-            if let Port::Sim(sim) = &inst.port {
-                crate::embedded_sim::check(sim)
-                    .map_err(|e| at(format!("{key}.{}", e.key), e.message))?;
-            }
+            check_name(&name).map_err(|e| at(key.clone(), e.to_string()))?;
+            let inst = inst
+                .resolve()
+                .map_err(|(k, message)| at(format!("{key}.{k}"), message))?;
+            instruments.insert(name, inst);
         }
         let mut seen = std::collections::BTreeSet::new();
-        let only = (cfg.instruments.len() == 1)
-            .then(|| cfg.instruments.keys().next().cloned())
-            .flatten();
-        for (i, c) in cfg.campaigns.iter_mut().enumerate() {
+        let mut campaigns = Vec::with_capacity(file.campaigns.len());
+        for (i, c) in file.campaigns.into_iter().enumerate() {
             let key = format!("campaign[{i}] ('{}')", c.name);
             check_name(&c.name).map_err(|e| at(format!("{key}.name"), e.to_string()))?;
             check_name(&c.sample).map_err(|e| at(format!("{key}.sample"), e.to_string()))?;
@@ -591,39 +632,39 @@ impl Config {
                     format!("two campaigns are named '{}'", c.name),
                 ));
             }
-            match &c.instrument {
-                Some(name) if !cfg.instruments.contains_key(name) => {
+            let instrument = match c.instrument {
+                Some(name) if !instruments.contains_key(&name) => {
                     return Err(at(
                         format!("{key}.instrument"),
                         format!("'{name}' is not defined in [instruments]"),
                     ))
                 }
-                Some(_) => {}
-                None => match &only {
-                    Some(name) => c.instrument = Some(name.clone()),
-                    None => {
-                        return Err(at(
-                            format!("{key}.instrument"),
-                            "required when there are several instruments".into(),
-                        ))
-                    }
-                },
-            }
-            match (&mut c.plan, &c.planner) {
+                Some(name) => name,
+                None if instruments.len() == 1 => {
+                    instruments.keys().next().expect("one instrument").clone()
+                }
+                None => {
+                    return Err(at(
+                        format!("{key}.instrument"),
+                        "required when there are several instruments".into(),
+                    ))
+                }
+            };
+            let plan = match (c.plan, c.planner) {
                 (Some(plan), None) => {
-                    *plan = base.join(&*plan);
+                    let plan = base.join(plan);
                     if !plan.is_file() {
                         return Err(at(
                             format!("{key}.plan"),
                             format!("no such file {}", plan.display()),
                         ));
                     }
+                    PlanSource::File(plan)
                 }
                 (None, Some(planner)) => {
-                    let inst = c.instrument.as_deref().expect("resolved above");
                     planner
                         .request()
-                        .check(&cfg.instruments[inst].profile)
+                        .check(&instruments[&instrument].profile)
                         .map_err(|e| at(format!("{key}.planner"), e.to_string()))?;
                     if let Some(t) = &planner.target {
                         if planner.strategy != crate::plan::Strategy::Active {
@@ -641,6 +682,7 @@ impl Config {
                             ));
                         }
                     }
+                    PlanSource::Planner(planner)
                 }
                 (Some(_), Some(_)) => {
                     return Err(at(
@@ -654,28 +696,46 @@ impl Config {
                         "missing (a plan file, or a [campaign.planner] table)".into(),
                     ))
                 }
-            }
-            if let Some(out) = &mut c.output {
-                *out = normalize(&base.join(&*out));
-            }
-            if let Some(pattern) = &c.schedule {
-                let s = crate::schedule::Schedule::parse(pattern, tz.clone())
-                    .map_err(|e| at(format!("{key}.schedule"), e.to_string()))?;
-                c.cron = Some(s.clone());
-                if s.next_within_horizon(jiff::Timestamp::now()).is_none() {
-                    return Err(at(
-                        format!("{key}.schedule"),
-                        format!(
-                            "'{pattern}' has no fire time in the next {} years (a date no \
-                             month has?): the daemon would never run this campaign",
-                            crate::schedule::HORIZON_DAYS / 366
-                        ),
-                    ));
+            };
+            let schedule = match &c.schedule {
+                None => None,
+                Some(pattern) => {
+                    let s = crate::schedule::Schedule::parse(pattern, tz.clone())
+                        .map_err(|e| at(format!("{key}.schedule"), e.to_string()))?;
+                    if s.next_within_horizon(jiff::Timestamp::now()).is_none() {
+                        return Err(at(
+                            format!("{key}.schedule"),
+                            format!(
+                                "'{pattern}' has no fire time in the next {} years (a date no \
+                                 month has?): the daemon would never run this campaign",
+                                crate::schedule::HORIZON_DAYS / 366
+                            ),
+                        ));
+                    }
+                    Some(s)
                 }
-            }
+            };
+            campaigns.push(Campaign {
+                name: c.name,
+                instrument,
+                sample: c.sample,
+                plan,
+                schedule,
+                catch_up: c.catch_up,
+                output: c.output.map(|out| normalize(&base.join(out))),
+                completion: c.completion,
+                readings: c.readings,
+            });
         }
-        cfg.zone = Some(tz);
-        Ok(cfg)
+        Ok(Config {
+            output: normalize(&base.join(&file.output)),
+            instruments,
+            timezone: file.timezone,
+            zone: tz,
+            campaigns,
+            web,
+            source: path.to_path_buf(),
+        })
     }
 
     /// The campaign named `name`, or the only one.
@@ -773,18 +833,12 @@ impl Config {
 
     /// The time zone of the schedules.
     pub fn time_zone(&self) -> jiff::tz::TimeZone {
-        self.zone.clone().unwrap_or(jiff::tz::TimeZone::UTC)
-    }
-
-    /// A campaign's schedule, if it has one (parsed when the config was loaded).
-    pub fn schedule_of(&self, c: &Campaign) -> Option<crate::schedule::Schedule> {
-        c.cron.clone()
+        self.zone.clone()
     }
 
     /// The instrument a campaign runs on.
     pub fn instrument_of<'a>(&'a self, c: &'a Campaign) -> (&'a str, &'a InstrumentConfig) {
-        let name = c.instrument.as_deref().expect("filled in by validation");
-        (name, &self.instruments[name])
+        (&c.instrument, &self.instruments[&c.instrument])
     }
 }
 
@@ -819,7 +873,7 @@ plan = "plan.txt"
         let camp = c.campaign(None).unwrap();
         assert_eq!(
             camp.plan,
-            Some(std::fs::canonicalize(d.path()).unwrap().join("plan.txt"))
+            PlanSource::File(std::fs::canonicalize(d.path()).unwrap().join("plan.txt"))
         );
         assert_eq!(c.instrument_of(camp).0, "sim");
     }

@@ -17,7 +17,8 @@ use crate::instrument::driver::Connector;
 use crate::instrument::serial::{self, OpenError};
 use crate::setting::SettingError;
 
-/// Settings of the embedded simulator (`[instruments.NAME.simulator]` in the config).
+/// Settings of the embedded simulator as the config writes them
+/// (`[instruments.NAME.simulator]`); [`resolve`] checks and parses them into [`SimSettings`].
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimulatorConfig {
@@ -45,30 +46,62 @@ impl Default for SimulatorConfig {
     }
 }
 
-/// Checks a config's simulator settings; the message names the key below the instrument's.
-pub fn check(s: &SimulatorConfig) -> Result<(), SettingError> {
+/// The embedded simulator's settings, checked and parsed once when the config is loaded.
+#[cfg(feature = "sim")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSettings {
+    /// The sample preset's name.
+    pub sample: String,
+    /// Its model.
+    pub model: gonio_sim::models::Model,
+    /// Pace against real time.
+    pub speed: gonio_sim::server::Speed,
+    /// Seed of noise and faults.
+    pub seed: u64,
+    /// Relative noise.
+    pub noise: f64,
+    /// Faults injected.
+    pub faults: gonio_sim::faults::FaultSpec,
+}
+
+/// No value of this type exists in a build without the simulator: [`resolve`] refuses.
+#[cfg(not(feature = "sim"))]
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSettings(std::convert::Infallible);
+
+/// Checks and parses a config's simulator settings; the message names the key below the
+/// instrument's.
+pub fn resolve(s: &SimulatorConfig) -> Result<SimSettings, SettingError> {
     #[cfg(feature = "sim")]
     {
         use gonio_sim::models::Model;
-        if Model::preset(&s.sample).is_none() {
-            return Err(SettingError::new(
+        let model = Model::preset(&s.sample).ok_or_else(|| {
+            SettingError::new(
                 "simulator.sample",
                 format!(
                     "unknown preset '{}' (one of {})",
                     s.sample,
                     Model::PRESETS.join(", ")
                 ),
-            ));
-        }
-        s.speed
+            )
+        })?;
+        let speed = s
+            .speed
             .parse::<gonio_sim::server::Speed>()
             .map_err(|e| SettingError::new("simulator.speed", e.to_string()))?;
         if !(s.noise.is_finite() && s.noise >= 0.0 && s.noise < 1.0) {
             return Err(SettingError::new("simulator.noise", "must be in [0, 1)"));
         }
-        gonio_sim::faults::FaultSpec::parse(&s.faults)
+        let faults = gonio_sim::faults::FaultSpec::parse(&s.faults)
             .map_err(|e| SettingError::new("simulator.faults", e.to_string()))?;
-        Ok(())
+        Ok(SimSettings {
+            sample: s.sample.clone(),
+            model,
+            speed,
+            seed: s.seed,
+            noise: s.noise,
+            faults,
+        })
     }
     #[cfg(not(feature = "sim"))]
     {
@@ -96,7 +129,7 @@ struct NoSim(std::convert::Infallible);
 #[cfg(not(feature = "sim"))]
 impl EmbeddedSim {
     /// Fails: this build has no simulator.
-    pub async fn start(_: &SimulatorConfig) -> std::io::Result<EmbeddedSim> {
+    pub async fn start(_: &SimSettings) -> std::io::Result<EmbeddedSim> {
         Err(std::io::Error::other(
             "this gonio was built without the embedded simulator (cargo feature `sim`)",
         ))
@@ -115,19 +148,14 @@ impl EmbeddedSim {
 
 #[cfg(feature = "sim")]
 impl EmbeddedSim {
-    /// Starts the simulator a validated config describes.
-    pub async fn start(s: &SimulatorConfig) -> std::io::Result<EmbeddedSim> {
+    /// Starts the simulator a config describes.
+    pub async fn start(s: &SimSettings) -> std::io::Result<EmbeddedSim> {
         use gonio_sim::device::{Device, DeviceConfig};
-        let model = gonio_sim::models::Model::preset(&s.sample).ok_or_else(|| {
-            std::io::Error::other(format!("unknown simulator sample '{}'", s.sample))
-        })?;
-        let mut dc = DeviceConfig::new(model);
+        let mut dc = DeviceConfig::new(s.model.clone());
         dc.seed = s.seed;
         dc.noise = s.noise;
-        dc.faults =
-            gonio_sim::faults::FaultSpec::parse(&s.faults).map_err(std::io::Error::other)?;
-        let speed = s.speed.parse().map_err(std::io::Error::other)?;
-        let sim = gonio_sim::server::PtySim::start(Device::new(dc), speed, None).await?;
+        dc.faults = s.faults.clone();
+        let sim = gonio_sim::server::PtySim::start(Device::new(dc), s.speed, None).await?;
         // The driver names the device it opens; the PTY behind it is a detail.
         tracing::info!("embedded simulator started (sample {})", s.sample);
         tracing::debug!(

@@ -29,8 +29,8 @@
 /// Closed-loop acquisition (the planner's rounds), at the path the acquisition side knows.
 pub use gonio_core::plan::active;
 pub use gonio_core::{
-    angles, atomic, complete, formats, hemisphere, interp, plan, raw, readings, road, scene,
-    setting, table, tabulate, ParseNameError,
+    angles, atomic, complete, formats, hemisphere, interp, plan, quantile, raw, readings, road,
+    scene, setting, table, tabulate, ParseNameError,
 };
 
 pub mod archive;

@@ -83,11 +83,10 @@ pub fn regions(seed: u64) -> Vec<Region> {
     ]
 }
 
-/// The `q`-quantile of `v` by nearest rank.
+/// The `q`-quantile of `v` by nearest rank ([`gonio::quantile`]).
 pub fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
+    let rank = gonio::quantile::nearest_rank(v.len(), q);
+    gonio::quantile::values_at_ranks(v, &[rank])[0]
 }
 
 /// Relative errors |table − truth| / truth of `tables` at region `r`'s points, pooled.

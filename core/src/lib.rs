@@ -12,6 +12,7 @@
 //!   ([`complete::GridSpec`]); `complete::paper`, the paper's method; [`complete::hemisphere`],
 //!   the default (log q on the hemisphere, retro lobe), in slices, their combination across
 //!   θi, and reciprocity.
+//! - [`quantile`]: the median and quantiles, one meaning each.
 //! - [`table`]: the completed table, its axes and subsets, trilinear lookup, ρ(θi).
 //! - [`scene`]: scenes (ranges, geometries, road layouts) and the cells they need.
 //! - [`readings`]: other instruments' readings (RL 30 m, Qd, q at a geometry) fused as measured points.
@@ -28,6 +29,7 @@ pub mod formats;
 pub use complete::hemisphere;
 pub mod interp;
 pub mod plan;
+pub mod quantile;
 pub mod raw;
 pub mod readings;
 pub mod road;

@@ -265,19 +265,9 @@ pub fn tabulate(input: &[Sample]) -> Tabulated {
         }
         i = j;
     }
-    let noise = (pair_noise.len() >= MIN_NOISE_PAIRS).then(|| {
-        let (n, mid) = (pair_noise.len(), pair_noise.len() / 2);
-        let (below, upper, _) = pair_noise.select_nth_unstable_by(mid, f64::total_cmp);
-        // An even count: the mean of the two middle values.
-        let median = if n % 2 == 0 {
-            0.5 * (*upper + below.iter().copied().fold(f64::NEG_INFINITY, f64::max))
-        } else {
-            *upper
-        };
-        NoiseEstimate {
-            sigma: 1.4826 * median,
-            pairs: pair_noise.len(),
-        }
+    let noise = (pair_noise.len() >= MIN_NOISE_PAIRS).then(|| NoiseEstimate {
+        sigma: 1.4826 * crate::quantile::median(&mut pair_noise).expect("enough pairs"),
+        pairs: pair_noise.len(),
     });
     Tabulated {
         n_merged: total - samples.len(),

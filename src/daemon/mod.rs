@@ -359,7 +359,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
             }
         }
         for c in &campaigns {
-            let Some(schedule) = self.cfg.schedule_of(c) else {
+            let Some(schedule) = c.schedule.clone() else {
                 tracing::info!(campaign = %c.name, "no schedule: not run by the daemon");
                 continue;
             };
@@ -435,7 +435,7 @@ impl<R: Runner, C: Clock> Daemon<R, C> {
     }
 
     fn plan_next(&mut self, c: &Campaign, now: Timestamp) {
-        let Some(schedule) = self.cfg.schedule_of(c) else {
+        let Some(schedule) = c.schedule.clone() else {
             self.next.remove(&c.name);
             return;
         };

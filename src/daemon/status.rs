@@ -55,7 +55,7 @@ pub fn status(cfg: &Config, last: usize) -> String {
             "\ncampaign {} (sample {}, instrument {inst})\n",
             c.name, c.sample
         ));
-        match cfg.schedule_of(c) {
+        match &c.schedule {
             Some(s) => {
                 let next = s
                     .next_after(now)

@@ -32,7 +32,7 @@ use tokio_util::sync::CancellationToken;
 
 use crate::active::{self, ActiveState};
 use crate::complete::{self, Options};
-use crate::config::{Campaign, Config};
+use crate::config::{Campaign, Config, PlanSource};
 use crate::embedded_sim::EmbeddedSim;
 use crate::formats::{bsdf, tsv};
 use crate::instrument::driver::{
@@ -254,7 +254,7 @@ pub async fn run(
     });
     check_active_resume(cfg, campaign, &dir, &state)?;
     // An active run: every round's plan so far, and the loop that plans the next ones.
-    let rounds = match (&campaign.planner, &state.active) {
+    let rounds = match (campaign.plan.planner(), &state.active) {
         (Some(planner), Some(_)) => {
             let motors = cfg.instrument_of(campaign).1.profile;
             let later = later_rounds(&dir, &mut state, &plan, &motors, planner.integration)?;
@@ -339,9 +339,9 @@ fn new_dir(
     campaign: &Campaign,
     profile: &crate::instrument::profile::MotionProfile,
 ) -> Result<OpenRun, RunError> {
-    let (plan, origin) = match (&campaign.plan, &campaign.planner) {
-        (Some(file), _) => (raw::read_plan(file)?, format!("from {}", file.display())),
-        (None, Some(planner)) => {
+    let (plan, origin) = match &campaign.plan {
+        PlanSource::File(file) => (raw::read_plan(file)?, format!("from {}", file.display())),
+        PlanSource::Planner(planner) => {
             let started = Instant::now();
             let p = planner.make(profile)?;
             tracing::info!(
@@ -352,7 +352,6 @@ fn new_dir(
             );
             (p, format!("made by the {} planner", planner.strategy))
         }
-        (None, None) => unreachable!("validated: a plan file or a planner"),
     };
     if plan.is_empty() {
         return Err(RunError::EmptyPlan(campaign.name.clone()));
@@ -383,8 +382,8 @@ fn new_dir(
         .map_err(std::io::Error::other)?;
         let mut state = RunState::new(&campaign.name, &campaign.sample, id, plan.len(), now);
         if let Some(p) = campaign
-            .planner
-            .as_ref()
+            .plan
+            .planner()
             .filter(|p| p.strategy == Strategy::Active)
         {
             state.active = Some(ActiveState {

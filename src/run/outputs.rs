@@ -205,7 +205,8 @@ pub(super) fn complete_run(
     state.completion = Some(CompletionSummary {
         method: campaign.completion.method,
         cells: done.table.len(),
-        warnings: done.warnings,
+        // In the state as the sentences they print: a record read back by later versions.
+        warnings: done.warnings.iter().map(ToString::to_string).collect(),
         seconds,
         noise: tab.noise,
         readings: fused

@@ -52,8 +52,8 @@ pub(super) fn rebuild_state(
     state.status = Status::Interrupted;
     state.updated = jiff::Timestamp::now();
     if let Some(p) = campaign
-        .planner
-        .as_ref()
+        .plan
+        .planner()
         .filter(|p| p.strategy == Strategy::Active)
     {
         let profile = cfg.instrument_of(campaign).1.profile;
@@ -88,8 +88,8 @@ pub(super) fn check_active_resume(
     state: &RunState,
 ) -> Result<(), RunError> {
     let planner = campaign
-        .planner
-        .as_ref()
+        .plan
+        .planner()
         .filter(|p| p.strategy == Strategy::Active);
     match (&state.active, planner) {
         (Some(a), Some(p)) => {

@@ -188,7 +188,7 @@ pub fn status(cfg: &Config, queue: &Queue) -> Status {
         .campaigns
         .iter()
         .map(|c| {
-            let s = cfg.schedule_of(c);
+            let s = c.schedule.as_ref();
             CampaignView {
                 name: c.name.clone(),
                 sample: c.sample.clone(),

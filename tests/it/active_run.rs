@@ -420,7 +420,7 @@ fn bad_active_settings_are_refused_naming_the_key() {
 fn the_shipped_active_config_is_valid() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let cfg = gonio::config::Config::load(&repo.join("config/dry-run-active.toml")).unwrap();
-    let planner = cfg.campaigns[0].planner.as_ref().unwrap();
+    let planner = cfg.campaigns[0].plan.planner().unwrap();
     assert_eq!(planner.strategy, gonio::plan::Strategy::Active);
     assert!(planner.hours.is_some());
     assert!(planner.target.is_some_and(|t| t.any()));

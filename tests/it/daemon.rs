@@ -509,9 +509,12 @@ fn the_shipped_campaigns_config_is_valid() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let cfg = gonio::config::Config::load(&repo.join("config/campaigns.toml")).unwrap();
     assert_eq!(cfg.campaigns.len(), 2);
-    assert!(cfg.campaigns.iter().all(|c| cfg.schedule_of(c).is_some()));
-    assert!(cfg.campaigns.iter().any(|c| c.plan.is_some()));
-    assert!(cfg.campaigns.iter().any(|c| c.planner.is_some()));
+    assert!(cfg.campaigns.iter().all(|c| c.schedule.is_some()));
+    assert!(cfg
+        .campaigns
+        .iter()
+        .any(|c| matches!(c.plan, gonio::config::PlanSource::File(_))));
+    assert!(cfg.campaigns.iter().any(|c| c.plan.planner().is_some()));
     let names: std::collections::BTreeSet<&str> = cfg
         .campaigns
         .iter()
@@ -525,7 +528,7 @@ fn the_shipped_campaigns_config_is_valid() {
     assert!(readme.contains("--link /tmp/goni") && readme.contains("config/pty-sim.toml"));
     // The lab's config is a daemon config too: scheduled, in the lab's time zone.
     let lab = gonio::config::Config::load(&repo.join("config/lab.toml")).unwrap();
-    assert!(lab.campaigns.iter().all(|c| lab.schedule_of(c).is_some()));
+    assert!(lab.campaigns.iter().all(|c| c.schedule.is_some()));
     assert_eq!(lab.timezone, "Europe/Paris");
     let unit = std::fs::read_to_string(repo.join("config/gonio.service")).unwrap();
     assert!(unit.contains("ExecStart=") && unit.contains(" daemon ") && unit.contains("kill -HUP"));

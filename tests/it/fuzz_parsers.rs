@@ -301,15 +301,10 @@ fn config_files() {
             let text = String::from_utf8_lossy(&bytes);
             match Config::parse(&text, &path) {
                 Ok(cfg) => {
-                    // What validation promised: these `expect`s and conversions hold.
-                    let _ = cfg.time_zone();
+                    // What loading promised: every campaign's instrument is defined (the
+                    // settings themselves are parsed types, nothing is parsed again).
                     for c in &cfg.campaigns {
-                        let _ = cfg.schedule_of(c);
-                        let (_, inst) = cfg.instrument_of(c);
-                        if let gonio::config::Port::Sim(sim) = &inst.port {
-                            gonio_sim::faults::FaultSpec::parse(&sim.faults).unwrap();
-                            sim.speed.parse::<gonio_sim::server::Speed>().unwrap();
-                        }
+                        let _ = cfg.instrument_of(c);
                     }
                 }
                 Err(err) => assert!(err.to_string().starts_with(&path.display().to_string())),

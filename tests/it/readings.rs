@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use assert_cmd::Command;
-use gonio::complete::{complete_with_readings, Method, Options};
+use gonio::complete::{complete_with_readings, Method, Options, Warning};
 use gonio::instrument::protocol::Limits;
 use gonio::raw::Sample;
 use gonio::readings::Reading;
@@ -136,8 +136,9 @@ fn a_conflicting_qd_warns_with_both_numbers() {
     let w = fused
         .warnings
         .iter()
-        .find(|w| w.contains("contradicts"))
-        .unwrap_or_else(|| panic!("no conflict warning: {:?}", fused.warnings));
+        .find(|w| matches!(w, Warning::ReadingContradicts { .. }))
+        .unwrap_or_else(|| panic!("no conflict warning: {:?}", fused.warnings))
+        .to_string();
     assert!(w.contains(&format!("{low}")), "{w}");
     assert!(w.contains(&format!("{qd:.4}")), "{w}");
     assert!(outcomes[0].z_before < -3.0, "{:?}", outcomes[0]);
@@ -145,7 +146,9 @@ fn a_conflicting_qd_warns_with_both_numbers() {
     let (ok, _) =
         complete_with_readings(&tab, &opts, None, &[Reading::qd(1.02 * qd, 0.05)]).unwrap();
     assert!(
-        !ok.warnings.iter().any(|w| w.contains("contradicts")),
+        !ok.warnings
+            .iter()
+            .any(|w| matches!(w, Warning::ReadingContradicts { .. })),
         "{:?}",
         ok.warnings
     );
@@ -165,7 +168,7 @@ fn the_paper_method_ignores_readings_and_says_so() {
     assert!(
         c.warnings
             .iter()
-            .any(|w| w.contains("--method paper ignores")),
+            .any(|w| w.to_string().contains("--method paper ignores")),
         "{:?}",
         c.warnings
     );

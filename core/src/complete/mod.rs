@@ -19,10 +19,12 @@
 mod grid;
 pub mod hemisphere;
 mod paper;
+mod warning;
 
 use grid::grid_axes;
 pub use grid::{adaptive_phr, GridError, GridSpec};
 use paper::paper;
+pub use warning::{IgnoredBy, Unreached, Warning};
 
 use crate::raw::Sample;
 use crate::table::BrdfTable;
@@ -118,8 +120,8 @@ pub struct Completion {
     /// The standard uncertainty of ln q of every cell, on the table's axes (k = 1; see
     /// [`hemisphere::uncertainty`]). `None` for the paper's method, which states none.
     pub u: Option<BrdfTable>,
-    /// Human-readable warnings (fallbacks taken, negative values, energy conservation).
-    pub warnings: Vec<String>,
+    /// Warnings (fallbacks taken, negative values, energy conservation, readings set aside).
+    pub warnings: Vec<Warning>,
 }
 
 /// Why completion failed.
@@ -194,7 +196,7 @@ fn directions(nodes: &[Sample]) -> usize {
 
 /// Refuses data that no slice can carry, and says, in the user's terms, which lighting angles
 /// are only guessed (too few directions) and how far the table reaches past the data in θi.
-fn check_support(tab: &Tabulated, warnings: &mut Vec<String>) -> Result<(), CompleteError> {
+fn check_support(tab: &Tabulated, warnings: &mut Vec<Warning>) -> Result<(), CompleteError> {
     let slices = tabulate::slices(&tab.samples);
     let per_slice: Vec<(f64, usize)> = slices.iter().map(|(t, n)| (*t, directions(n))).collect();
     let (best_ti, best) = per_slice
@@ -223,10 +225,7 @@ fn check_support(tab: &Tabulated, warnings: &mut Vec<String>) -> Result<(), Comp
         .map(|s| s.0)
         .fold(0.0, f64::max);
     if max_ti < 80.0 {
-        warnings.push(format!(
-            "no measurement with light above θi = {max_ti}°: the table's rows from there to \
-             90° are extrapolated, not measured"
-        ));
+        warnings.push(Warning::ExtrapolatedAbove { max_ti });
     }
     Ok(())
 }
@@ -263,23 +262,16 @@ pub fn complete_with_readings(
     if readings.is_empty() {
         return Ok((c, Vec::new()));
     }
-    let names = readings
-        .iter()
-        .map(|r| r.name())
-        .collect::<Vec<_>>()
-        .join(", ");
-    if opts.method == Method::Paper {
-        c.warnings.push(format!(
-            "--method paper ignores the {} reading(s) given ({names}): the paper's method states              no uncertainty to weigh them against; use the default method to fuse them",
-            readings.len()
-        ));
-        return Ok((c, Vec::new()));
-    }
-    if scene.is_some() {
-        c.warnings.push(format!(
-            "a scene's partial table ignores the {} reading(s) given ({names}): complete the              whole table to fuse them",
-            readings.len()
-        ));
+    let ignored_by = if opts.method == Method::Paper {
+        Some(IgnoredBy::PaperMethod)
+    } else if scene.is_some() {
+        Some(IgnoredBy::SceneTable)
+    } else {
+        None
+    };
+    if let Some(by) = ignored_by {
+        let names = readings.iter().map(|r| r.name()).collect();
+        c.warnings.push(Warning::ReadingsIgnored { by, names });
         return Ok((c, Vec::new()));
     }
     let (l, top) = lobe.expect("the hemisphere methods report their lobe");
@@ -329,11 +321,10 @@ fn complete_inner(
     };
     let negative = table.count_negative();
     if negative > 0 {
-        warnings.push(format!(
-            "{negative} of {} cells are negative (the paper's cubic Shepard and spline \
-             overshoot; kept as computed in paper mode)",
-            table.len()
-        ));
+        warnings.push(Warning::NegativeCells {
+            negative,
+            cells: table.len(),
+        });
         debug_assert_eq!(
             opts.method,
             Method::Paper,
@@ -369,10 +360,10 @@ fn complete_inner(
     }
     for (i, rho) in rho.into_iter().enumerate() {
         if rho > 1.0 {
-            warnings.push(format!(
-                "ρ(θi = {}) = {rho:.4} > 1: the table reflects more light than it receives",
-                table.ti[i]
-            ));
+            warnings.push(Warning::ReflectanceAboveOne {
+                ti: table.ti[i],
+                rho,
+            });
         }
     }
     Ok((Completion { table, u, warnings }, lobe_info))
@@ -384,9 +375,9 @@ pub fn uncertainty_summary(u: &BrdfTable) -> String {
     let Some(last) = u.len().checked_sub(1) else {
         return "no cells, no uncertainty".to_string();
     };
-    // Ranks round((n − 1)·f) of the sorted cells, found without sorting them (a 1° table has
-    // 1.5 million: sorting took 60 ms, `values_at_ranks` about 5).
-    let rank = |f: f64| (last as f64 * f).round() as usize;
+    // Nearest ranks of the sorted cells, found without sorting them (a 1° table has 1.5
+    // million: sorting took 60 ms, `values_at_ranks` about 5).
+    let rank = |f: f64| crate::quantile::nearest_rank(u.len(), f);
     let at = u.values_at_ranks(&[rank(0.5), rank(0.95), last]);
     format!(
         "standard uncertainty of the cells (of ln q, k = 1): median {:.1} %, 95th percentile \
@@ -408,6 +399,7 @@ pub fn noise_of(tab: &Tabulated) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::interp::shepard::ShepardError;
 
     fn paper_opts() -> Options {
         Options {
@@ -475,7 +467,7 @@ mod tests {
         assert!(
             c.warnings
                 .iter()
-                .any(|w| w.contains("θi = 87") && w.contains("inverse-distance")),
+                .any(|w| matches!(w, Warning::CoarseSlice { ti, cause: ShepardError::TooFewNodes { n: 4 } } if *ti == 87.0)),
             "{:?}",
             c.warnings
         );
@@ -497,7 +489,7 @@ mod tests {
         assert!(
             c.warnings
                 .iter()
-                .any(|w| w.contains("θi = 50") && w.contains("collinear")),
+                .any(|w| matches!(w, Warning::CoarseSlice { ti, cause: ShepardError::Collinear } if *ti == 50.0)),
             "{:?}",
             c.warnings
         );
@@ -516,7 +508,13 @@ mod tests {
             }
         }
         let c = complete(&tabulate::tabulate(&data), &paper_opts()).unwrap();
-        assert!(c.warnings.iter().any(|w| w.contains("θi = 70") && w.contains("outside every Shepard weight radius")), "{:?}", c.warnings);
+        assert!(
+            c.warnings.iter().any(
+                |w| matches!(w, Warning::OutsideShepardRadius { ti, cells } if *ti == 70.0 && *cells > 0)
+            ),
+            "{:?}",
+            c.warnings
+        );
         let i = BrdfTable::node_index(&c.table.ti, 70.0).unwrap();
         // Constant data: both the Shepard cells and the fallback cells hold the constant, no zeros.
         assert!(c
@@ -532,7 +530,9 @@ mod tests {
         let data = synth(|_, _, _| 0.5);
         let c = complete(&tabulate::tabulate(&data), &paper_opts()).unwrap();
         assert!(
-            c.warnings.iter().any(|w| w.contains("> 1")),
+            c.warnings
+                .iter()
+                .any(|w| matches!(w, Warning::ReflectanceAboveOne { rho, .. } if *rho > 1.0)),
             "{:?}",
             c.warnings
         );

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
+use super::warning::Warning;
 use crate::interp::shepard::{
     inverse_distance, CubicShepard, Params, ShepardError, ShepardGeometry, Stencils,
 };
@@ -17,7 +18,7 @@ use crate::table::{Axes, BrdfTable};
 use crate::tabulate;
 
 /// A slice gridded: its index, its values on the grid and its warnings.
-type Gridded = (usize, Vec<f64>, Vec<String>);
+type Gridded = (usize, Vec<f64>, Vec<Warning>);
 
 /// One θi slice's nodes on the (φr, θr) plane: positions and values.
 struct SliceNodes {
@@ -92,7 +93,7 @@ fn paper_slice(
     nodes: &SliceNodes,
     geometry: &Result<(Arc<ShepardGeometry>, Stencils), ShepardError>,
     points: &[(f64, f64)],
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
 ) -> Vec<f64> {
     let SliceNodes { x, y, f } = nodes;
     let built = match geometry {
@@ -102,16 +103,7 @@ fn paper_slice(
     let shepard = match built {
         Ok(s) => Some(s),
         Err(e) => {
-            let why = match e {
-                ShepardError::TooFewNodes { n } => {
-                    format!("only {n} measured directions, too few for a surface")
-                }
-                other => other.to_string(),
-            };
-            warnings.push(format!(
-                "θi = {ti}: {why}; this slice is a coarse guess (inverse-distance weighting of \
-                 its values), not a fitted surface"
-            ));
+            warnings.push(Warning::CoarseSlice { ti, cause: e });
             None
         }
     };
@@ -133,16 +125,13 @@ fn paper_slice(
             .collect(),
     };
     if outside > 0 {
-        warnings.push(format!(
-            "θi = {ti}: {outside} cells lie outside every Shepard weight radius (Scilab would \
-             give 0); filled by inverse-distance weighting"
-        ));
+        warnings.push(Warning::OutsideShepardRadius { ti, cells: outside });
     }
     out
 }
 
 /// The paper's method on the given axes.
-pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) -> BrdfTable {
+pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<Warning>) -> BrdfTable {
     let Axes { ti, phr, tr } = axes;
     // Slices of the data by θi (samples are sorted by θi).
     let slices = tabulate::slices(samples);
@@ -215,11 +204,11 @@ pub(super) fn paper(samples: &[Sample], axes: Axes, warnings: &mut Vec<String>) 
                 .collect()
         })
         .collect();
-    let mut by_slice: Vec<Option<(Vec<f64>, Vec<String>)>> = vec![None; slices.len()];
+    let mut by_slice: Vec<Option<(Vec<f64>, Vec<Warning>)>> = vec![None; slices.len()];
     for (s, v, w) in done.into_iter().flatten().flatten() {
         by_slice[s] = Some((v, w));
     }
-    let (gridded, slice_warnings): (Vec<Vec<f64>>, Vec<Vec<String>>) = by_slice
+    let (gridded, slice_warnings): (Vec<Vec<f64>>, Vec<Vec<Warning>>) = by_slice
         .into_iter()
         .map(|d| d.expect("every slice is in a group"))
         .unzip();

@@ -44,6 +44,7 @@
 //! gonio's grazing observation reads off, which is a calibration matter the warning names.
 
 use crate::angles::retro_angle;
+use crate::complete::warning::{Unreached, Warning};
 use crate::interp::lobe::{grazing_t, RetroLobe};
 use crate::readings::{aperture_points, Kind, Reading};
 use crate::road;
@@ -212,7 +213,7 @@ pub fn fuse(
     lobe: Option<&RetroLobe>,
     lobe_data_top: f64,
     readings: &[Reading],
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
 ) -> Vec<Outcome> {
     let mut out = Vec::new();
     for r in readings {
@@ -222,12 +223,10 @@ pub fn fuse(
         let comb = u_t.hypot(ur);
         let z_before = res / comb;
         if !res.is_finite() {
-            warnings.push(format!(
-                "reading {} = {} {} ignored: the table reads {before} there",
-                r.name(),
-                r.value,
-                r.unit()
-            ));
+            warnings.push(Warning::ReadingUnusable {
+                reading: *r,
+                table: before,
+            });
             continue;
         }
         // A table u the reading contradicts is widened to what the contradiction shows (the
@@ -243,22 +242,14 @@ pub fn fuse(
         };
         let comb = u_t.hypot(ur);
         if z_before.abs() > CONFLICT {
-            warnings.push(format!(
-                "reading {} = {} {} ± {:.1} % contradicts the gonio data, which give {:.4} ± \
-                 {:.1} % there: a ratio of {:.3}, {:.1} combined standard uncertainties. The \
-                 table's u there is widened to {:.1} % and the table moves to {:.4}; check the \
-                 instrument, its calibration and that it read the same sample",
-                r.name(),
-                r.value,
-                r.unit(),
-                100.0 * ur,
-                before,
-                100.0 * u_stated,
-                r.value / before,
-                z_before.abs(),
-                100.0 * u_t,
-                before * (res * u_t * u_t / (comb * comb)).exp()
-            ));
+            warnings.push(Warning::ReadingContradicts {
+                reading: *r,
+                table: before,
+                u_table: u_stated,
+                z: z_before.abs(),
+                u_widened: u_t,
+                after: before * (res * u_t * u_t / (comb * comb)).exp(),
+            });
         }
         let kappa = u_t * u_t / (comb * comb);
         let target = before * (kappa * res).exp();
@@ -291,12 +282,10 @@ pub fn fuse(
             };
             let at = |g: f64| read_with(table, r, &|i, j, k, q| q + delta(i, j, k, g));
             let Some(g) = solve(at, target, -12.0, 12.0) else {
-                warnings.push(format!(
-                    "reading {} = {} {}: the lobe cannot reach it; the table is left as it was",
-                    r.name(),
-                    r.value,
-                    r.unit()
-                ));
+                warnings.push(Warning::ReadingUnreached {
+                    reading: *r,
+                    tried: Unreached::LobeGain,
+                });
                 continue;
             };
             mechanism = Mechanism::LobeGain;
@@ -337,12 +326,10 @@ pub fn fuse(
                 })
             };
             let Some(d) = solve(at, target, -5.0, 5.0) else {
-                warnings.push(format!(
-                    "reading {} = {} {}: no correction reaches it; the table is left as it was",
-                    r.name(),
-                    r.value,
-                    r.unit()
-                ));
+                warnings.push(Warning::ReadingUnreached {
+                    reading: *r,
+                    tried: Unreached::AnyCorrection,
+                });
                 continue;
             };
             mechanism = Mechanism::Local;

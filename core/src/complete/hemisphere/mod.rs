@@ -40,6 +40,7 @@
 use rayon::prelude::*;
 
 use crate::angles::retro_angle;
+use crate::complete::warning::Warning;
 use crate::interp::halfvec;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
 use crate::interp::smooth::Smoother;
@@ -109,7 +110,7 @@ pub fn complete(
     samples: &[Sample],
     axes: Axes,
     noise: f64,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
 ) -> Completed {
     complete_subset(samples, axes, None, false, noise, warnings)
 }
@@ -134,7 +135,7 @@ pub fn complete_subset(
     only: Option<&Subset>,
     smooth: bool,
     noise: f64,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
 ) -> Completed {
     let Axes { ti, phr, tr } = axes;
     let all = |n: usize| (0..n).collect::<Vec<usize>>();
@@ -343,7 +344,7 @@ pub fn complete_subset(
         .collect();
     // The slice grids by slice, their warnings in slice order.
     let mut g: Vec<Option<SliceGrid>> = (0..prepared.len()).map(|_| None).collect();
-    let mut slice_warnings: Vec<Option<String>> = vec![None; prepared.len()];
+    let mut slice_warnings: Vec<Option<Warning>> = vec![None; prepared.len()];
     for (i, (grid, warning)) in done.into_iter().flatten() {
         g[i] = Some(grid);
         slice_warnings[i] = warning;

@@ -5,6 +5,7 @@
 use std::sync::Arc;
 
 use crate::angles::{angle_between, light_dir, view_dir_trig};
+use crate::complete::warning::Warning;
 use crate::interp::halfvec::Guide;
 use crate::interp::lobe::{grazing_t, RetroLobe};
 use crate::interp::pchip;
@@ -29,7 +30,7 @@ const WEIGHT_NODES: usize = 20;
 pub(super) const LOBE_CUT: f64 = 1e-9;
 
 /// A gridded slice and the warning its gridding gave, if any.
-pub(super) type GriddedSlice = (SliceGrid, Option<String>);
+pub(super) type GriddedSlice = (SliceGrid, Option<Warning>);
 
 /// One θi slice of the smooth part, resampled on the output (φr, θr) grid.
 pub(super) struct SliceGrid {
@@ -415,12 +416,10 @@ pub(super) fn finish_slice(
         Ok(g) => CubicShepard::from_geometry(g, f),
         Err(e) => Err(*e),
     };
-    let warning = shepard.as_ref().err().map(|e| {
-        format!(
-            "θi = {ti}: {e}; this slice is a coarse guess (inverse-distance weighting of its \
-             values), not a fitted surface"
-        )
-    });
+    let warning = shepard
+        .as_ref()
+        .err()
+        .map(|&cause| Warning::CoarseSlice { ti, cause });
     // The evaluation points, in the order `prepare_slice` listed them.
     let mut points = s.points.iter().copied();
     let mut next_point = || points.next().expect("one point per evaluation");

@@ -51,6 +51,7 @@ use serde::{Deserialize, Serialize};
 use crate::angles::{retro_angle, view_dir, RL30_PHR, RL30_TI, RL30_TR};
 use crate::plan;
 use crate::plan::{Limits, MotionProfile};
+use crate::quantile::median;
 use crate::raw::PlanPoint;
 use crate::road::OBSERVER_TR;
 use crate::table::BrdfTable;
@@ -266,8 +267,8 @@ impl Uncertainties {
             rl30m: rel(ind.rl),
             q0: rel(ind.q0),
             s1: rel(ind.s1),
-            retro: rel(median(&mut retro)),
-            table: rel(median(&mut all)),
+            retro: rel(median(&mut retro).unwrap_or(0.0)),
+            table: rel(median(&mut all).unwrap_or(0.0)),
         }
     }
 
@@ -281,14 +282,6 @@ impl Uncertainties {
             Quantity::Table => self.table,
         }
     }
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mid = v.len() / 2;
-    *v.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
 /// The seed plan of an active campaign of `hours`: what the planner makes for the active

@@ -149,8 +149,10 @@ pub fn complete_subset(
     };
     let (t_out, j_out, k_out) = (&out.ti, &out.phr, &out.tr);
     let whole = only.is_none();
+    let mut stage = Stages::start();
     let mut slices = tabulate::slices(samples);
     let fitted = lobe::fit(&slices);
+    stage.done("the retro lobe's fit");
     let lobe = fitted.as_ref().map(|f| f.lobe.capped(samples));
     // The lobes the data cannot tell from it, capped the same way (for the uncertainty).
     let alternatives: Vec<RetroLobe> = fitted
@@ -160,6 +162,7 @@ pub fn complete_subset(
     // The specular guide in half-vector angles, where leaving points out shows it predicts
     // better ([`halfvec`]): the slices interpolate what it does not hold.
     let guide = halfvec::fit(samples, lobe.as_ref());
+    stage.done("the specular guide's fit");
     if let Some(g) = &guide {
         tracing::debug!("specular guide: weight {}, λ {}", g.weight, g.lambda);
     }
@@ -190,6 +193,7 @@ pub fn complete_subset(
     };
     // The rules along θi tried on the data: floors for the u of what they make.
     let leave_out = LeaveOut::assess(&slices, lobe.as_ref(), guide.as_ref(), noise);
+    stage.done("the leave-out floors");
     if let Some(l) = &lobe {
         tracing::debug!(
             "retro lobe: shape {}, width {:.2}°, peak {:.3} at 40°, grazing growth {:.2}",
@@ -331,6 +335,7 @@ pub fn complete_subset(
             }
         });
     }
+    stage.done("the slices' nodes");
     let slice = |i: usize| prepared[i].as_ref().expect("grouped slices are prepared");
     let done: Vec<Vec<(usize, GriddedSlice)>> = groups
         .par_iter()
@@ -350,6 +355,7 @@ pub fn complete_subset(
         slice_warnings[i] = warning;
     }
     warnings.extend(slice_warnings.into_iter().flatten());
+    stage.done("the slices' grids");
     let nj = j_out.len();
     let grid = |s: usize| {
         g[s].as_ref()
@@ -399,6 +405,7 @@ pub fn complete_subset(
                 }
             }
         });
+    stage.done("the combination along θi");
     // The axes' sines and cosines, for the guide's pass below and the table fill's retro angle.
     let trig =
         |a: &[f64]| -> Vec<(f64, f64)> { a.iter().map(|v| v.to_radians().sin_cos()).collect() };
@@ -414,8 +421,16 @@ pub fn complete_subset(
     // everywhere past the last slice when leaving the top slices out showed it missed less
     // toward grazing chose it on the tuning concrete's paper plan, and doubled its r-table's
     // p95, 9.3 → 17.2 %: not kept.)
-    if let Some(g) = &guide {
+    if let Some(guide) = &guide {
         let cos_to = PLAIN_TO.to_radians().cos();
+        // Each gridded slice's sin θi and cos θi, once (a cell near retro reads two slices).
+        let slice_sc: Vec<(f64, f64)> = g
+            .iter()
+            .map(|s| {
+                s.as_ref()
+                    .map_or((0.0, 1.0), |s| s.ti.to_radians().sin_cos())
+            })
+            .collect();
         ext.par_chunks_mut(nj)
             .zip(across.par_chunks_mut(nj))
             .zip(&pairs)
@@ -426,7 +441,7 @@ pub fn complete_subset(
                 for (&j, (out, u)) in cells {
                     let c = phr_cos[j];
                     let cos_a = si * sr * c + ci * cr;
-                    let guided = *out + g.ln_at_cosines(cos_a, ci + cr);
+                    let guided = *out + guide.ln_at_cosines(cos_a, ci + cr);
                     if cos_a < cos_to {
                         *out = guided;
                         continue;
@@ -434,9 +449,9 @@ pub fn complete_subset(
                     let share = plain_share(cos_a.clamp(-1.0, 1.0).acos().to_degrees());
                     // Slice s's ln S at this cell's (φr, θr).
                     let ln_s = |s: usize| {
-                        let sl = grid(cover[s]);
-                        let (ss, cs) = sl.ti.to_radians().sin_cos();
-                        sl.ln_s[k * np + j] + g.ln_at_cosines(ss * sr * c + cs * cr, cs + cr)
+                        let (ss, cs) = slice_sc[cover[s]];
+                        grid(cover[s]).ln_s[k * np + j]
+                            + guide.ln_at_cosines(ss * sr * c + cs * cr, cs + cr)
                     };
                     let (plain, u_plain) = match per_ti[i] {
                         Combine::Linear(a, b, wa) => {
@@ -465,6 +480,7 @@ pub fn complete_subset(
                 }
             });
     }
+    stage.done("the guide put back");
     let sparse: Vec<bool> = ti
         .iter()
         .map(|&t| dropped_ti.iter().any(|&d| (d - t).abs() < 1e-6))
@@ -481,6 +497,7 @@ pub fn complete_subset(
         &tr_of_ti,
         &sparse,
     );
+    stage.done("reciprocity");
     // q = S + L on the output cells. The retro angle comes from the axes' sines and cosines
     // (cos α = sin θi sin θr cos φr + cos θi cos θr), and only cells within the lobe's reach
     // pay for an arc cosine.
@@ -601,6 +618,7 @@ pub fn complete_subset(
                 }
             }
         });
+    stage.done("the lobe added and the table written");
     let (ti_out, phr_out, tr_out) = out.axes(&ti, &phr, &tr);
     let lobe_data_top = samples
         .iter()
@@ -615,6 +633,22 @@ pub fn complete_subset(
         u: BrdfTable::from_vec(ti_out, phr_out, tr_out, across),
         lobe,
         lobe_data_top,
+    }
+}
+
+/// The time each stage of [`complete_subset`] takes, logged at debug level (`gonio complete
+/// -v`): where a completion spends its time, on the user's own data.
+struct Stages(std::time::Instant);
+
+impl Stages {
+    fn start() -> Stages {
+        Stages(std::time::Instant::now())
+    }
+
+    fn done(&mut self, what: &str) {
+        let now = std::time::Instant::now();
+        tracing::debug!("{what}: {:.1} ms", (now - self.0).as_secs_f64() * 1e3);
+        self.0 = now;
     }
 }
 

@@ -485,6 +485,7 @@ fn readings(regions: &[Region]) {
             "held-out"
         }
     );
+    let mut parts = Vec::new();
     for &name in names {
         let model = Model::preset(name).unwrap();
         for (pname, points) in &plans {
@@ -500,6 +501,30 @@ fn readings(regions: &[Region]) {
                     rows[w].push((c.table, c.u));
                 }
             }
+            // The region's parts by what decides them (tests/it/readings.rs, `twins_…`).
+            let mut medians = Vec::new();
+            for part in 0..4 {
+                let at: Vec<(f64, f64, f64)> = rg
+                    .points
+                    .iter()
+                    .copied()
+                    .filter(|&(a, b, c)| rg_part(a, b, c) == part)
+                    .collect();
+                let m = |w: usize| {
+                    let r = Region {
+                        name: "part",
+                        points: at.clone(),
+                    };
+                    quantile(&RegionScore::of(&rows[w], &model, &r).errors, 0.5)
+                };
+                medians.push(format!(
+                    "{:.1} → {:.1} % ({})",
+                    100.0 * m(0),
+                    100.0 * m(1),
+                    at.len()
+                ));
+            }
+            parts.push(format!("| {name} | {pname} | {} |", medians.join(" | ")));
             let mut base = Vec::new();
             for (w, done) in rows.iter().enumerate() {
                 let rl = RegionScore::of(done, &model, &regions[2]);
@@ -560,6 +585,26 @@ fn readings(regions: &[Region]) {
                 }
             }
         }
+    }
+    println!("\nThe retro-grazing region by part, median error without → with the reading (points per draw):\n");
+    println!("| surface | plan | measurable (α ≥ 2.5°, an angle ≤ 85°) | retro hole, an angle ≤ 85° | both > 85°, α < 2.4° (the reading's reach) | both > 85°, α ≥ 2.4° |");
+    println!("|---|---|---|---|---|---|");
+    for p in parts {
+        println!("{p}");
+    }
+}
+
+/// The part of the retro-grazing region a point is in: 0 what a plan can measure (outside the
+/// 2.5° cone, an angle ≤ 85°), 1 the cone at an angle ≤ 85°, 2 both angles past every plan
+/// and within the RL reading's reach on a 1° table (α_r 1.05° + aperture 0.33° + the step),
+/// 3 both past every plan and beyond that reach.
+fn rg_part(ti: f64, phr: f64, tr: f64) -> usize {
+    let alpha = retro_angle(ti, phr, tr);
+    match (ti.min(tr) > 85.0, alpha) {
+        (false, a) if a >= 2.5 => 0,
+        (false, _) => 1,
+        (true, a) if a < 2.4 => 2,
+        _ => 3,
     }
 }
 

@@ -90,10 +90,25 @@ fn a_reading_changes_nothing_far_from_its_geometry_and_no_spike_near_it() {
         for (j, &phr) in a.phr.iter().enumerate() {
             for (k, &tr) in a.tr.iter().enumerate() {
                 let (x, y) = (a.q[[i, j, k]], b.q[[i, j, k]]);
+                let alpha = gonio::angles::retro_angle(ti, phr, tr);
                 if x != y {
                     changed += 1;
-                    // Only near grazing on both sides and near retro.
+                    // Only near grazing on both sides, and within the reading's reach (α_r
+                    // 1.05° + the aperture's 0.33° + the 1° step) and one step more: the
+                    // reading cannot tell a gain of the whole lobe from a peak narrower than
+                    // the retro hole (the twins below), so what lies past it keeps its value
+                    // (it did not before: a marking's grazing cells 5–40° from retro moved by
+                    // up to 190 %).
                     assert!(ti >= 80.0 && tr >= 80.0, "({ti}, {phr}, {tr}): {x} → {y}");
+                    assert!(alpha < 3.4, "({ti}, {phr}, {tr}) α = {alpha}: {x} → {y}");
+                }
+                // Past that the u is not cut: what the reading leaves undecided stays so.
+                let (ua, ub) = (
+                    plain.u.as_ref().unwrap().q[[i, j, k]],
+                    fused.u.as_ref().unwrap().q[[i, j, k]],
+                );
+                if alpha >= 3.4 {
+                    assert!(ub >= ua, "({ti}, {phr}, {tr}) α = {alpha}: u {ua} → {ub}");
                 }
             }
         }
@@ -272,4 +287,115 @@ fn bad_readings_in_a_config_are_refused_naming_the_key() {
             "{readings}: a run began"
         );
     }
+}
+
+/// What an RL reading cannot decide: two surfaces, identical at every point a plan can reach
+/// and at the retroreflectometer's aperture, that differ by up to ×2 in the retro-grazing
+/// region of docs/accuracy.md (θi, θr ≥ 80°, within 5° of retro).
+///
+/// Twin A is `marking-double`; twin B = A · (1 + s(α, m)), m = min(θi, θr), with s = 0 for
+/// α ≤ 1.6° (the reading's aperture reaches α ≤ 1.05 + 0.33°), rising to 1 by α = 2°, and then
+/// either falling back to 0 by the hole's rim α = 2.5° (a ring inside the retro cone, at every
+/// incidence) or, where both angles pass 85° (beyond every plan: θi ≤ 85° and, by
+/// reciprocity, θr ≤ 85° there), held to α = 5° and gone by 6°. s depends on α and m only, so
+/// B is reciprocal like A. Every measured value of B, with the same noise, is bit for bit A's,
+/// and so is its reading: any completion, with or without the reading, returns one table for
+/// both. At the region's points where B/A ≥ 1.5 every value is at least 20 % off one twin
+/// ((r − 1)/(r + 1) at r = 1.5), whatever the method.
+///
+/// This is why the fusion's change stops at the reading's reach (`fusion::Spread`) and why
+/// the cells past it take the other end into their u. And it bounds the issue's target for
+/// the region: the reading decides the cells its lookups read; the ring inside the hole and
+/// the grazing corner past it are decided by neither instrument.
+#[test]
+fn twins_agree_at_every_reachable_point_and_the_reading_yet_differ_near_retro_at_grazing() {
+    use gonio::angles::retro_angle;
+    use gonio::readings::{aperture_points, Aperture};
+    use rand::{Rng, SeedableRng};
+    let smooth = |x: f64| {
+        let x = x.clamp(0.0, 1.0);
+        x * x * (3.0 - 2.0 * x)
+    };
+    let s = |ti: f64, phr: f64, tr: f64| {
+        let a = retro_angle(ti, phr, tr);
+        let corner = smooth(ti.min(tr) - 85.0) * (1.0 - smooth(a - 5.0));
+        smooth((a - 1.6) / 0.4) * (1.0 - smooth((a - 2.0) / 0.5)).max(corner)
+    };
+    let a = Model::preset("marking-double").unwrap();
+    // Every plan point (the paper's, the 40 % adaptive plan's) and a dense reachable mesh
+    // (θi to 85°, θr to 89°, outside the 2.5° cone): s = 0 exactly, so B's values are A's.
+    let paper = gonio::plan::paper_grid(&Limits::LAB);
+    let adaptive = gonio::plan::adaptive(&Limits::LAB, paper.len() * 40 / 100);
+    for p in paper.iter().chain(&adaptive) {
+        assert_eq!(s(p.ti, p.phr, p.tr), 0.0, "plan point {p:?}");
+        assert_eq!(s(p.tr, p.phr, p.ti), 0.0, "its reciprocal {p:?}");
+    }
+    let mut mesh = 0;
+    for i in 0..=170 {
+        let ti = 0.5 * f64::from(i);
+        for j in 0..=360 {
+            let phr = 0.5 * f64::from(j);
+            for k in 0..=178 {
+                let tr = 0.5 * f64::from(k);
+                if retro_angle(ti, phr, tr) >= 2.5 {
+                    assert_eq!(s(ti, phr, tr), 0.0, "reachable ({ti}, {phr}, {tr})");
+                    assert_eq!(s(tr, phr, ti), 0.0, "reciprocal of ({ti}, {phr}, {tr})");
+                    mesh += 1;
+                }
+            }
+        }
+    }
+    assert!(mesh > 5_000_000, "{mesh}");
+    // The reading: its aperture's directions (the fusion's) and a finer box holding the
+    // simulated instrument's cones (half-width 0.165° about each direction) see none either.
+    for p in aperture_points(88.76, 0.0, 87.71, Some(Aperture::RL30)) {
+        assert_eq!(s(p.0, p.1, p.2), 0.0, "aperture point {p:?}");
+    }
+    for i in -9..=9 {
+        for k in -9..=9 {
+            for j in 0..=12 {
+                let (ti, tr) = (88.76 + 0.0185 * f64::from(i), 87.71 + 0.0185 * f64::from(k));
+                assert_eq!(s(ti, 0.025 * f64::from(j), tr), 0.0, "({ti}, {tr})");
+            }
+        }
+    }
+    // The region of benches/accuracy.rs (same draw).
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(30);
+    let mut region = Vec::new();
+    while region.len() < 400 {
+        let ti: f64 = rng.gen_range(80.0..89.5);
+        let tr: f64 = (ti + rng.gen_range(-5.0..5.0)).clamp(80.0, 89.5);
+        let phr: f64 = rng.gen_range(0.0..20.0);
+        if tr >= 80.0 && retro_angle(ti, phr, tr) < 5.0 {
+            region.push((ti, phr, tr));
+        }
+    }
+    let apart = region
+        .iter()
+        .filter(|&&(ti, phr, tr)| s(ti, phr, tr) >= 0.5)
+        .count();
+    // The reachable part, which the gonio decides: outside the cone with an angle ≤ 85°.
+    let reachable = region
+        .iter()
+        .filter(|&&(ti, phr, tr)| retro_angle(ti, phr, tr) >= 2.5 && ti.min(tr) <= 85.0)
+        .count();
+    assert!(
+        apart * 4 > region.len(),
+        "{apart} of {} points ≥ 20 % off one twin",
+        region.len()
+    );
+    assert!(
+        reachable * 2 < region.len() && reachable * 3 > region.len(),
+        "{reachable}"
+    );
+    // And the twins are surfaces: positive, and B stays below A's ×2.
+    for &(ti, phr, tr) in &region {
+        let (qa, f) = (a.q(ti, phr, tr), 1.0 + s(ti, phr, tr));
+        assert!(qa > 0.0 && (1.0..=2.0).contains(&f));
+    }
+    println!(
+        "{apart} of {} retro-grazing points: the twins differ by ×1.5 or more; {reachable} \
+         reachable",
+        region.len()
+    );
 }

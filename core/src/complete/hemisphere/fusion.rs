@@ -14,23 +14,26 @@
 //! 3. How the table moves:
 //!    - **The lobe's gain toward grazing** when the retro lobe carries the value (at least
 //!      [`LOBE_SHARE`] of it) and the reading lies past the measured lobe in the mean grazing
-//!      variable t̄ (by at least [`MIN_SPAN`]): the lobe L is multiplied by e^{G·ρ(t̄)}, ρ rising
-//!      smoothly (a smoothstep) from 0 at the largest t̄ of any measured node within the lobe's
-//!      fit radius to 1 at the reading's t̄, and held at 1 beyond (to θi = 90°). The lobe's
-//!      shape and width are kept; G is solved so that the aperture-averaged table equals the
-//!      target e^δ·before. Being a function of t̄ and the retro angle, the change is reciprocal,
-//!      zero wherever the lobe was measured, and smooth: no spike at the reading.
+//!      variable t̄ (by at least [`MIN_SPAN`]): the lobe L is multiplied by e^{G·ρ(t̄)·η(α)},
+//!      ρ rising smoothly (a smoothstep) from 0 at the largest t̄ of any measured node within
+//!      the lobe's fit radius to 1 at the reading's t̄, and held at 1 beyond (to θi = 90°); η
+//!      is 1 within the reading's reach in retro angle α (its α, its aperture and one table
+//!      step) and falls to 0 one step further (`Spread`: past it one reading cannot tell the
+//!      lobe's gain from a peak narrower than the retro hole). The lobe's shape and width are
+//!      kept; G is solved so that the aperture-averaged table equals the target e^δ·before.
+//!      Being a function of t̄ and the retro angle, the change is reciprocal, zero wherever the
+//!      lobe was measured and past the reading's reach, and smooth: no spike at the reading.
 //!    - **A local correction of ln q** otherwise (no lobe, a lobe too small there, or a
 //!      reading inside the measured range): ln q += δ'·K, with K a reciprocal smooth bump —
 //!      for a point 1 within the aperture plus one grid step, falling by a smoothstep to 0 at
 //!      [`POINT_RADIUS`] from the reading (or its reciprocal geometry); for Qd a band
 //!      K = 1 − (1 − w(θi))(1 − w(θr)), w = 1 within [`QD_CORE`] of θr = 87.71° and 0 beyond
 //!      [`QD_BAND`], so every cell Qd reads moves alike. δ' is solved like G.
-//! 4. The cells' u: where the change reaches with weight m (for the lobe ρ times
-//!    exp(−((α − α_r)/w)²), α_r the reading's retro angle and w the lobe's
-//!    width: one reading fixes the gain, not the width; K for the local correction), u² loses
-//!    m²(u_t² − u_post²), and is never below (m·u_post)²: at the reading u = u_post, far from
-//!    it u is unchanged.
+//! 4. The cells' u: where the change reaches with weight m (ρ·η for the lobe, K for the local
+//!    correction), u² loses m²(u_t² − u_post²), and is never below (m·u_post)²: at the reading
+//!    u = u_post, far from it u is unchanged. Where η < 1 the lobe's gain over the whole lobe
+//!    (η = 1) fits the gonio data and the reading as well as the table does: with d the ln
+//!    ratio of the two, u² gains d²/3 (the truth anywhere between: a rectangular spread).
 //!
 //! A reading beyond [`CONFLICT`] combined u widens the table's u_t to √(r² − u_r²) first
 //! (the contradiction shows the table's error is at least that): the reading then decides,
@@ -38,8 +41,9 @@
 //!
 //! Limits: one reading fixes one number. The lobe's width toward grazing is not separately
 //! fitted (a second reading at another observation angle would be needed to tell width from
-//! gain; with several readings each is fused in turn and a later one can pull an earlier one
-//! off: the report gives every reading's final residual). A Qd correction rescales a band of the
+//! gain; past the reading's reach the table keeps its lobe and widens its u instead; with
+//! several readings each is fused in turn and a later one can pull an earlier one off: the
+//! report gives every reading's final residual). A Qd correction rescales a band of the
 //! table that includes measured nodes (at θr = 88, 89): what the reading says is that the
 //! gonio's grazing observation reads off, which is a calibration matter the warning names.
 
@@ -145,6 +149,49 @@ impl Ramp {
     fn at(&self, t_bar: f64) -> f64 {
         smoothstep((t_bar - self.t0) / (self.t1 - self.t0))
     }
+}
+
+/// How far in retro angle the lobe's gain follows a reading: η(α) = 1 up to `a0`, falling by a
+/// smoothstep to 0 at `a1`.
+///
+/// `a0` is the reading's own reach: α_r plus the entrance and observation half-widths (the
+/// largest retro angle between two directions of its aperture) plus the table's step there
+/// (the nodes its lookups read, whose values the reading decides together). `a1` is one step
+/// further, so that the change falls over a cell rather than jumping. Why the change stops
+/// there: a reading at one retro angle cannot tell a gain the whole lobe lacks from a peak
+/// narrower than the retro hole (2.5°) — two surfaces identical at every reachable point
+/// and at the reading differ by any factor past it (`twins_…` in tests/it/readings.rs) — and
+/// carrying the gain over the whole lobe moved a marking's grazing cells 5–40° from retro by up
+/// to 190 % (docs/accuracy.md). The cells past `a0` keep (some of) the table's value, and
+/// their u takes the other end, the gain over the whole lobe, as a rectangular spread.
+///
+/// Chosen on the tuning markings against a0 without the step (retro-grazing median × 0.77–1.03
+/// against × 0.82–1.03; the RL's u, which reads the node at α = 2°, then stayed above the
+/// reading's).
+#[derive(Clone, Copy)]
+struct Spread {
+    a0: f64,
+    a1: f64,
+}
+
+impl Spread {
+    /// For reading `r` on a table of θ step `step` at its geometry.
+    fn of(r: &Reading, step: f64) -> Spread {
+        let a = r.aperture.map_or(0.0, |a| a.entrance + a.observation);
+        let a0 = retro_angle(r.ti, r.phr, r.tr) + a + step;
+        Spread { a0, a1: a0 + step }
+    }
+
+    fn at(&self, alpha: f64) -> f64 {
+        1.0 - smoothstep((alpha - self.a0) / (self.a1 - self.a0))
+    }
+}
+
+/// The spacing of `axis` (ascending) around `v`: that of the interval holding it.
+fn grid_step(axis: &[f64], v: f64) -> f64 {
+    axis.windows(2)
+        .find(|w| w[0] <= v && v <= w[1])
+        .map_or(1.0, |w| w[1] - w[0])
 }
 
 /// The local correction's weight K at a cell.
@@ -280,13 +327,18 @@ pub fn fuse(
                 t0: lobe_data_top,
                 t1: t_read,
             };
+            // The table's step at the reading: its lookups there read the nodes around it, whose
+            // values the reading decides together (the local correction's core likewise).
+            let step = grid_step(&table.ti, r.ti).max(grid_step(&table.tr, r.tr));
+            let spread = Spread::of(r, step);
             let (ti, phr, tr) = (table.ti.clone(), table.phr.clone(), table.tr.clone());
             let delta = |i: usize, j: usize, k: usize, g: f64| {
                 let rho = ramp.at(0.5 * (ti_t[i] + tr_t[k]));
-                if rho == 0.0 {
+                let eta = spread.at(retro_angle(ti[i], phr[j], tr[k]));
+                if rho == 0.0 || eta == 0.0 {
                     0.0
                 } else {
-                    l.value(ti[i], phr[j], tr[k]) * (g * rho).exp_m1()
+                    l.value(ti[i], phr[j], tr[k]) * (g * rho * eta).exp_m1()
                 }
             };
             let at = |g: f64| read_with(table, r, &|i, j, k, q| q + delta(i, j, k, g));
@@ -301,11 +353,6 @@ pub fn fuse(
             };
             mechanism = Mechanism::LobeGain;
             let reach = l.reach(super::slices::LOBE_CUT).min(180.0);
-            // The reading fixes the lobe's gain at its own retro angle; one lobe width away
-            // its width, which one reading cannot tell from its gain, is as unknown as
-            // before: u is cut by the weight exp(−((α − α_r)/w)²).
-            let alpha_r = retro_angle(r.ti, r.phr, r.tr);
-            let width = l.width;
             for i in 0..ti.len() {
                 for k in 0..tr.len() {
                     let rho = ramp.at(0.5 * (ti_t[i] + tr_t[k]));
@@ -313,19 +360,33 @@ pub fn fuse(
                         continue;
                     }
                     for j in 0..phr.len() {
-                        if retro_angle(ti[i], phr[j], tr[k]) > reach {
+                        let alpha = retro_angle(ti[i], phr[j], tr[k]);
+                        if alpha > reach {
                             continue;
                         }
                         let lv = l.value(ti[i], phr[j], tr[k]);
                         let q = table.q[[i, j, k]];
-                        let new = q + lv * (g * rho).exp_m1();
+                        let eta = spread.at(alpha);
+                        let new = q + lv * (g * rho * eta).exp_m1();
                         table.q[[i, j, k]] = new;
-                        let alpha = retro_angle(ti[i], phr[j], tr[k]);
-                        let near = (-((alpha - alpha_r) / width).powi(2)).exp();
-                        // The lobe's part of u already carries its share of q.
-                        let m = near * rho;
+                        // The reading decides the cell with weight m = ρ·η: there u² loses
+                        // m²(u_t² − u_post²) and is never below (m·u_post)².
+                        let m = eta * rho;
                         let uc = &mut u.q[[i, j, k]];
-                        *uc = (*uc * *uc - m * m * cut).max((m * u_post).powi(2)).sqrt();
+                        let mut u2 = (*uc * *uc - m * m * cut).max((m * u_post).powi(2));
+                        // What it does not decide: the gain spread over the whole lobe (η = 1)
+                        // is as consistent with the gonio data and the reading as the table's
+                        // (η), and the truth may lie anywhere between the two: a one-sided
+                        // rectangular spread [0, d] about the table, whose root-mean-square
+                        // is d/√3 (GUM 4.3.7), d = |ln(q_η=1 / q_table)|. The twins of
+                        // tests/it/readings.rs (`twins_…`) are the two ends.
+                        if eta < 1.0 {
+                            let d = ((q + lv * (g * rho).exp_m1()) / new).ln();
+                            if d.is_finite() {
+                                u2 += d * d / 3.0;
+                            }
+                        }
+                        *uc = u2.sqrt();
                     }
                 }
             }
@@ -407,4 +468,39 @@ pub fn to_markdown(outcomes: &[Outcome]) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The RL reading's gain acts in full on the nodes its lookups read (α up to 2° on a 1°
+    /// grid), falls over one step, and is gone past it: the measured rim and the grazing cells
+    /// far from retro keep their values.
+    #[test]
+    fn the_gain_follows_the_reading_to_its_reach_and_one_step_more() {
+        let axis: Vec<f64> = (0..=90).map(f64::from).collect();
+        assert_eq!(grid_step(&axis, 88.76), 1.0);
+        let fine: Vec<f64> = (0..=180).map(|i| 0.5 * f64::from(i)).collect();
+        assert_eq!(grid_step(&fine, 87.71), 0.5);
+        let r = Reading::rl30m(200.0, 0.05);
+        let s = Spread::of(&r, 1.0);
+        let reach = retro_angle(r.ti, r.phr, r.tr) + 0.33 + 1.0;
+        assert!((s.a0 - reach).abs() < 1e-9, "{}", s.a0);
+        for a in [0.0, 1.0, 1.05, 2.0, reach] {
+            assert_eq!(s.at(a), 1.0, "α = {a}");
+        }
+        let mut last = 1.0;
+        for i in 0..=40 {
+            let a = reach + 0.025 * f64::from(i);
+            let e = s.at(a);
+            assert!(e <= last && (0.0..=1.0).contains(&e), "α = {a}: {e}");
+            last = e;
+        }
+        for a in [reach + 1.0, 5.0, 20.0, 90.0] {
+            assert_eq!(s.at(a), 0.0, "α = {a}");
+        }
+        // On a finer grid the reach shrinks with the step.
+        assert!(Spread::of(&r, 0.5).a1 < s.a1);
+    }
 }

@@ -29,9 +29,11 @@
 //!      [`POINT_RADIUS`] from the reading (or its reciprocal geometry); for Qd a band
 //!      K = 1 − (1 − w(θi))(1 − w(θr)), w = 1 within [`QD_CORE`] of θr = 87.71° and 0 beyond
 //!      [`QD_BAND`], so every cell Qd reads moves alike. δ' is solved like G.
-//! 4. The cells' u: where the change reaches with weight m (ρ·η for the lobe, K for the local
-//!    correction), u² loses m²(u_t² − u_post²), and is never below (m·u_post)²: at the reading
-//!    u = u_post, far from it u is unchanged. Where η < 1 the lobe's gain over the whole lobe
+//! 4. The cells' u: where the change reaches with weight m, u² is never below (m·u_post)² and
+//!    otherwise falls — for the local correction (m = K) by m²(u_t² − u_post²); for the lobe
+//!    (m = η·ρ_u, ρ_u the ramp reaching 1 at the least t̄ of the nodes the reading's lookups
+//!    read, since the reading decides their value together) by the factor
+//!    1 − m²(1 − u_post²/u_t²). At the reading u = u_post, far from it u is unchanged. Where η < 1 the lobe's gain over the whole lobe
 //!    (η = 1) fits the gonio data and the reading as well as the table does: with d the ln
 //!    ratio of the two, u² gains d²/3 (the truth anywhere between: a rectangular spread).
 //!
@@ -194,6 +196,14 @@ fn grid_step(axis: &[f64], v: f64) -> f64 {
         .map_or(1.0, |w| w[1] - w[0])
 }
 
+/// The node of `axis` (ascending) at or below `v`.
+fn node_below(axis: &[f64], v: f64) -> f64 {
+    axis.iter()
+        .copied()
+        .filter(|&a| a <= v)
+        .fold(axis[0], f64::max)
+}
+
 /// The local correction's weight K at a cell.
 fn kernel(r: &Reading, ti: f64, phr: f64, tr: f64) -> f64 {
     match r.kind {
@@ -311,6 +321,8 @@ pub fn fuse(
         let target = before * (kappa * res).exp();
         let u_post = (u_t.powi(-2) + ur.powi(-2)).powf(-0.5);
         let cut = (u_t * u_t - u_post * u_post).max(0.0);
+        // The share of the variance at the reading that fusing it removes, 1 − u_post²/u_t².
+        let shrink = if u_t > 0.0 { cut / (u_t * u_t) } else { 0.0 };
         let t_read = 0.5 * (grazing_t(r.ti) + grazing_t(r.tr));
         let axes_t = |a: &[f64]| a.iter().map(|&v| grazing_t(v)).collect::<Vec<_>>();
         let (ti_t, tr_t) = (axes_t(&table.ti), axes_t(&table.tr));
@@ -353,6 +365,17 @@ pub fn fuse(
             };
             mechanism = Mechanism::LobeGain;
             let reach = l.reach(super::slices::LOBE_CUT).min(180.0);
+            // The reading decides the value its lookups read as a whole, so the nodes they
+            // read share the decision in full: the u cut's ramp reaches 1 at the least t̄ of
+            // those nodes (the value's ramp ρ, at the reading's own t̄).
+            let t_nodes = aperture_points(r.ti, r.phr, r.tr, r.aperture)
+                .iter()
+                .map(|p| 0.5 * (grazing_t(node_below(&ti, p.0)) + grazing_t(node_below(&tr, p.2))))
+                .fold(t_read, f64::min);
+            let ramp_u = Ramp {
+                t0: lobe_data_top,
+                t1: t_nodes.max(lobe_data_top + 0.5 * (t_read - lobe_data_top)),
+            };
             for i in 0..ti.len() {
                 for k in 0..tr.len() {
                     let rho = ramp.at(0.5 * (ti_t[i] + tr_t[k]));
@@ -369,11 +392,15 @@ pub fn fuse(
                         let eta = spread.at(alpha);
                         let new = q + lv * (g * rho * eta).exp_m1();
                         table.q[[i, j, k]] = new;
-                        // The reading decides the cell with weight m = ρ·η: there u² loses
-                        // m²(u_t² − u_post²) and is never below (m·u_post)².
-                        let m = eta * rho;
+                        // The reading decides the cell with weight m = η·ρ_u: its u² shrinks
+                        // by the factor 1 − m²(1 − u_post²/u_t²), the Kalman shrink at the
+                        // reading, and is never below (m·u_post)². A ratio, not a difference:
+                        // the nodes the reading's lookups read hold priors above and below its
+                        // averaged u_t, and a difference left the larger ones most of theirs
+                        // (the RL's u stayed at 10–25 % against the reading's 5 %).
+                        let m = eta * ramp_u.at(0.5 * (ti_t[i] + tr_t[k]));
                         let uc = &mut u.q[[i, j, k]];
-                        let mut u2 = (*uc * *uc - m * m * cut).max((m * u_post).powi(2));
+                        let mut u2 = (*uc * *uc * (1.0 - m * m * shrink)).max((m * u_post).powi(2));
                         // What it does not decide: the gain spread over the whole lobe (η = 1)
                         // is as consistent with the gonio data and the reading as the table's
                         // (η), and the truth may lie anywhere between the two: a one-sided

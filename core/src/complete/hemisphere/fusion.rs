@@ -33,9 +33,10 @@
 //!    otherwise falls — for the local correction (m = K) by m²(u_t² − u_post²); for the lobe
 //!    (m = η·ρ_u, ρ_u the ramp reaching 1 at the least t̄ of the nodes the reading's lookups
 //!    read, since the reading decides their value together) by the factor
-//!    1 − m²(1 − u_post²/u_t²). At the reading u = u_post, far from it u is unchanged. Where η < 1 the lobe's gain over the whole lobe
-//!    (η = 1) fits the gonio data and the reading as well as the table does: with d the ln
-//!    ratio of the two, u² gains d²/3 (the truth anywhere between: a rectangular spread).
+//!    1 − m²(1 − u_post²/u_t²). At the reading u = u_post, far from it u is unchanged.
+//!    Where η < 1 the lobe's gain over the whole lobe (η = 1) fits the gonio data and the
+//!    reading as well as the table does: with d the ln ratio of the two, u² gains d²/3 (the
+//!    truth anywhere between: a rectangular spread).
 //!
 //! A reading beyond [`CONFLICT`] combined u widens the table's u_t to √(r² − u_r²) first
 //! (the contradiction shows the table's error is at least that): the reading then decides,

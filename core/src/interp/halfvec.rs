@@ -254,13 +254,13 @@ impl Band {
             for j in j0..=i {
                 // Σ_k L[i][k]·L[j][k] over k in k0..j: row i holds L[i][k] at i·w + (i − k),
                 // row j at j·w + (j − k), both contiguous (backwards in k), so the sum is a dot
-                // product of two slices, which the compiler vectorises; by index it cost four
-                // times as much, the fit's largest share.
+                // product of two slices (by index, with bounds checks, it cost the fit's
+                // largest share).
                 let k0 = j0.max(j.saturating_sub(BW));
                 let n = j - k0;
                 let row_i = &self.a[i * w + (i - j) + 1..i * w + (i - j) + 1 + n];
                 let row_j = &self.a[j * w + 1..j * w + 1 + n];
-                let dot: f64 = row_i.iter().zip(row_j).map(|(x, y)| x * y).sum();
+                let dot = dot(row_i, row_j);
                 let s = self.a[i * w + (i - j)] - dot;
                 if j == i {
                     if s <= 0.0 || !s.is_finite() {
@@ -293,6 +293,25 @@ impl Band {
         }
         Some(x)
     }
+}
+
+/// Σ aᵢ·bᵢ with four partial sums, which the compiler keeps in vector lanes (one running sum
+/// is a chain of dependent additions it may not reorder).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// The roughness penalty: squared second differences along θh and θd, and mixed ones.

@@ -766,7 +766,7 @@ pub fn write_all_with(
     if let Some(u) = u {
         // The top of the u scale: the 99th percentile of the slices' cells (a few extreme
         // cells at grazing would squash the rest into one colour), from 5 % to 100 %.
-        let mut all: Vec<f64> = tis
+        let all: Vec<f64> = tis
             .iter()
             .flat_map(|&ti| {
                 (0..=45).flat_map(move |k| {
@@ -775,12 +775,13 @@ pub fn write_all_with(
             })
             .filter(|v| v.is_finite())
             .collect();
-        all.sort_by(f64::total_cmp);
-        let top = all
-            .get(all.len() * 99 / 100)
-            .copied()
-            .unwrap_or(0.1)
-            .clamp(0.05, 1.0);
+        // The colour scale's top: the value at rank ⌊n·0.99⌋ of the sorted values.
+        let top = if all.is_empty() {
+            0.1
+        } else {
+            crate::quantile::values_at_ranks(&all, &[all.len() * 99 / 100])[0]
+        }
+        .clamp(0.05, 1.0);
         for &ti in &tis {
             jobs.push((
                 dir.join(format!("u-ti-{ti}.png")),

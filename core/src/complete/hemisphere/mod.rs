@@ -13,7 +13,7 @@
 //!    half-vector angles fitted to every incidence at once and kept only where leaving points
 //!    out shows it predicts better, is taken out first: the slices interpolate
 //!    ln R = ln S − w·ln G, and w·ln G is added back at every output cell (step 4), near retro
-//!    with the combination along θi made in ln S instead ([`PLAIN_FROM`]).
+//!    with the combination along θi made in ln S instead (`stages::PLAIN_FROM`).
 //! 3. Per θi slice, ln S is gridded by cubic Shepard (each nodal cubic bounded by the data it
 //!    was fitted to, and each value limited to those of the point's enclosing nodes, see
 //!    `CubicShepard::eval_limited`) in the azimuthal-equidistant disk
@@ -43,7 +43,6 @@ use crate::angles::retro_angle;
 use crate::complete::warning::Warning;
 use crate::interp::halfvec;
 use crate::interp::lobe::{self, grazing_t, RetroLobe};
-use crate::interp::smooth::Smoother;
 use crate::interp::vexp;
 use crate::raw::Sample;
 use crate::table::Axes;
@@ -55,13 +54,15 @@ pub mod fusion;
 mod leave_out;
 mod reciprocity;
 mod slices;
+mod stages;
 pub mod uncertainty;
 
-use combine::{theta_i_weights, Combine, MAX_GRAZING_SLOPE};
 use leave_out::LeaveOut;
 use reciprocity::symmetrize;
-use slices::{
-    finish_slice, prepare_slice, slice_reach, GriddedSlice, SliceGrid, SliceNodes, LOBE_CUT,
+use slices::LOBE_CUT;
+use stages::{
+    columns, combine_along_ti, grid_slices, needed_pairs, put_guide_back, Along, Columns, Needed,
+    SliceJob, Stages, Trig,
 };
 use uncertainty::LobeDoubt;
 
@@ -71,22 +72,8 @@ const MIN_SLICE_NODES: usize = 30;
 /// the smooth part (farther out, where it is a percent of the value or less, they cannot move
 /// ln q by much: the cost was a logarithm per lobe and cell over the whole table).
 const ALT_SHARE: f64 = 0.01;
-/// `--method smoothed` moves no node's ln S by more than this many noise σ: smoothing takes
-/// out noise, and a change larger than noise could have made is the local quadratic's bias
-/// (a steep Fresnel rise toward grazing, a narrow peak), which the node's own value avoids.
-const SMOOTH_CLAMP: f64 = 2.0;
-/// Retro angles (degrees) within which the combination along θi is made in ln S, not in the
-/// guide's remainder ln R, and past which in ln R; a smoothstep between.
-const PLAIN_FROM: f64 = 10.0;
-const PLAIN_TO: f64 = 20.0;
 
 pub use crate::table::Subset;
-
-/// The share of the combination in ln S at retro angle `alpha` ([`PLAIN_FROM`]).
-fn plain_share(alpha: f64) -> f64 {
-    let s = ((PLAIN_TO - alpha) / (PLAIN_TO - PLAIN_FROM)).clamp(0.0, 1.0);
-    s * s * (3.0 - 2.0 * s)
-}
 
 /// A completed table and the standard uncertainty of ln q of each of its cells
 /// ([`uncertainty`]), on the same axes.
@@ -416,411 +403,9 @@ pub fn complete_subset(
     }
 }
 
-/// The (θi, θr) pairs whose ln S a completion needs, every φr of its output each.
-struct Needed {
-    /// `slot[i · nθr + k]`: the pair's row in the completion's `ext`, if needed.
-    slot: Vec<Option<usize>>,
-    /// The pairs (θi index, θr index) in row order.
-    pairs: Vec<(usize, usize)>,
-    /// Per θr column, the θi asked for there.
-    by_tr: Vec<Vec<usize>>,
-}
-
-/// The output cells' pairs and their reciprocal partners (`ti_of_tr`, `tr_of_ti`: the index
-/// of each θr on the θi axis and back); `nt` θr values.
-fn needed_pairs(
-    t_out: &[usize],
-    k_out: &[usize],
-    ti_of_tr: &[Option<usize>],
-    tr_of_ti: &[Option<usize>],
-    nt: usize,
-) -> Needed {
-    // `slot[i * nt + k]` is the pair's row in `ext`.
-    let mut slot: Vec<Option<usize>> = vec![None; tr_of_ti.len() * nt];
-    let mut pairs: Vec<(usize, usize)> = Vec::new();
-    let mut add = |i: usize, k: usize, pairs: &mut Vec<(usize, usize)>| {
-        if slot[i * nt + k].is_none() {
-            slot[i * nt + k] = Some(pairs.len());
-            pairs.push((i, k));
-        }
-    };
-    // The output cells first, in the table's block order (row io·nko + ko: each θi block of
-    // `ext` then has the size and place of the table's), their partners after.
-    for &i in t_out {
-        for &k in k_out {
-            add(i, k, &mut pairs);
-        }
-    }
-    for &i in t_out {
-        for &k in k_out {
-            if let (Some(ik), Some(ki)) = (ti_of_tr[k], tr_of_ti[i]) {
-                add(ik, ki, &mut pairs);
-            }
-        }
-    }
-    let mut by_tr: Vec<Vec<usize>> = vec![Vec::new(); nt];
-    for &(i, k) in &pairs {
-        by_tr[k].push(i);
-    }
-    Needed { slot, pairs, by_tr }
-}
-
-/// How each needed θr column is made along θi from the slices.
-struct Columns {
-    /// The largest measured θr of any slice.
-    tr_top: f64,
-    /// Per slice, the θr columns it must grid.
-    wanted: Vec<Vec<usize>>,
-    /// Per θr column asked for: the covering slices (indices into the slices) and, for every
-    /// θi, the combination of them.
-    combos: Vec<Option<(Vec<usize>, Vec<Combine>)>>,
-}
-
-fn columns(
-    slices: &[(f64, &[Sample])],
-    ti: &[f64],
-    tr: &[f64],
-    slot: &[Option<usize>],
-    by_tr: &[Vec<usize>],
-) -> Columns {
-    let nt = tr.len();
-    let tr_top = slices
-        .iter()
-        .flat_map(|(_, n)| n.iter())
-        .map(|s| s.tr)
-        .fold(0.0, f64::max);
-    let reach: Vec<f64> = slices.iter().map(|(_, n)| slice_reach(n, tr_top)).collect();
-    let slice_ti: Vec<f64> = slices.iter().map(|(t, _)| *t).collect();
-    let mut wanted: Vec<Vec<usize>> = vec![Vec::new(); slices.len()];
-    let mut combos: Vec<Option<(Vec<usize>, Vec<Combine>)>> = vec![None; nt];
-    for k in (0..nt).filter(|&k| !by_tr[k].is_empty()) {
-        let cover: Vec<usize> = (0..slices.len())
-            .filter(|&s| reach[s] + 1e-9 >= tr[k])
-            .collect();
-        let cover_ti: Vec<f64> = cover.iter().map(|&s| slice_ti[s]).collect();
-        let per_ti: Vec<Combine> = (0..ti.len())
-            .map(|i| {
-                if slot[i * nt + k].is_some() {
-                    theta_i_weights(&cover_ti, ti[i])
-                } else {
-                    Combine::Constant(0)
-                }
-            })
-            .collect();
-        for &i in &by_tr[k] {
-            let (a, b) = match per_ti[i] {
-                Combine::Linear(a, b, _) | Combine::Grazing(a, b, _) => (a, Some(b)),
-                Combine::Constant(a) => (a, None),
-            };
-            for s in std::iter::once(a).chain(b) {
-                if wanted[cover[s]].last() != Some(&k) {
-                    wanted[cover[s]].push(k);
-                }
-            }
-        }
-        combos[k] = Some((cover, per_ti));
-    }
-    Columns {
-        tr_top,
-        wanted,
-        combos,
-    }
-}
-
-/// What gridding the slices needs besides the slices themselves.
-struct SliceJob<'a> {
-    phr: &'a [f64],
-    tr: &'a [f64],
-    /// The output's φr indices.
-    j_out: &'a [usize],
-    /// The whole table (not a scene's subset).
-    whole: bool,
-    lobe: Option<&'a RetroLobe>,
-    guide: Option<&'a halfvec::Guide>,
-    /// The largest measured θr.
-    tr_top: f64,
-    /// `--method smoothed`: each slice's node values smoothed first.
-    smooth: bool,
-    /// The relative measurement noise.
-    noise: f64,
-}
-
-/// Each slice that a column needs (`wanted[s]`: its θr columns), gridded: its nodes prepared
-/// (the lobe and the guide taken out), grouped with the slices of the same geometry, which
-/// share its neighbour searches and factorisations, optionally smoothed, and interpolated on
-/// the output grid. Their warnings go to `warnings` in slice order.
-fn grid_slices(
-    job: &SliceJob<'_>,
-    slices: &[(f64, &[Sample])],
-    wanted: &[Vec<usize>],
-    warnings: &mut Vec<Warning>,
-    stage: &mut Stages,
-) -> Vec<Option<SliceGrid>> {
-    let mut prepared: Vec<Option<SliceNodes>> = slices
-        .par_iter()
-        .zip(wanted)
-        .map(|((t, nodes), want_tr)| {
-            if want_tr.is_empty() {
-                return None;
-            }
-            // At θi = 0 the azimuth mean reads every φr.
-            let all_phr;
-            let want_phr = if *t == 0.0 && !job.whole {
-                all_phr = (0..job.phr.len()).collect::<Vec<usize>>();
-                &all_phr
-            } else {
-                job.j_out
-            };
-            Some(prepare_slice(
-                *t, nodes, job.lobe, job.guide, job.phr, job.tr, job.tr_top, want_phr, want_tr,
-            ))
-        })
-        .collect();
-    // Slices of one geometry (the reciprocal slices of a grid plan hold their nodes at the
-    // same angles) share its neighbour searches and factorisations: the slices are grouped
-    // with the first slice like them, and each group builds its geometry once.
-    let mut groups: Vec<Vec<usize>> = Vec::new();
-    for (i, p) in prepared.iter().enumerate() {
-        let Some(p) = p else { continue };
-        match groups
-            .iter_mut()
-            .find(|g| prepared[g[0]].as_ref().is_some_and(|q| q.same_geometry(p)))
-        {
-            Some(g) => g.push(i),
-            None => groups.push(vec![i]),
-        }
-    }
-    if job.smooth {
-        // One smoother per geometry, applied to each slice of the group.
-        let smoothers: Vec<Smoother> = groups
-            .par_iter()
-            .map(|g| prepared[g[0]].as_ref().expect("grouped").smoother())
-            .collect();
-        let mut group_of = vec![None; prepared.len()];
-        for (k, g) in groups.iter().enumerate() {
-            for &i in g {
-                group_of[i] = Some(k);
-            }
-        }
-        prepared.par_iter_mut().zip(&group_of).for_each(|(p, g)| {
-            if let (Some(p), Some(g)) = (p, g) {
-                p.smooth_with(&smoothers[*g], SMOOTH_CLAMP * job.noise);
-            }
-        });
-    }
-    stage.done("the slices' nodes");
-    let slice = |i: usize| prepared[i].as_ref().expect("grouped slices are prepared");
-    let done: Vec<Vec<(usize, GriddedSlice)>> = groups
-        .par_iter()
-        .map(|members| {
-            let geometry = slice(members[0]).geometry();
-            members
-                .par_iter()
-                .map(|&i| (i, finish_slice(slice(i), &geometry, job.phr, job.tr)))
-                .collect()
-        })
-        .collect();
-    // The slice grids by slice, their warnings in slice order.
-    let mut g: Vec<Option<SliceGrid>> = (0..prepared.len()).map(|_| None).collect();
-    let mut slice_warnings: Vec<Option<Warning>> = vec![None; prepared.len()];
-    for (i, (grid, warning)) in done.into_iter().flatten() {
-        g[i] = Some(grid);
-        slice_warnings[i] = warning;
-    }
-    warnings.extend(slice_warnings.into_iter().flatten());
-    stage.done("the slices' grids");
-    g
-}
-
-/// The needed rows of ln S along θi and what they are made of.
-struct Along<'a> {
-    pairs: &'a [(usize, usize)],
-    combos: &'a [Option<(Vec<usize>, Vec<Combine>)>],
-    grids: &'a [Option<SliceGrid>],
-    j_out: &'a [usize],
-    phr: &'a [f64],
-    tr: &'a [f64],
-    leave_out: &'a LeaveOut,
-}
-
-/// The axes' sines and cosines: (sin, cos) of each θi and θr, cos of each φr.
-struct Trig<'a> {
-    ti_sc: &'a [(f64, f64)],
-    tr_sc: &'a [(f64, f64)],
-    phr_cos: &'a [f64],
-}
-
-/// ln S along θi on the needed pairs, `ext[pair · nj + je]`, by each column's combination of
-/// its slices ([`theta_i_weights`]); the uncertainty of that combination in the second
-/// vector, the same layout.
-fn combine_along_ti(along: &Along<'_>, ti: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let Along {
-        pairs,
-        combos,
-        grids,
-        j_out,
-        phr,
-        tr,
-        leave_out,
-    } = *along;
-    let (nj, np) = (j_out.len(), phr.len());
-    let grid = |s: usize| {
-        grids[s]
-            .as_ref()
-            .expect("a slice the combination uses is gridded")
-    };
-    // ln S along θi on the needed pairs: ext[pair * nj + je]; the uncertainty of that
-    // combination in `across`, the same layout.
-    let mut ext = vec![0.0; pairs.len() * nj];
-    let mut across = vec![0.0; pairs.len() * nj];
-    ext.par_chunks_mut(nj)
-        .zip(across.par_chunks_mut(nj))
-        .zip(pairs)
-        .for_each(|((row, u_row), &(i, k))| {
-            let (cover, per_ti) = combos[k].as_ref().expect("a column asked for");
-            // Slice s's θr row k, contiguous in φr.
-            let at = |s: usize| &grid(cover[s]).ln_s[k * np..(k + 1) * np];
-            let picked = j_out.iter().zip(row.iter_mut()).zip(u_row.iter_mut());
-            match per_ti[i] {
-                Combine::Linear(a, b, wa) => {
-                    let (ra, rb) = (at(a), at(b));
-                    for ((&j, out), u) in picked {
-                        *out = wa * ra[j] + (1.0 - wa) * rb[j];
-                        *u = uncertainty::between(wa, ra[j], rb[j])
-                            .max(leave_out.between(phr[j], tr[k], wa));
-                    }
-                }
-                Combine::Grazing(a, b, dt_out) => {
-                    let (ra, rb) = (at(a), at(b));
-                    let dt = grazing_t(grid(cover[b]).ti) - grazing_t(grid(cover[a]).ti);
-                    for ((&j, out), u) in picked {
-                        let slope =
-                            ((rb[j] - ra[j]) / dt).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
-                        *out = rb[j] + slope * dt_out;
-                        *u = uncertainty::beyond(slope, dt_out)
-                            .max(leave_out.beyond(phr[j], tr[k], dt_out));
-                    }
-                }
-                Combine::Constant(a) => {
-                    let ra = at(a);
-                    // Zero at the slice itself; below the first covering slice, how far.
-                    let dt = grazing_t(ti[i]) - grazing_t(grid(cover[a]).ti);
-                    for ((&j, out), u) in picked {
-                        *out = ra[j];
-                        *u = uncertainty::beyond(0.0, dt).max(leave_out.beyond(phr[j], tr[k], dt));
-                    }
-                }
-            }
-        });
-    (ext, across)
-}
-
-/// The specular guide put back at every needed cell of `ext` (ln R → ln S, rows of
-/// `along.pairs`, `along.j_out` wide), and near retro the combination along θi made in ln S
-/// instead, blended in (the comment at the call).
-fn put_guide_back(
-    guide: &halfvec::Guide,
-    along: &Along<'_>,
-    trig: &Trig<'_>,
-    ext: &mut [f64],
-    across: &mut [f64],
-) {
-    let Along {
-        pairs,
-        combos,
-        grids,
-        j_out,
-        phr,
-        tr,
-        leave_out,
-    } = *along;
-    let Trig {
-        ti_sc,
-        tr_sc,
-        phr_cos,
-    } = *trig;
-    let (nj, np) = (j_out.len(), phr.len());
-    let grid = |s: usize| {
-        grids[s]
-            .as_ref()
-            .expect("a slice the combination uses is gridded")
-    };
-    let cos_to = PLAIN_TO.to_radians().cos();
-    // Each gridded slice's sin θi and cos θi, once (a cell near retro reads two slices).
-    let slice_sc: Vec<(f64, f64)> = grids
-        .iter()
-        .map(|s| {
-            s.as_ref()
-                .map_or((0.0, 1.0), |s| s.ti.to_radians().sin_cos())
-        })
-        .collect();
-    ext.par_chunks_mut(nj)
-        .zip(across.par_chunks_mut(nj))
-        .zip(pairs)
-        .for_each(|((row, u_row), &(i, k))| {
-            let ((si, ci), (sr, cr)) = (ti_sc[i], tr_sc[k]);
-            let (cover, per_ti) = combos[k].as_ref().expect("a column asked for");
-            let cells = j_out.iter().zip(row.iter_mut().zip(u_row.iter_mut()));
-            for (&j, (out, u)) in cells {
-                let c = phr_cos[j];
-                let cos_a = si * sr * c + ci * cr;
-                let guided = *out + guide.ln_at_cosines(cos_a, ci + cr);
-                if cos_a < cos_to {
-                    *out = guided;
-                    continue;
-                }
-                let share = plain_share(cos_a.clamp(-1.0, 1.0).acos().to_degrees());
-                // Slice s's ln S at this cell's (φr, θr).
-                let ln_s = |s: usize| {
-                    let (ss, cs) = slice_sc[cover[s]];
-                    grid(cover[s]).ln_s[k * np + j]
-                        + guide.ln_at_cosines(ss * sr * c + cs * cr, cs + cr)
-                };
-                let (plain, u_plain) = match per_ti[i] {
-                    Combine::Linear(a, b, wa) => {
-                        let (sa, sb) = (ln_s(a), ln_s(b));
-                        (
-                            wa * sa + (1.0 - wa) * sb,
-                            uncertainty::between(wa, sa, sb)
-                                .max(leave_out.between(phr[j], tr[k], wa)),
-                        )
-                    }
-                    Combine::Grazing(a, b, dt_out) => {
-                        let (sa, sb) = (ln_s(a), ln_s(b));
-                        let dt = grazing_t(grid(cover[b]).ti) - grazing_t(grid(cover[a]).ti);
-                        let slope = ((sb - sa) / dt).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
-                        (
-                            sb + slope * dt_out,
-                            uncertainty::beyond(slope, dt_out)
-                                .max(leave_out.beyond(phr[j], tr[k], dt_out)),
-                        )
-                    }
-                    Combine::Constant(a) => (ln_s(a), *u),
-                };
-                *out = share * plain + (1.0 - share) * guided;
-                *u = share * u_plain + (1.0 - share) * *u;
-            }
-        });
-}
-
-/// The time each stage of [`complete_subset`] takes, logged at debug level (`gonio complete
-/// -v`): where a completion spends its time, on the user's own data.
-struct Stages(std::time::Instant);
-
-impl Stages {
-    fn start() -> Stages {
-        Stages(std::time::Instant::now())
-    }
-
-    fn done(&mut self, what: &str) {
-        let now = std::time::Instant::now();
-        tracing::debug!("{what}: {:.1} ms", (now - self.0).as_secs_f64() * 1e3);
-        self.0 = now;
-    }
-}
-
 #[cfg(test)]
 mod tests {
+    use super::slices::{finish_slice, prepare_slice, SliceGrid, SliceNodes};
     use super::*;
 
     /// A reciprocal-like slice of a grid plan: nodes on rings θr = 0, 10 … 80 at φr every

@@ -475,7 +475,9 @@ fn gate(samples: &[&Sample], points: &[Point], fits: &[Vec<f64>]) -> f64 {
     let mut triples: Vec<[usize; 3]> = Vec::new();
     let mut lines = |key: &dyn Fn(&Sample) -> (i64, i64, i64)| {
         let mut order: Vec<usize> = (0..samples.len()).collect();
-        order.sort_by_key(|&i| key(samples[i]));
+        // Each key once (a stable sort like `sort_by_key`, which computed it twice per
+        // comparison: half the fit's time).
+        order.sort_by_cached_key(|&i| key(samples[i]));
         for w in order.windows(3) {
             let (a, b, c) = (key(samples[w[0]]), key(samples[w[1]]), key(samples[w[2]]));
             if (a.0, a.1) == (b.0, b.1) && (b.0, b.1) == (c.0, c.1) {

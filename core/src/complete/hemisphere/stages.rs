@@ -258,6 +258,15 @@ pub(super) struct Along<'a> {
     pub(super) leave_out: &'a LeaveOut,
 }
 
+impl Along<'_> {
+    /// Slice `s`'s grid, which a column's combination uses.
+    fn grid(&self, s: usize) -> &SliceGrid {
+        self.grids[s]
+            .as_ref()
+            .expect("a slice the combination uses is gridded")
+    }
+}
+
 /// The axes' sines and cosines: (sin, cos) of each θi and θr, cos of each φr.
 pub(super) struct Trig<'a> {
     pub(super) ti_sc: &'a [(f64, f64)],
@@ -272,18 +281,14 @@ pub(super) fn combine_along_ti(along: &Along<'_>, ti: &[f64]) -> (Vec<f64>, Vec<
     let Along {
         pairs,
         combos,
-        grids,
         j_out,
         phr,
         tr,
         leave_out,
+        ..
     } = *along;
     let (nj, np) = (j_out.len(), phr.len());
-    let grid = |s: usize| {
-        grids[s]
-            .as_ref()
-            .expect("a slice the combination uses is gridded")
-    };
+    let grid = |s: usize| along.grid(s);
     // ln S along θi on the needed pairs: ext[pair * nj + je]; the uncertainty of that
     // combination in `across`, the same layout.
     let mut ext = vec![0.0; pairs.len() * nj];
@@ -343,11 +348,11 @@ pub(super) fn put_guide_back(
     let Along {
         pairs,
         combos,
-        grids,
         j_out,
         phr,
         tr,
         leave_out,
+        ..
     } = *along;
     let Trig {
         ti_sc,
@@ -355,14 +360,11 @@ pub(super) fn put_guide_back(
         phr_cos,
     } = *trig;
     let (nj, np) = (j_out.len(), phr.len());
-    let grid = |s: usize| {
-        grids[s]
-            .as_ref()
-            .expect("a slice the combination uses is gridded")
-    };
+    let grid = |s: usize| along.grid(s);
     let cos_to = PLAIN_TO.to_radians().cos();
     // Each gridded slice's sin θi and cos θi, once (a cell near retro reads two slices).
-    let slice_sc: Vec<(f64, f64)> = grids
+    let slice_sc: Vec<(f64, f64)> = along
+        .grids
         .iter()
         .map(|s| {
             s.as_ref()

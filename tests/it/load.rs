@@ -22,15 +22,7 @@ use std::time::{Duration, Instant};
 use rand::{Rng, SeedableRng};
 
 use crate::support::gonio;
-use crate::web::{get, try_get, wait_up};
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+use crate::web::{free_port, get, try_get, wait_up};
 
 /// `n_campaigns` campaigns spread over `n_instruments` simulated instruments, each due every
 /// few seconds, on the 440-point dry-run plan.

@@ -24,7 +24,8 @@ impl Drop for Reaped {
     }
 }
 
-fn free_port() -> u16 {
+/// A loopback port nobody listens on now (the test's daemon takes it).
+pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()

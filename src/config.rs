@@ -355,8 +355,10 @@ pub struct Campaign {
     pub output: Option<PathBuf>,
     /// Completion settings.
     pub completion: CompletionConfig,
-    /// Readings of other instruments fused into the completion (`[campaign.readings]`).
-    pub readings: Option<ReadingsConfig>,
+    /// Readings of other instruments fused into the completion (`[campaign.readings]`), each
+    /// checked; `None` without that table (a run then takes a `readings.txt` put next to its
+    /// journal by hand).
+    pub readings: Option<Vec<crate::readings::Reading>>,
 }
 
 /// `[campaign.readings]`: `rl30m = { value = 312, u = 0.05 }` (mcd·m⁻²·lx⁻¹, relative
@@ -622,10 +624,13 @@ impl Config {
             let key = format!("campaign[{i}] ('{}')", c.name);
             check_name(&c.name).map_err(|e| at(format!("{key}.name"), e.to_string()))?;
             check_name(&c.sample).map_err(|e| at(format!("{key}.sample"), e.to_string()))?;
-            if let Some(r) = &c.readings {
-                r.readings(&format!("{key}.readings"))
-                    .map_err(|e| at(e.key.clone().unwrap_or_default(), e.message.clone()))?;
-            }
+            let readings = match &c.readings {
+                Some(r) => Some(
+                    r.readings(&format!("{key}.readings"))
+                        .map_err(|e| at(e.key.clone().unwrap_or_default(), e.message.clone()))?,
+                ),
+                None => None,
+            };
             if !seen.insert(c.name.clone()) {
                 return Err(at(
                     format!("{key}.name"),
@@ -724,7 +729,7 @@ impl Config {
                 catch_up: c.catch_up,
                 output: c.output.map(|out| normalize(&base.join(out))),
                 completion: c.completion,
-                readings: c.readings,
+                readings,
             });
         }
         Ok(Config {

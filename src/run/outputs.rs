@@ -168,15 +168,12 @@ pub(super) fn complete_run(
     // directory finds them); without any, a readings file put there by hand.
     let readings_path = dir.join(crate::readings::FILE_NAME);
     let readings = match &campaign.readings {
-        Some(r) => {
-            let v = r
-                .readings(&format!("campaign '{}'.readings", campaign.name))
-                .map_err(|e| RunError::Readings(e.to_string()))?;
+        Some(v) => {
             if !v.is_empty() {
-                crate::atomic::write(&readings_path, crate::readings::to_file(&v).as_bytes())
+                crate::atomic::write(&readings_path, crate::readings::to_file(v).as_bytes())
                     .map_err(io(&readings_path))?;
             }
-            v
+            v.clone()
         }
         None => crate::readings::gather(&raw_path, &[])
             .map_err(|e| RunError::Readings(e.to_string()))?,

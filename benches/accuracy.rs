@@ -27,7 +27,8 @@
 //! fresh set — `Model::FRESH`, written by a helper and not read by the method's developer —
 //! only when asked for by name), `GONIO_DENSE=1` adds the dense plan (θi every 2.5°, θr every
 //! 1°, φr every 2.5°: ~230 k points, one draw) on the tuning, the fresh or else the held-out
-//! set, `GONIO_TIMING=1` the method × grid timing table on the tuning materials.
+//! set, `GONIO_TIMING=1` the method × grid timing table on the tuning materials, `GONIO_WORST=1`
+//! the six worst r-table cells of each surface × plan × method (on stderr).
 
 use std::time::Instant;
 
@@ -186,6 +187,11 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
                         "| {name} | {pname} | {mname} | {} |",
                         road.cells().join(" | ")
                     ));
+                    if std::env::var("GONIO_WORST").is_ok_and(|v| v == "1") {
+                        for c in &road.worst_cells {
+                            eprintln!("worst r-table cell, {name}, {pname}, {mname}: {c}");
+                        }
+                    }
                 }
                 let scores: Vec<RegionScore> = regions
                     .iter()
@@ -296,11 +302,11 @@ fn road_table(
     }
     println!("\nSummary of the {set} set's road numbers (worst surface; coverage pooled):\n");
     println!(
-        "| plan | method | r-table p95 | {} median | coverage of ±u: {} |",
+        "| plan | method | r-table p95 | r-table γ ≤ 80° p95 | {} median | coverage of ±u: r-table cells / {} |",
         common::road::INDICATORS.join(" median | "),
         common::road::INDICATORS.join(" / ")
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (p, (pname, _)) in plans.iter().enumerate() {
         for (m, (mname, method)) in methods.iter().enumerate() {
             if matches!(method, Method::Paper | Method::Hemisphere) {

@@ -12,7 +12,7 @@
 //! (u from `Indicators::uncertainty_of`, a relative standard uncertainty, k = 1; ~68 % is
 //! ideal). An unbounded u covers trivially and shows as `inf` in the median u.
 
-use gonio::road::{Indicators, RTable};
+use gonio::road::{Indicators, RTable, OBSERVER_TR};
 use gonio::table::BrdfTable;
 use gonio_sim::models::Model;
 
@@ -20,6 +20,10 @@ use super::quantile;
 
 /// Cells of the r-table whose true r·10⁴ is below this are not scored.
 pub const R_FLOOR: f64 = 1.0;
+
+/// The r-table rows within the paper plan's reach: γ ≤ 80° (tan γ ≤ 5.5; 80° is 5.67). Past
+/// it the paper plan decides nothing (`tests/it/rtable_join.rs`, the paper-plan twins).
+pub const REACH_TAN_GAMMA: f64 = 5.5;
 
 /// The model's own r-table and indicators.
 pub struct RoadTruth {
@@ -49,6 +53,12 @@ fn of_three(i: &Indicators) -> [f64; 3] {
 pub struct RoadScore {
     /// Relative errors of the scored r-table cells, pooled over the draws.
     pub rtable: Vec<f64>,
+    /// The same for the cells within the paper plan's reach (γ ≤ 80°).
+    pub rtable_reach: Vec<f64>,
+    /// Scored r-table cells whose truth lies within the stated ±u, and the cells.
+    pub rtable_covered: (usize, usize),
+    /// The worst r-table cells over the draws, worst first: [`WorstCell`].
+    pub worst_cells: Vec<WorstCell>,
     /// Relative error of Q0, S1, RL, one per draw.
     pub indicators: [Vec<f64>; 3],
     /// Draws whose truth lies within the stated ±u, and the draws, per indicator; `None` for a
@@ -63,6 +73,9 @@ impl RoadScore {
     pub fn of(done: &[(BrdfTable, Option<BrdfTable>)], t: &RoadTruth) -> RoadScore {
         let mut s = RoadScore {
             rtable: Vec::new(),
+            rtable_reach: Vec::new(),
+            rtable_covered: (0, 0),
+            worst_cells: Vec::new(),
             indicators: Default::default(),
             covered: None,
             stated: Default::default(),
@@ -73,10 +86,34 @@ impl RoadScore {
         for (table, u) in done {
             let read = |a: f64, b: f64, c: f64| table.lookup(a, b, c);
             let got_r = RTable::of(&read);
-            for (want_row, got_row) in t.rtable.r.iter().zip(&got_r.r) {
-                for (&want, &got) in want_row.iter().zip(got_row) {
-                    if want >= R_FLOOR {
-                        s.rtable.push((got - want).abs() / want);
+            for ((want_row, got_row), &tg) in
+                t.rtable.r.iter().zip(&got_r.r).zip(&t.rtable.tan_gamma)
+            {
+                for ((&want, &got), &beta) in want_row.iter().zip(got_row).zip(&t.rtable.beta) {
+                    if want < R_FLOOR {
+                        continue;
+                    }
+                    let e = (got - want).abs() / want;
+                    s.rtable.push(e);
+                    let u_cell = u
+                        .as_ref()
+                        .map(|u| u.lookup(tg.atan().to_degrees(), 180.0 - beta, OBSERVER_TR));
+                    s.worst_cells.push(WorstCell {
+                        beta,
+                        tan_gamma: tg,
+                        got,
+                        want,
+                        u: u_cell,
+                    });
+                    if tg <= REACH_TAN_GAMMA {
+                        s.rtable_reach.push(e);
+                    }
+                    // u of ln q at the cell, read as `Indicators::uncertainty_of` reads it.
+                    if let Some(cell_u) = u_cell {
+                        s.rtable_covered.1 += 1;
+                        if got > 0.0 && (got / want).ln().abs() <= cell_u {
+                            s.rtable_covered.0 += 1;
+                        }
                     }
                 }
             }
@@ -97,6 +134,13 @@ impl RoadScore {
             }
         }
         s.covered = any_u.then_some(cov);
+        let err = |c: &WorstCell| (c.got - c.want).abs() / c.want;
+        s.worst_cells.sort_by(|a, b| {
+            err(b)
+                .partial_cmp(&err(a))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        s.worst_cells.truncate(WORST_KEPT);
         s
     }
 
@@ -114,6 +158,15 @@ impl RoadScore {
                 pct(quantile(&self.rtable, 1.0))
             )
         }];
+        c.push(if self.rtable_reach.is_empty() {
+            "–".to_string()
+        } else {
+            format!(
+                "{} / {} %",
+                pct(quantile(&self.rtable_reach, 0.95)),
+                pct(quantile(&self.rtable_reach, 1.0))
+            )
+        });
         for e in &self.indicators {
             c.push(format!(
                 "{} / {} %",
@@ -122,21 +175,54 @@ impl RoadScore {
             ));
         }
         c.push(match self.covered {
-            None => "– / – / –".into(),
-            Some(cov) => cov
-                .iter()
-                .zip(&self.stated)
-                .map(|(&(i, n), u)| {
-                    format!(
-                        "{:.0} ({})",
-                        100.0 * i as f64 / n as f64,
-                        pct(quantile(u, 0.5))
-                    )
-                })
-                .collect::<Vec<_>>()
-                .join(" / "),
+            None => "– / – / – / –".into(),
+            Some(cov) => std::iter::once(format!(
+                "{:.0}",
+                100.0 * self.rtable_covered.0 as f64 / self.rtable_covered.1.max(1) as f64
+            ))
+            .chain(cov.iter().zip(&self.stated).map(|(&(i, n), u)| {
+                format!(
+                    "{:.0} ({})",
+                    100.0 * i as f64 / n as f64,
+                    pct(quantile(u, 0.5))
+                )
+            }))
+            .collect::<Vec<_>>()
+            .join(" / "),
         });
         c
+    }
+}
+
+/// How many of the worst r-table cells a score keeps.
+pub const WORST_KEPT: usize = 6;
+
+/// One r-table cell of one draw: where, the table's r·10⁴ and the truth's, and the stated u
+/// of ln q there (when the method states one).
+pub struct WorstCell {
+    pub beta: f64,
+    pub tan_gamma: f64,
+    pub got: f64,
+    pub want: f64,
+    pub u: Option<f64>,
+}
+
+impl std::fmt::Display for WorstCell {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "β {} tan γ {} (θi {:.1}): {:.1} against {:.1} ({:+.0} %)",
+            self.beta,
+            self.tan_gamma,
+            self.tan_gamma.atan().to_degrees(),
+            self.got,
+            self.want,
+            100.0 * (self.got / self.want - 1.0)
+        )?;
+        match self.u {
+            Some(u) => write!(f, ", u {:.1} %", 100.0 * u.exp_m1()),
+            None => Ok(()),
+        }
     }
 }
 
@@ -148,11 +234,11 @@ pub fn head() -> [String; 2] {
         .collect();
     [
         format!(
-            "| surface | plan | method | r-table median / p95 / max | {} | coverage % of ±u (median u %): {} |",
+            "| surface | plan | method | r-table median / p95 / max | r-table γ ≤ 80° p95 / max | {} | coverage % of ±u (median u %): r-table cells / {} |",
             ind.join(" | "),
             INDICATORS.join(" / ")
         ),
-        format!("|---|---|---|---|{}---|", "---|".repeat(INDICATORS.len())),
+        format!("|---|---|---|---|---|{}---|", "---|".repeat(INDICATORS.len())),
     ]
 }
 
@@ -160,10 +246,11 @@ pub fn head() -> [String; 2] {
 /// pooled over surfaces.
 #[derive(Default)]
 pub struct RoadSummary {
-    /// r-table p95, then the medians of Q0, S1, RL: the worst surface's.
-    pub worst: [f64; 4],
-    /// Pooled (covered, draws) per indicator.
-    pub pooled: Option<[(usize, usize); 3]>,
+    /// r-table p95, its p95 within γ ≤ 80°, then the medians of Q0, S1, RL: the worst
+    /// surface's.
+    pub worst: [f64; 5],
+    /// Pooled (covered, draws): the r-table's cells, then per indicator.
+    pub pooled: Option<[(usize, usize); 4]>,
 }
 
 impl RoadSummary {
@@ -172,14 +259,17 @@ impl RoadSummary {
         if !s.rtable.is_empty() {
             self.worst[0] = self.worst[0].max(quantile(&s.rtable, 0.95));
         }
+        if !s.rtable_reach.is_empty() {
+            self.worst[1] = self.worst[1].max(quantile(&s.rtable_reach, 0.95));
+        }
         for k in 0..3 {
-            self.worst[k + 1] = self.worst[k + 1].max(quantile(&s.indicators[k], 0.5));
+            self.worst[k + 2] = self.worst[k + 2].max(quantile(&s.indicators[k], 0.5));
         }
         if let Some(c) = s.covered {
-            let p = self.pooled.get_or_insert([(0, 0); 3]);
-            for k in 0..3 {
-                p[k].0 += c[k].0;
-                p[k].1 += c[k].1;
+            let p = self.pooled.get_or_insert([(0, 0); 4]);
+            for (k, ck) in std::iter::once(s.rtable_covered).chain(c).enumerate() {
+                p[k].0 += ck.0;
+                p[k].1 += ck.1;
             }
         }
     }

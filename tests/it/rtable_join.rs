@@ -91,21 +91,17 @@ fn paper_plan_twins_agree_at_every_point_yet_differ_in_the_grazing_rtable() {
             * 2.0;
         assert!(albedo < 1.0, "{name}: twin's albedo {albedo}");
         let (ra, rb) = (road::RTable::of(&qa), road::RTable::of(&qb));
-        let cells: Vec<(f64, f64)> = ra
-            .r
-            .iter()
-            .flatten()
-            .zip(rb.r.iter().flatten())
-            .filter(|(x, _)| **x >= 1.0)
-            .map(|(x, y)| (*x, *y))
-            .collect();
+        let cells: Vec<(f64, f64)> =
+            ra.r.iter()
+                .flatten()
+                .zip(rb.r.iter().flatten())
+                .filter(|(x, _)| **x >= 1.0)
+                .map(|(x, y)| (*x, *y))
+                .collect();
         let apart = cells.iter().filter(|(x, y)| y / x >= 1.5).count();
         let widest = cells.iter().map(|(x, y)| y / x).fold(1.0, f64::max);
         let (q0a, q0b) = (road::q0(&qa), road::q0(&qb));
-        let (s1a, s1b) = (
-            road::Indicators::of(&qa).s1,
-            road::Indicators::of(&qb).s1,
-        );
+        let (s1a, s1b) = (road::Indicators::of(&qa).s1, road::Indicators::of(&qb).s1);
         println!(
             "{name}: {apart} of {} scored cells ×1.5 or more apart (widest ×{widest:.2}); \
              Q0 {q0a:.5} / {q0b:.5} (×{:.3}); S1 {s1a:.4} / {s1b:.4}",
@@ -116,7 +112,11 @@ fn paper_plan_twins_agree_at_every_point_yet_differ_in_the_grazing_rtable() {
         // on the asphalts (not on the wet one, whose off-specular grazing cells fall below
         // r·10⁴ = 1: 24 of 330 there, which bounds its max and Q0, not its p95).
         if name != "wet-asphalt" {
-            assert!(apart * 10 > cells.len(), "{name}: {apart} of {}", cells.len());
+            assert!(
+                apart * 10 > cells.len(),
+                "{name}: {apart} of {}",
+                cells.len()
+            );
         }
         assert!(widest > 1.9, "{name}: {widest}");
         // Q0 apart by more than 4 %: one twin's Q0 is more than 2 % off whatever a table says.

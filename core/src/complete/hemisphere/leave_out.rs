@@ -14,6 +14,13 @@
 //!   at that midpoint of a gap twice the real one, taken as 4× the real midpoint error (a
 //!   linear interpolant's error grows as the gap squared).
 //!
+//! - within a slice: each measured node predicted by linear interpolation of its neighbours
+//!   along φr (same θr) and along θr (same φr), the midpoint error of the gap twice as wide
+//!   taken as a quarter of the miss, as between slices. What the slices' surfaces make between
+//!   the measured azimuths and rings (a specular lobe narrow in φr toward grazing: tens of
+//!   percent between φr = 170° and 180° on a wet asphalt) had no floor before: the rules' own
+//!   u is across θi only.
+//!
 //! Each error has the noise of the three readings taken out in quadrature, and errors are
 //! pooled as root mean squares over bins of (φr, θr): the retro side, the sides, the specular
 //! side, and rings toward grazing. A bin with fewer than [`MIN_IN_BIN`] errors takes its
@@ -21,7 +28,12 @@
 //!
 //! Limits: the floor is local to the bin, not the cell; a plan whose slices share no
 //! directions (a scattered adaptive plan) gives few triples, and then only the rules' own u
-//! (`uncertainty::beyond`, `between`) applies.
+//! (`uncertainty::beyond`, `between`) applies. Within a slice the cells' place in the gaps is
+//! read from the slice's own measured azimuths at the two measured θr rows around the cell
+//! and its measured θr (any azimuth), so a scattered slice, whose rows hold few azimuths,
+//! counts its cells as mid-gap more often than a grid's; the slices' cubic Shepard, not
+//! linear, makes the cells, and is usually closer than the linear prediction this floor
+//! assumes (a floor that errs high rather than low).
 
 use super::combine::{theta_i_weights, Combine, MAX_GRAZING_SLOPE};
 use crate::interp::halfvec::{self, Guide};
@@ -47,6 +59,46 @@ type Cell = ((i64, i64), f64, f64, f64, f64);
 pub(super) struct LeaveOut {
     per_dt: [f64; NP * NT],
     midpoint: [f64; NP * NT],
+    /// Within a slice: the midpoint floor along φr and along θr.
+    azimuth: [f64; NP * NT],
+    polar: [f64; NP * NT],
+}
+
+/// Midpoint floors of linear interpolation along runs of (x, ln R) sorted in x, with the
+/// three readings' noise `var` taken out: a quarter of the miss at each inner point.
+fn midpoint_misses(run: &[(f64, f64)], b: usize, var: f64, out: &mut Vec<(usize, f64)>) {
+    for w in 1..run.len().saturating_sub(1) {
+        let (x0, x1, x2) = (run[w - 1].0, run[w].0, run[w + 1].0);
+        if x2 <= x0 {
+            continue;
+        }
+        let u = (x1 - x0) / (x2 - x0);
+        let e = run[w].1 - ((1.0 - u) * run[w - 1].1 + u * run[w + 1].1);
+        let noise = var * (1.0 + (1.0 - u).powi(2) + u * u);
+        out.push((b, 0.25 * (e * e - noise).max(0.0).sqrt()));
+    }
+}
+
+/// 4w(1 − w) of each of `out` (ascending) in the gaps of `measured` (ascending): 0 on a
+/// measured value, 1 midway between two, and 1 outside their range (no neighbour on one side:
+/// the cell is as undecided as a midpoint). A merge walk, O(n + m).
+fn gap_weights(measured: &[f64], out: &[f64]) -> Vec<f64> {
+    let mut i = 0;
+    out.iter()
+        .map(|&x| {
+            while i + 1 < measured.len() && measured[i + 1] <= x {
+                i += 1;
+            }
+            match (measured.get(i), measured.get(i + 1)) {
+                (Some(&a), _) if (x - a).abs() < 1e-9 => 0.0,
+                (Some(&a), Some(&b)) if a <= x && x <= b && b > a => {
+                    let w = (x - a) / (b - a);
+                    4.0 * w * (1.0 - w)
+                }
+                _ => 1.0,
+            }
+        })
+        .collect()
 }
 
 fn bin(phr: f64, tr: f64) -> usize {
@@ -113,6 +165,45 @@ impl LeaveOut {
         cells.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
         let var = sigma * sigma;
         let (mut ext, mut mid) = (Vec::new(), Vec::new());
+        // Within each slice: runs along φr at one θr (θr = 0, where the azimuth means
+        // nothing, left out), then along θr at one φr.
+        let (mut az, mut po) = (Vec::new(), Vec::new());
+        let mut by_slice = cells.clone();
+        by_slice.sort_by(|a, b| {
+            a.1.total_cmp(&b.1)
+                .then(a.0 .1.cmp(&b.0 .1))
+                .then(a.2.total_cmp(&b.2))
+        });
+        for run in by_slice.chunk_by(|a, b| a.1 == b.1 && a.0 .1 == b.0 .1) {
+            if run[0].0 .1 == 0 || run[0].1 == 0.0 {
+                continue;
+            }
+            let xs: Vec<(f64, f64)> = run.iter().map(|c| (c.2, c.4)).collect();
+            for (w, c) in run
+                .iter()
+                .enumerate()
+                .skip(1)
+                .take(run.len().saturating_sub(2))
+            {
+                midpoint_misses(&xs[w - 1..=w + 1], bin(c.2, c.3), var, &mut az);
+            }
+        }
+        by_slice.sort_by(|a, b| {
+            a.1.total_cmp(&b.1)
+                .then(a.0 .0.cmp(&b.0 .0))
+                .then(a.3.total_cmp(&b.3))
+        });
+        for run in by_slice.chunk_by(|a, b| a.1 == b.1 && a.0 .0 == b.0 .0) {
+            let xs: Vec<(f64, f64)> = run.iter().map(|c| (c.3, c.4)).collect();
+            for (w, c) in run
+                .iter()
+                .enumerate()
+                .skip(1)
+                .take(run.len().saturating_sub(2))
+            {
+                midpoint_misses(&xs[w - 1..=w + 1], bin(c.2, c.3), var, &mut po);
+            }
+        }
         for run in cells.chunk_by(|a, b| a.0 == b.0) {
             if run.len() < 3 {
                 continue;
@@ -133,17 +224,73 @@ impl LeaveOut {
                     ext.push((b, (e * e - noise).max(0.0).sqrt() / dt));
                 }
             }
-            for w in 1..n - 1 {
-                let u = (ti[w] - ti[w - 1]) / (ti[w + 1] - ti[w - 1]);
-                let e = r[w] - ((1.0 - u) * r[w - 1] + u * r[w + 1]);
-                let noise = var * (1.0 + (1.0 - u).powi(2) + u * u);
-                mid.push((b, 0.25 * (e * e - noise).max(0.0).sqrt()));
-            }
+            let along: Vec<(f64, f64)> = ti.iter().copied().zip(r.iter().copied()).collect();
+            midpoint_misses(&along, b, var, &mut mid);
         }
         LeaveOut {
             per_dt: pooled(&ext),
             midpoint: pooled(&mid),
+            azimuth: pooled(&az),
+            polar: pooled(&po),
         }
+    }
+
+    /// The floor of u within the slice at θi = `ti` holding `nodes`, at every cell of the
+    /// output axes `phr` × `tr`, θr-major (index k·nφ + j, as a slice grid's): the azimuth
+    /// floor times the cell's place in the gap between the measured azimuths of the two
+    /// measured θr rows around it (the larger of the two), and the θr floor times its place
+    /// between the measured rows, in quadrature. Azimuths are mirrored across the lighting
+    /// plane (φr → −φr, 360° − φr) and rings across the normal (θr → −θr), as the slices'
+    /// surfaces are.
+    pub(super) fn within_slice(
+        &self,
+        ti: f64,
+        nodes: &[Sample],
+        phr: &[f64],
+        tr: &[f64],
+    ) -> Vec<f64> {
+        let mut rows: Vec<(i64, f64, Vec<f64>)> = Vec::new();
+        let mut keyed: Vec<(i64, f64, f64)> = nodes
+            .iter()
+            .map(|s| (key(s.ti, s.phr, s.tr).2, s.tr, s.phr))
+            .collect();
+        keyed.sort_by(|a, b| a.0.cmp(&b.0).then(a.2.total_cmp(&b.2)));
+        for run in keyed.chunk_by(|a, b| a.0 == b.0) {
+            let p: Vec<f64> = run.iter().map(|c| c.2).collect();
+            let mut m: Vec<f64> = p
+                .iter()
+                .map(|&x| -x)
+                .chain(p.iter().copied())
+                .chain(p.iter().map(|&x| 360.0 - x))
+                .collect();
+            m.sort_by(f64::total_cmp);
+            // θi = 0 and the θr = 0 row: the azimuth means nothing there.
+            let g = if ti == 0.0 || run[0].0 == 0 {
+                vec![0.0; phr.len()]
+            } else {
+                gap_weights(&m, phr)
+            };
+            rows.push((run[0].0, run[0].1, g));
+        }
+        let mut rings: Vec<f64> = rows.iter().flat_map(|r| [-r.1, r.1]).collect();
+        rings.sort_by(f64::total_cmp);
+        let g_tr = gap_weights(&rings, tr);
+        let np = phr.len();
+        let mut out = vec![0.0; tr.len() * np];
+        for (k, (&t, row)) in tr.iter().zip(out.chunks_mut(np)).enumerate() {
+            let above = rows.partition_point(|r| r.1 < t - 1e-9);
+            let around = [above.checked_sub(1), (above < rows.len()).then_some(above)];
+            for (j, (&p, cell)) in phr.iter().zip(row.iter_mut()).enumerate() {
+                let g_phr = around
+                    .iter()
+                    .flatten()
+                    .map(|&r| rows[r].2[j])
+                    .fold(0.0, f64::max);
+                let b = bin(p, t);
+                *cell = (self.azimuth[b] * g_phr).hypot(self.polar[b] * g_tr[k]);
+            }
+        }
+        out
     }
 
     /// The floor of u for a cell `dt` beyond the last slice, at `(phr, tr)`.
@@ -198,5 +345,49 @@ mod tests {
         }));
         assert!(rising.beyond(90.0, 60.0, 1.0) > 0.05, "{rising:?}");
         assert!(rising.between(90.0, 60.0, 0.5) > 0.0);
+    }
+
+    #[test]
+    fn a_surface_curved_in_azimuth_gets_a_floor_between_its_measured_azimuths_only() {
+        // ln q linear in φr and θr within each slice: linear interpolation is exact, no floor.
+        let linear =
+            |ti: f64, phr: f64, tr: f64| 0.05 * (ti / 200.0 + phr / 300.0 + tr / 400.0).exp();
+        // A ridge toward the specular side, curved in φr: the floor appears between azimuths.
+        let ridge = |ti: f64, phr: f64, tr: f64| {
+            0.05 * (1.0 + 3.0 * (-((180.0 - phr) / 15.0).powi(2)).exp() * (tr / 85.0).powi(2))
+                * (1.0 + ti / 400.0)
+        };
+        let (phr, tr) = ([170.0, 175.0, 180.0], [60.0, 62.5, 65.0]);
+        for (q, curved) in [
+            (&linear as &dyn Fn(f64, f64, f64) -> f64, false),
+            (&ridge, true),
+        ] {
+            let samples = slices_of(q);
+            let l = assess(&samples);
+            let slice: Vec<Sample> = samples.iter().filter(|s| s.ti == 40.0).copied().collect();
+            let f = l.within_slice(40.0, &slice, &phr, &tr);
+            // Measured azimuth on a measured ring: no floor, curved or not.
+            assert_eq!(f[0], 0.0);
+            assert_eq!(f[2], 0.0);
+            // Mid-gap in φr (175°) on a measured ring, and mid-gap in θr (62.5°).
+            if curved {
+                assert!(f[1] > 0.01, "{f:?}");
+                assert!(f[3] > 0.0, "{f:?}");
+            } else {
+                assert!(f.iter().all(|&v| v < 1e-9), "{f:?}");
+            }
+        }
+        // θi = 0: the azimuth means nothing, only the θr gaps count.
+        let samples = slices_of(&ridge);
+        let l = assess(&samples);
+        let normal: Vec<Sample> = samples.iter().filter(|s| s.ti == 0.0).copied().collect();
+        let f = l.within_slice(0.0, &normal, &phr, &tr);
+        assert_eq!(f[1], 0.0, "{f:?}");
+    }
+
+    #[test]
+    fn gap_weights_are_zero_on_measured_values_one_midway_and_outside() {
+        let g = gap_weights(&[0.0, 10.0, 20.0], &[-5.0, 0.0, 2.5, 5.0, 10.0, 20.0, 25.0]);
+        assert_eq!(g, vec![1.0, 0.0, 0.75, 1.0, 0.0, 0.0, 1.0]);
     }
 }

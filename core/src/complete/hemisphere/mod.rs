@@ -212,6 +212,15 @@ pub fn complete_subset(
         noise,
     };
     let g = grid_slices(&job, &slices, &wanted, warnings, &mut stage);
+    let within: Vec<Option<Vec<f64>>> = slices
+        .par_iter()
+        .zip(&g)
+        .map(|((t, nodes), grid)| {
+            grid.as_ref()
+                .map(|_| leave_out.within_slice(*t, nodes, &phr, &tr))
+        })
+        .collect();
+    stage.done("the floors within slices");
     let along = Along {
         pairs: &pairs,
         combos: &combos,
@@ -220,8 +229,9 @@ pub fn complete_subset(
         phr: &phr,
         tr: &tr,
         leave_out: &leave_out,
+        within: &within,
     };
-    let (mut ext, mut across) = combine_along_ti(&along, &ti);
+    let (mut ext, mut across, within_u) = combine_along_ti(&along, &ti);
     let nj = j_out.len();
     stage.done("the combination along θi");
     // The axes' sines and cosines, for the guide's pass below and the table fill's retro angle.
@@ -248,6 +258,11 @@ pub fn complete_subset(
         put_guide_back(guide, &along, &trig, &mut ext, &mut across);
     }
     stage.done("the guide put back");
+    // What the slices' surfaces miss between their measured azimuths and rings, in
+    // quadrature with what the combination along θi misses (independent sources).
+    for (u, f) in across.iter_mut().zip(&within_u) {
+        *u = u.hypot(*f);
+    }
     let sparse: Vec<bool> = ti
         .iter()
         .map(|&t| dropped_ti.iter().any(|&d| (d - t).abs() < 1e-6))

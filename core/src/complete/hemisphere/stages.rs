@@ -256,6 +256,8 @@ pub(super) struct Along<'a> {
     pub(super) phr: &'a [f64],
     pub(super) tr: &'a [f64],
     pub(super) leave_out: &'a LeaveOut,
+    /// Per slice (as `grids`), the floor of u within it ([`LeaveOut::within_slice`]).
+    pub(super) within: &'a [Option<Vec<f64>>],
 }
 
 impl Along<'_> {
@@ -264,6 +266,14 @@ impl Along<'_> {
         self.grids[s]
             .as_ref()
             .expect("a slice the combination uses is gridded")
+    }
+
+    /// Slice `s`'s floor of u within it, θr row `k`.
+    fn within_row(&self, s: usize, k: usize) -> &[f64] {
+        let np = self.phr.len();
+        &self.within[s]
+            .as_ref()
+            .expect("a slice the combination uses is gridded")[k * np..(k + 1) * np]
     }
 }
 
@@ -276,8 +286,11 @@ pub(super) struct Trig<'a> {
 
 /// ln S along θi on the needed pairs, `ext[pair · nj + je]`, by each column's combination of
 /// its slices ([`theta_i_weights`]); the uncertainty of that combination in the second
-/// vector, the same layout.
-pub(super) fn combine_along_ti(along: &Along<'_>, ti: &[f64]) -> (Vec<f64>, Vec<f64>) {
+/// vector, the same layout; and in the third the slices' floors within them carried the same
+/// way (weighted between two slices; past the last one, the last one's: the miss of a
+/// surface between azimuths is much the same at neighbouring θi, and a continuation adds
+/// back what it takes away).
+pub(super) fn combine_along_ti(along: &Along<'_>, ti: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let Along {
         pairs,
         combos,
@@ -293,13 +306,36 @@ pub(super) fn combine_along_ti(along: &Along<'_>, ti: &[f64]) -> (Vec<f64>, Vec<
     // combination in `across`, the same layout.
     let mut ext = vec![0.0; pairs.len() * nj];
     let mut across = vec![0.0; pairs.len() * nj];
+    let mut within = vec![0.0; pairs.len() * nj];
     ext.par_chunks_mut(nj)
         .zip(across.par_chunks_mut(nj))
+        .zip(within.par_chunks_mut(nj))
         .zip(pairs)
-        .for_each(|((row, u_row), &(i, k))| {
+        .for_each(|(((row, u_row), w_row), &(i, k))| {
             let (cover, per_ti) = combos[k].as_ref().expect("a column asked for");
             // Slice s's θr row k, contiguous in φr.
             let at = |s: usize| &grid(cover[s]).ln_s[k * np..(k + 1) * np];
+            let floor = |s: usize| along.within_row(cover[s], k);
+            match per_ti[i] {
+                Combine::Linear(a, b, wa) => {
+                    let (fa, fb) = (floor(a), floor(b));
+                    for (&j, w) in j_out.iter().zip(w_row.iter_mut()) {
+                        *w = wa * fa[j] + (1.0 - wa) * fb[j];
+                    }
+                }
+                Combine::Grazing(_, b, _) => {
+                    let fb = floor(b);
+                    for (&j, w) in j_out.iter().zip(w_row.iter_mut()) {
+                        *w = fb[j];
+                    }
+                }
+                Combine::Constant(a) => {
+                    let fa = floor(a);
+                    for (&j, w) in j_out.iter().zip(w_row.iter_mut()) {
+                        *w = fa[j];
+                    }
+                }
+            }
             let picked = j_out.iter().zip(row.iter_mut()).zip(u_row.iter_mut());
             match per_ti[i] {
                 Combine::Linear(a, b, wa) => {
@@ -332,7 +368,7 @@ pub(super) fn combine_along_ti(along: &Along<'_>, ti: &[f64]) -> (Vec<f64>, Vec<
                 }
             }
         });
-    (ext, across)
+    (ext, across, within)
 }
 
 /// The specular guide put back at every needed cell of `ext` (ln R → ln S, rows of

@@ -26,6 +26,9 @@
 //!    the largest change of ln q among the lobes whose residual the data cannot tell from the
 //!    best's (`lobe::LobeFit::alternatives`), where the lobe is over 1 % of the smooth part.
 //!
+//! 4. **Within a slice.** Between its measured azimuths and rings, what linear interpolation
+//!    misses there on the data (`leave_out::LeaveOut::within_slice`), in quadrature.
+//!
 //! The factors are calibrated, never fitted per table: on the tuning surfaces of the
 //! simulator zoo (`gonio_sim::models::Model::TUNING`), so that the true values at the
 //! harness's test angles of each region fall within ±u 58–76 % of the time (68 % is ideal);

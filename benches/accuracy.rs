@@ -28,7 +28,8 @@
 //! only when asked for by name), `GONIO_DENSE=1` adds the dense plan (θi every 2.5°, θr every
 //! 1°, φr every 2.5°: ~230 k points, one draw) on the tuning, the fresh or else the held-out
 //! set, `GONIO_TIMING=1` the method × grid timing table on the tuning materials, `GONIO_WORST=1`
-//! the six worst r-table cells of each surface × plan × method (on stderr).
+//! the six worst r-table cells of each surface × plan × method and Q0's error split into its
+//! parts from γ ≤ 80° and beyond (on stderr).
 
 use std::time::Instant;
 
@@ -191,6 +192,15 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
                         for c in &road.worst_cells {
                             eprintln!("worst r-table cell, {name}, {pname}, {mname}: {c}");
                         }
+                        let split: Vec<String> = road
+                            .q0_split
+                            .iter()
+                            .map(|(a, b)| format!("{:+.1} / {:+.1} %", 100.0 * a, 100.0 * b))
+                            .collect();
+                        eprintln!(
+                            "Q0 error from γ ≤ 80° / beyond, per draw, {name}, {pname}, {mname}: {}",
+                            split.join(", ")
+                        );
                     }
                 }
                 let scores: Vec<RegionScore> = regions

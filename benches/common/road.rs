@@ -29,6 +29,13 @@ pub const REACH_TAN_GAMMA: f64 = 5.5;
 pub struct RoadTruth {
     rtable: RTable,
     ind: Indicators,
+    /// Q0's part from incidences within the paper plan's reach (γ ≤ 80°).
+    q0_reach: f64,
+}
+
+/// Q0's part from γ ≤ 80° (the rest is from 80° to 85.24°, tan γ 12).
+fn q0_within_reach(q: &impl Fn(f64, f64, f64) -> f64) -> f64 {
+    gonio::road::q0(&|a, b, c| if a <= 80.0 { q(a, b, c) } else { 0.0 })
 }
 
 impl RoadTruth {
@@ -38,6 +45,7 @@ impl RoadTruth {
         RoadTruth {
             rtable: RTable::of(&q),
             ind: Indicators::of(&q),
+            q0_reach: q0_within_reach(&q),
         }
     }
 }
@@ -59,6 +67,8 @@ pub struct RoadScore {
     pub rtable_covered: (usize, usize),
     /// The worst r-table cells over the draws, worst first: [`WorstCell`].
     pub worst_cells: Vec<WorstCell>,
+    /// Per draw, Q0's signed relative error split into its parts from γ ≤ 80° and beyond.
+    pub q0_split: Vec<(f64, f64)>,
     /// Relative error of Q0, S1, RL, one per draw.
     pub indicators: [Vec<f64>; 3],
     /// Draws whose truth lies within the stated ±u, and the draws, per indicator; `None` for a
@@ -76,6 +86,7 @@ impl RoadScore {
             rtable_reach: Vec::new(),
             rtable_covered: (0, 0),
             worst_cells: Vec::new(),
+            q0_split: Vec::new(),
             indicators: Default::default(),
             covered: None,
             stated: Default::default(),
@@ -118,6 +129,9 @@ impl RoadScore {
                 }
             }
             let got = of_three(&Indicators::of(&read));
+            let reach = q0_within_reach(&read) - t.q0_reach;
+            s.q0_split
+                .push((reach / truth[0], (got[0] - truth[0] - reach) / truth[0]));
             for k in 0..3 {
                 s.indicators[k].push((got[k] - truth[k]).abs() / truth[k]);
             }

@@ -287,7 +287,8 @@ impl LeaveOut {
                     .map(|&r| rows[r].2[j])
                     .fold(0.0, f64::max);
                 let b = bin(p, t);
-                *cell = (self.azimuth[b] * g_phr).hypot(self.polar[b] * g_tr[k]);
+                let (a, p) = (self.azimuth[b] * g_phr, self.polar[b] * g_tr[k]);
+                *cell = (a * a + p * p).sqrt();
             }
         }
         out

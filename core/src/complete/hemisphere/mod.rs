@@ -260,8 +260,13 @@ pub fn complete_subset(
     stage.done("the guide put back");
     // What the slices' surfaces miss between their measured azimuths and rings, in
     // quadrature with what the combination along θi misses (independent sources).
-    for (u, f) in across.iter_mut().zip(&within_u) {
-        *u = u.hypot(*f);
+    // (The square root of the sum rather than `hypot`, whose care against overflow cost 3 %
+    // of the completion here; u is far from overflow. Most cells lie on a measured azimuth
+    // and ring, where the floor is zero and u stays as it was.)
+    for (u, &f) in across.iter_mut().zip(&within_u) {
+        if f > 0.0 {
+            *u = (*u * *u + f * f).sqrt();
+        }
     }
     let sparse: Vec<bool> = ti
         .iter()

@@ -29,7 +29,7 @@
 //! 1°, φr every 2.5°: ~230 k points, one draw) on the tuning, the fresh or else the held-out
 //! set, `GONIO_TIMING=1` the method × grid timing table on the tuning materials, `GONIO_WORST=1`
 //! the six worst r-table cells of each surface × plan × method and Q0's error split into its
-//! parts from γ ≤ 80° and beyond (on stderr).
+//! parts from γ ≤ 80° and beyond (on stderr), `GONIO_ONLY=a,b` only the surfaces named.
 
 use std::time::Instant;
 
@@ -174,6 +174,12 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
         .iter()
         .map(|_| methods.iter().map(|_| RoadSummary::default()).collect())
         .collect();
+    // GONIO_ONLY=a,b: only these surfaces of the set (a diagnosis, not a table to publish).
+    let only = std::env::var("GONIO_ONLY").ok();
+    let names = names.iter().filter(|n| {
+        only.as_ref()
+            .is_none_or(|o| o.split(',').any(|x| x == **n))
+    });
     for name in names {
         let model = Model::preset(name).unwrap();
         let truth = RoadTruth::of(&model);
@@ -191,6 +197,9 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
                     if std::env::var("GONIO_WORST").is_ok_and(|v| v == "1") {
                         for c in &road.worst_cells {
                             eprintln!("worst r-table cell, {name}, {pname}, {mname}: {c}");
+                        }
+                        for c in &road.farthest_cells {
+                            eprintln!("farthest r-table cell, {name}, {pname}, {mname}: {c}");
                         }
                         let split: Vec<String> = road
                             .q0_split

@@ -67,6 +67,8 @@ pub struct RoadScore {
     pub rtable_covered: (usize, usize),
     /// The worst r-table cells over the draws, worst first: [`WorstCell`].
     pub worst_cells: Vec<WorstCell>,
+    /// The cells farthest off in r·10⁴ itself (what Q0 weighs), farthest first.
+    pub farthest_cells: Vec<WorstCell>,
     /// Per draw, Q0's signed relative error split into its parts from γ ≤ 80° and beyond.
     pub q0_split: Vec<(f64, f64)>,
     /// Relative error of Q0, S1, RL, one per draw.
@@ -86,6 +88,7 @@ impl RoadScore {
             rtable_reach: Vec::new(),
             rtable_covered: (0, 0),
             worst_cells: Vec::new(),
+            farthest_cells: Vec::new(),
             q0_split: Vec::new(),
             indicators: Default::default(),
             covered: None,
@@ -148,6 +151,14 @@ impl RoadScore {
             }
         }
         s.covered = any_u.then_some(cov);
+        let far = |c: &WorstCell| (c.got - c.want).abs();
+        let mut by_far: Vec<&WorstCell> = s.worst_cells.iter().collect();
+        by_far.sort_by(|a, b| far(b).total_cmp(&far(a)));
+        s.farthest_cells = by_far
+            .into_iter()
+            .take(WORST_KEPT)
+            .copied()
+            .collect();
         let err = |c: &WorstCell| (c.got - c.want).abs() / c.want;
         s.worst_cells.sort_by(|a, b| {
             err(b)
@@ -213,6 +224,7 @@ pub const WORST_KEPT: usize = 6;
 
 /// One r-table cell of one draw: where, the table's r·10⁴ and the truth's, and the stated u
 /// of ln q there (when the method states one).
+#[derive(Clone, Copy)]
 pub struct WorstCell {
     pub beta: f64,
     pub tan_gamma: f64,

@@ -176,10 +176,9 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
         .collect();
     // GONIO_ONLY=a,b: only these surfaces of the set (a diagnosis, not a table to publish).
     let only = std::env::var("GONIO_ONLY").ok();
-    let names = names.iter().filter(|n| {
-        only.as_ref()
-            .is_none_or(|o| o.split(',').any(|x| x == **n))
-    });
+    let names = names
+        .iter()
+        .filter(|n| only.as_ref().is_none_or(|o| o.split(',').any(|x| x == **n)));
     for name in names {
         let model = Model::preset(name).unwrap();
         let truth = RoadTruth::of(&model);
@@ -209,6 +208,13 @@ fn zoo_table(set: &str, names: &[&str], regions: &[Region]) {
                         eprintln!(
                             "Q0 error from γ ≤ 80° / beyond, per draw, {name}, {pname}, {mname}: {}",
                             split.join(", ")
+                        );
+                        let (a, n) = road.rtable_covered;
+                        let (b, m) = road.rtable_covered_beyond;
+                        eprintln!(
+                            "r-table cells covered within γ ≤ 80° / beyond, {name}, {pname}, {mname}: {} of {} / {b} of {m}",
+                            a - b,
+                            n - m
                         );
                     }
                 }

@@ -65,6 +65,8 @@ pub struct RoadScore {
     pub rtable_reach: Vec<f64>,
     /// Scored r-table cells whose truth lies within the stated ±u, and the cells.
     pub rtable_covered: (usize, usize),
+    /// The same for the cells past γ = 80° alone.
+    pub rtable_covered_beyond: (usize, usize),
     /// The worst r-table cells over the draws, worst first: [`WorstCell`].
     pub worst_cells: Vec<WorstCell>,
     /// The cells farthest off in r·10⁴ itself (what Q0 weighs), farthest first.
@@ -87,6 +89,7 @@ impl RoadScore {
             rtable: Vec::new(),
             rtable_reach: Vec::new(),
             rtable_covered: (0, 0),
+            rtable_covered_beyond: (0, 0),
             worst_cells: Vec::new(),
             farthest_cells: Vec::new(),
             q0_split: Vec::new(),
@@ -124,9 +127,12 @@ impl RoadScore {
                     }
                     // u of ln q at the cell, read as `Indicators::uncertainty_of` reads it.
                     if let Some(cell_u) = u_cell {
+                        let inside = got > 0.0 && (got / want).ln().abs() <= cell_u;
                         s.rtable_covered.1 += 1;
-                        if got > 0.0 && (got / want).ln().abs() <= cell_u {
-                            s.rtable_covered.0 += 1;
+                        s.rtable_covered.0 += usize::from(inside);
+                        if tg > REACH_TAN_GAMMA {
+                            s.rtable_covered_beyond.1 += 1;
+                            s.rtable_covered_beyond.0 += usize::from(inside);
                         }
                     }
                 }
@@ -154,11 +160,7 @@ impl RoadScore {
         let far = |c: &WorstCell| (c.got - c.want).abs();
         let mut by_far: Vec<&WorstCell> = s.worst_cells.iter().collect();
         by_far.sort_by(|a, b| far(b).total_cmp(&far(a)));
-        s.farthest_cells = by_far
-            .into_iter()
-            .take(WORST_KEPT)
-            .copied()
-            .collect();
+        s.farthest_cells = by_far.into_iter().take(WORST_KEPT).copied().collect();
         let err = |c: &WorstCell| (c.got - c.want).abs() / c.want;
         s.worst_cells.sort_by(|a, b| {
             err(b)

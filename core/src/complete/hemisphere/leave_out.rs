@@ -379,7 +379,7 @@ mod tests {
             }
         }
         // θi = 0: the azimuth means nothing, only the θr gaps count.
-        let samples = slices_of(&ridge);
+        let samples = slices_of(ridge);
         let l = assess(&samples);
         let normal: Vec<Sample> = samples.iter().filter(|s| s.ti == 0.0).copied().collect();
         let f = l.within_slice(0.0, &normal, &phr, &tr);

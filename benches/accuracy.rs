@@ -29,7 +29,9 @@
 //! 1°, φr every 2.5°: ~230 k points, one draw) on the tuning, the fresh or else the held-out
 //! set, `GONIO_TIMING=1` the method × grid timing table on the tuning materials, `GONIO_WORST=1`
 //! the six worst r-table cells of each surface × plan × method and Q0's error split into its
-//! parts from γ ≤ 80° and beyond (on stderr), `GONIO_ONLY=a,b` only the surfaces named.
+//! parts from γ ≤ 80° and beyond (on stderr), `GONIO_ONLY=a,b` only the surfaces named,
+//! `GONIO_DRYRUN=1` (alone) the shipped dry run's plan over 20 noise draws with its Q0, S1 and
+//! RL against their stated u.
 
 use std::time::Instant;
 
@@ -43,6 +45,7 @@ use gonio::complete::{complete, GridSpec, Method, Options};
 use gonio::instrument::protocol::Limits;
 use gonio::plan;
 use gonio::raw::PlanPoint;
+use gonio::road::Indicators;
 use gonio::table::BrdfTable;
 use gonio::tabulate::tabulate;
 use gonio_sim::models::Model;
@@ -639,6 +642,51 @@ fn rg_part(ti: f64, phr: f64, tr: f64) -> usize {
     }
 }
 
+/// The shipped dry run's numbers over noise draws: its plan (`config/dry-run-plan.txt`, 440
+/// points) on the simulator's asphalt at its 2 % noise, completed by the default, Q0, S1 and
+/// RL 30 m against the model's own, and how often the stated ±u (k = 1) holds. One dry run is
+/// one draw: within u about two times in three is what a calibrated u promises, so the target
+/// "within u" is read over draws.
+fn dry_run_draws() {
+    const SEEDS: u64 = 20;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/dry-run-plan.txt");
+    let points = gonio::raw::read_plan(std::path::Path::new(path)).unwrap();
+    let model = Model::preset("asphalt").unwrap();
+    let truth = Indicators::of(&|a, b, c| model.q(a, b, c));
+    let want = [truth.q0, truth.s1, truth.rl];
+    println!(
+        "\n### The dry run's plan over {SEEDS} noise draws ({} points, asphalt, 2 % noise, default)\n",
+        points.len()
+    );
+    println!("| draw | Q0 error (u) | S1 error (u) | RL 30 m error (u) |");
+    println!("|---|---|---|---|");
+    let mut covered = [0usize; 3];
+    let mut within_2u = [0usize; 3];
+    for seed in 1..=SEEDS {
+        let tab = tabulate(&common::measure(&points, &model, NOISE, seed));
+        let c = complete(&tab, &Options::default()).unwrap();
+        let got = Indicators::of_table(&c.table);
+        let u = Indicators::uncertainty_of(&c.table, c.u.as_ref().expect("the default states u"));
+        let (g, us) = ([got.q0, got.s1, got.rl], [u.q0, u.s1, u.rl]);
+        let mut cells = Vec::new();
+        for k in 0..3 {
+            let z = (g[k] / want[k]).ln().abs();
+            covered[k] += usize::from(z <= us[k]);
+            within_2u[k] += usize::from(z <= 2.0 * us[k]);
+            cells.push(format!(
+                "{:+.1} % ({:.1} %)",
+                100.0 * (g[k] / want[k] - 1.0),
+                100.0 * us[k].exp_m1()
+            ));
+        }
+        println!("| {seed} | {} |", cells.join(" | "));
+    }
+    println!(
+        "\nWithin ±u: Q0 {} / S1 {} / RL 30 m {} of {SEEDS} draws; within ±2u: {} / {} / {}.",
+        covered[0], covered[1], covered[2], within_2u[0], within_2u[1], within_2u[2]
+    );
+}
+
 fn main() {
     // `cargo bench` passes --bench; a name filter is ignored.
     let regions = common::regions(2);
@@ -646,6 +694,10 @@ fn main() {
     let on = |k: &str| std::env::var(k).is_ok_and(|v| v == "1");
     if on("GONIO_READINGS") {
         readings(&regions);
+        return;
+    }
+    if on("GONIO_DRYRUN") {
+        dry_run_draws();
         return;
     }
     if set == "all" || set == "held-out" {

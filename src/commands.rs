@@ -627,9 +627,15 @@ pub fn rtable_file(
             rt.r[0][0]
         )));
     }
+    // RL 30 m is decided only by a retroreflectometer's reading fused into the table: one in
+    // the readings.txt beside it (a run directory's). A reading given to `gonio complete` only
+    // as `--reading` leaves no file: RL is then listed as undecided here, the safe side.
+    let rl_read = gather_readings(table, &[])?
+        .iter()
+        .any(|r| r.kind == crate::readings::Kind::Rl30m);
     let ind_u = u
         .as_ref()
-        .map(|u| crate::road::Indicators::uncertainty_of(&t, u));
+        .map(|u| crate::road::Indicators::uncertainty_of(&t, u).with_rl_read(rl_read));
     if let Some(p) = output {
         write_with(p, || crate::atomic::write(p, rt.to_text().as_bytes()))?;
     }

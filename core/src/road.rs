@@ -144,6 +144,13 @@ pub struct IndicatorUncertainty {
     pub qd: f64,
     /// Of RL at 30 m.
     pub rl: f64,
+    /// Whether a retroreflectometer's RL 30 m reading was fused into the table. Without one,
+    /// RL 30 m is not decided by the data whatever `rl` says: its geometry is beyond every
+    /// point a gonioreflectometer reaches (`tests/it/readings.rs`, the twins), and `rl` holds
+    /// only what the completion's rules know of their own extrapolation (on the shipped dry
+    /// run's plan, 5.6–14.4 % over 20 noise draws against a value 60–68 % low:
+    /// docs/accuracy.md).
+    pub rl_read: bool,
 }
 
 /// A road number whose stated u is above this share is flagged in reports, with what would
@@ -151,9 +158,19 @@ pub struct IndicatorUncertainty {
 pub const UNDECIDED_U: f64 = 0.10;
 
 impl IndicatorUncertainty {
-    /// One line per road number whose u exceeds [`UNDECIDED_U`] (or is unbounded): its u and
-    /// what would decide it — which points to measure, or a retroreflectometer reading. The
-    /// geometry named is the one the number reads (`core/src/road.rs`).
+    /// The same with [`IndicatorUncertainty::rl_read`] set: `read` when a retroreflectometer's
+    /// RL 30 m reading was fused into the table.
+    pub fn with_rl_read(self, read: bool) -> IndicatorUncertainty {
+        IndicatorUncertainty {
+            rl_read: read,
+            ..self
+        }
+    }
+
+    /// One line per road number whose u exceeds [`UNDECIDED_U`] (or is unbounded), and RL 30 m
+    /// whenever no reading decided it: its u and what would decide it — which points to
+    /// measure, or a retroreflectometer reading. The geometry named is the one the number
+    /// reads (`core/src/road.rs`).
     pub fn undecided(&self) -> Vec<String> {
         // NaN counts as over: a u that is not a number decides nothing.
         let over = |u: f64| u.is_nan() || u > UNDECIDED_U;
@@ -187,10 +204,19 @@ impl IndicatorUncertainty {
                 said(self.qd)
             ));
         }
-        if over(self.rl) {
+        if over(self.rl) || !self.rl_read {
+            // Below the threshold its u is the completion's own guess at its extrapolation,
+            // which a surface can defeat by any factor there (the twins): said as such.
+            let which = if over(self.rl) {
+                String::new()
+            } else {
+                " (its u is only what the completion's rules know of their own extrapolation \
+                 there; a surface can hide any retroreflection at that geometry)"
+                    .to_string()
+            };
             out.push(format!(
                 "RL 30 m {} is not decided by the data: its geometry (θi = 88.76°, 1.05° from \
-                 retro) is beyond every point the gonioreflectometer reaches; a \
+                 retro) is beyond every point the gonioreflectometer reaches{which}; a \
                  retroreflectometer reading decides it (`[campaign.readings] rl30m`, or \
                  `gonio complete RAW --reading rl30m=VALUE±U%`)",
                 said(self.rl)
@@ -301,6 +327,7 @@ impl Indicators {
             s1: u_at(0.0, 2.0).hypot(u_at(0.0, 0.0)),
             qd: half_log(qd(&hi), qd(&lo)),
             rl: half_log(rl30(&hi), rl30(&lo)),
+            rl_read: false,
         }
     }
 
@@ -318,7 +345,8 @@ impl Indicators {
             .map(|f| {
                 let lines: String = f.iter().map(|l| format!("- {l}\n")).collect();
                 format!(
-                    "\nRoad numbers the data do not decide (u above {:.0} %):\n\n{lines}",
+                    "\nRoad numbers the data do not decide (u above {:.0} %, or RL 30 m without a \
+                     retroreflectometer reading):\n\n{lines}",
                     100.0 * UNDECIDED_U
                 )
             })
@@ -475,12 +503,13 @@ mod tests {
     }
 
     #[test]
-    fn road_numbers_with_a_u_above_ten_percent_are_flagged_with_what_decides_them() {
+    fn road_numbers_with_a_u_above_ten_percent_and_rl_without_a_reading_are_flagged() {
         let u = IndicatorUncertainty {
             q0: 0.02,
             s1: 0.099,
             qd: f64::INFINITY,
             rl: 0.4,
+            rl_read: false,
         };
         let flags = u.undecided();
         assert_eq!(flags.len(), 2, "{flags:?}");
@@ -491,12 +520,20 @@ mod tests {
         let asphalt = gonio_sim::models::Model::preset("asphalt").unwrap();
         let i = Indicators::of(&|a: f64, b: f64, c: f64| asphalt.q(a, b, c));
         let md = i.to_markdown_with(Some(&u));
-        assert!(md.contains("do not decide (u above 10 %)") && md.contains("- RL 30 m"));
-        let quiet = IndicatorUncertainty {
+        assert!(md.contains("do not decide (u above 10 %, or RL 30 m") && md.contains("- RL 30 m"));
+        // A small u at RL 30 m is still not a decision without a reading: its geometry is out
+        // of the gonio's reach.
+        let small = IndicatorUncertainty {
             rl: 0.05,
             qd: 0.05,
             ..u
         };
+        let flags = small.undecided();
+        assert_eq!(flags.len(), 1, "{flags:?}");
+        assert!(flags[0].starts_with("RL 30 m ± 5.0 %") && flags[0].contains("hide any"));
+        let quiet = small.with_rl_read(true);
         assert!(!i.to_markdown_with(Some(&quiet)).contains("do not decide"));
+        // Read, and yet over 10 %: still listed.
+        assert_eq!(u.with_rl_read(true).undecided().len(), 2);
     }
 }

@@ -139,8 +139,15 @@ pub(super) fn write_report(
         r.push_str(&format!(
             "\n## Road lighting\n\n{}\nThe r-table is in `{}` (for DIALux: `{}`); plots in `{}/`.\n",
             crate::road::Indicators::of_table(table).to_markdown_with(
-                u.map(|u| crate::road::Indicators::uncertainty_of(table, u))
-                    .as_ref()
+                u.map(|u| {
+                    // RL 30 m is decided only by a fused retroreflectometer reading.
+                    let rl_read = c.readings.iter().any(|x| {
+                        crate::readings::parse(&x.reading, "state.json")
+                            .is_ok_and(|r| r.kind == crate::readings::Kind::Rl30m)
+                    });
+                    crate::road::Indicators::uncertainty_of(table, u).with_rl_read(rl_read)
+                })
+                .as_ref()
             ),
             files::RTABLE,
             files::RTB,

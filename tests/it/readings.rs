@@ -265,6 +265,41 @@ fn gonio_complete_fuses_the_readings_file_and_the_flag() {
         ));
 }
 
+/// RL 30 m is out of the gonio's reach: `gonio rtable` lists it as not decided by the data
+/// unless a retroreflectometer reading beside the table was fused into it, whatever its u.
+#[test]
+fn rl_is_listed_as_undecided_unless_a_reading_decided_it() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("raw.txt");
+    std::fs::copy(fixture_raw(), &raw).unwrap();
+    let table = d.path().join("t.tsv");
+    let listed = |out: &assert_cmd::assert::Assert| {
+        String::from_utf8_lossy(&out.get_output().stdout).contains("\n- RL 30 m ± ")
+    };
+    gonio()
+        .args(["complete"])
+        .arg(&raw)
+        .arg("--table")
+        .arg(&table)
+        .assert()
+        .success();
+    let plain = gonio().arg("rtable").arg(&table).assert().success();
+    assert!(listed(&plain), "RL without a reading is not listed");
+    std::fs::write(d.path().join("readings.txt"), "rl30m=2.0±5%\n").unwrap();
+    gonio()
+        .args(["complete"])
+        .arg(&raw)
+        .arg("--table")
+        .arg(&table)
+        .assert()
+        .success();
+    let read = gonio().arg("rtable").arg(&table).assert().success();
+    assert!(
+        !listed(&read),
+        "RL fused from a 5 % reading is still listed"
+    );
+}
+
 /// `[campaign.readings]` in a config file: a bad reading is refused before anything runs,
 /// with the file, the key and the unit in the error (exit 2), and no run directory made.
 #[test]

@@ -17,9 +17,9 @@
 //! - within a slice: each measured node predicted by linear interpolation of its neighbours
 //!   along φr (same θr) and along θr (same φr), the midpoint error of the gap twice as wide
 //!   taken as a quarter of the miss, as between slices. What the slices' surfaces make between
-//!   the measured azimuths and rings (a specular lobe narrow in φr toward grazing: tens of
-//!   percent between φr = 170° and 180° on a wet asphalt) had no floor before: the rules' own
-//!   u is across θi only.
+//!   the measured azimuths and rings had no floor before: the rules' own u is across θi only.
+//!   A lobe narrower than the step between measured azimuths is not seen by any measured node
+//!   and so not by this floor either (the held-out wet asphalt, docs/accuracy.md).
 //!
 //! Each error has the noise of the three readings taken out in quadrature, and errors are
 //! pooled as root mean squares over bins of (φr, θr): the retro side, the sides, the specular

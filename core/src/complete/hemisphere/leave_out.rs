@@ -168,13 +168,17 @@ impl LeaveOut {
         // Within each slice: runs along φr at one θr (θr = 0, where the azimuth means
         // nothing, left out), then along θr at one φr.
         let (mut az, mut po) = (Vec::new(), Vec::new());
+        // Slices told apart by θi's key, as the tabulation keys them (measured angles that
+        // jitter in their last digits stay one slice).
+        let ti_key = |c: &Cell| key(c.1, 0.0, 0.0).0;
         let mut by_slice = cells.clone();
         by_slice.sort_by(|a, b| {
-            a.1.total_cmp(&b.1)
+            ti_key(a)
+                .cmp(&ti_key(b))
                 .then(a.0 .1.cmp(&b.0 .1))
                 .then(a.2.total_cmp(&b.2))
         });
-        for run in by_slice.chunk_by(|a, b| a.1 == b.1 && a.0 .1 == b.0 .1) {
+        for run in by_slice.chunk_by(|a, b| ti_key(a) == ti_key(b) && a.0 .1 == b.0 .1) {
             if run[0].0 .1 == 0 || run[0].1 == 0.0 {
                 continue;
             }
@@ -189,11 +193,12 @@ impl LeaveOut {
             }
         }
         by_slice.sort_by(|a, b| {
-            a.1.total_cmp(&b.1)
+            ti_key(a)
+                .cmp(&ti_key(b))
                 .then(a.0 .0.cmp(&b.0 .0))
                 .then(a.3.total_cmp(&b.3))
         });
-        for run in by_slice.chunk_by(|a, b| a.1 == b.1 && a.0 .0 == b.0 .0) {
+        for run in by_slice.chunk_by(|a, b| ti_key(a) == ti_key(b) && a.0 .0 == b.0 .0) {
             let xs: Vec<(f64, f64)> = run.iter().map(|c| (c.3, c.4)).collect();
             for (w, c) in run
                 .iter()
@@ -378,6 +383,29 @@ mod tests {
                 assert!(f.iter().all(|&v| v < 1e-9), "{f:?}");
             }
         }
+        // θi read with jitter in its last digits (a measured angle): the same slices.
+        let exact = assess(&slices_of(ridge));
+        let jittered: Vec<Sample> = slices_of(ridge)
+            .into_iter()
+            .enumerate()
+            .map(|(n, s)| Sample {
+                // Along each row of azimuths (18 θr per φr in `slices_of`).
+                ti: s.ti + 1e-7 * ((n / 18) % 3) as f64,
+                ..s
+            })
+            .collect();
+        let j = assess(&jittered);
+        // (Equal to a per cent: the jitter moves the values by parts in 10⁷; a slice split in
+        // three by it would leave runs of every third azimuth, gaps three times as wide.)
+        for (a, b) in j.azimuth.iter().zip(&exact.azimuth) {
+            assert!(
+                (a - b).abs() <= 0.01 * b.abs(),
+                "{:?} / {:?}",
+                j.azimuth,
+                exact.azimuth
+            );
+        }
+        assert!(exact.azimuth.iter().any(|&v| v > 0.0));
         // θi = 0: the azimuth means nothing, only the θr gaps count.
         let samples = slices_of(ridge);
         let l = assess(&samples);

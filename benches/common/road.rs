@@ -10,7 +10,9 @@
 //! quadratures of `gonio::road` on both sides, so the quadrature error (≈ 1e-5) cancels to first
 //! order. Coverage: the share of draws whose true value lies within ±u of the table's in ln
 //! (u from `Indicators::uncertainty_of`, a relative standard uncertainty, k = 1; ~68 % is
-//! ideal). An unbounded u covers trivially and shows as `inf` in the median u.
+//! ideal). An unbounded u covers trivially and shows as `inf` in the median u. The r-table is
+//! also scored within the paper plan's reach (γ ≤ 80°, [`REACH_TAN_GAMMA`]), and its cells'
+//! coverage is the share of scored cells whose truth lies within the cell's own ±u.
 
 use gonio::road::{Indicators, RTable, OBSERVER_TR};
 use gonio::table::BrdfTable;
@@ -162,11 +164,7 @@ impl RoadScore {
         by_far.sort_by(|a, b| far(b).total_cmp(&far(a)));
         s.farthest_cells = by_far.into_iter().take(WORST_KEPT).copied().collect();
         let err = |c: &WorstCell| (c.got - c.want).abs() / c.want;
-        s.worst_cells.sort_by(|a, b| {
-            err(b)
-                .partial_cmp(&err(a))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
+        s.worst_cells.sort_by(|a, b| err(b).total_cmp(&err(a)));
         s.worst_cells.truncate(WORST_KEPT);
         s
     }

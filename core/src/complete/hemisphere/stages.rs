@@ -316,54 +316,42 @@ pub(super) fn combine_along_ti(along: &Along<'_>, ti: &[f64]) -> (Vec<f64>, Vec<
             // Slice s's θr row k, contiguous in φr.
             let at = |s: usize| &grid(cover[s]).ln_s[k * np..(k + 1) * np];
             let floor = |s: usize| along.within_row(cover[s], k);
-            match per_ti[i] {
-                Combine::Linear(a, b, wa) => {
-                    let (fa, fb) = (floor(a), floor(b));
-                    for (&j, w) in j_out.iter().zip(w_row.iter_mut()) {
-                        *w = wa * fa[j] + (1.0 - wa) * fb[j];
-                    }
-                }
-                Combine::Grazing(_, b, _) => {
-                    let fb = floor(b);
-                    for (&j, w) in j_out.iter().zip(w_row.iter_mut()) {
-                        *w = fb[j];
-                    }
-                }
-                Combine::Constant(a) => {
-                    let fa = floor(a);
-                    for (&j, w) in j_out.iter().zip(w_row.iter_mut()) {
-                        *w = fa[j];
-                    }
-                }
-            }
-            let picked = j_out.iter().zip(row.iter_mut()).zip(u_row.iter_mut());
+            let picked = j_out
+                .iter()
+                .zip(row.iter_mut())
+                .zip(u_row.iter_mut().zip(w_row.iter_mut()));
             match per_ti[i] {
                 Combine::Linear(a, b, wa) => {
                     let (ra, rb) = (at(a), at(b));
-                    for ((&j, out), u) in picked {
+                    let (fa, fb) = (floor(a), floor(b));
+                    for ((&j, out), (u, w)) in picked {
                         *out = wa * ra[j] + (1.0 - wa) * rb[j];
                         *u = uncertainty::between(wa, ra[j], rb[j])
                             .max(leave_out.between(phr[j], tr[k], wa));
+                        *w = wa * fa[j] + (1.0 - wa) * fb[j];
                     }
                 }
                 Combine::Grazing(a, b, dt_out) => {
                     let (ra, rb) = (at(a), at(b));
+                    let fb = floor(b);
                     let dt = grazing_t(grid(cover[b]).ti) - grazing_t(grid(cover[a]).ti);
-                    for ((&j, out), u) in picked {
+                    for ((&j, out), (u, w)) in picked {
                         let slope =
                             ((rb[j] - ra[j]) / dt).clamp(-MAX_GRAZING_SLOPE, MAX_GRAZING_SLOPE);
                         *out = rb[j] + slope * dt_out;
                         *u = uncertainty::beyond(slope, dt_out)
                             .max(leave_out.beyond(phr[j], tr[k], dt_out));
+                        *w = fb[j];
                     }
                 }
                 Combine::Constant(a) => {
-                    let ra = at(a);
+                    let (ra, fa) = (at(a), floor(a));
                     // Zero at the slice itself; below the first covering slice, how far.
                     let dt = grazing_t(ti[i]) - grazing_t(grid(cover[a]).ti);
-                    for ((&j, out), u) in picked {
+                    for ((&j, out), (u, w)) in picked {
                         *out = ra[j];
                         *u = uncertainty::beyond(0.0, dt).max(leave_out.beyond(phr[j], tr[k], dt));
+                        *w = fa[j];
                     }
                 }
             }

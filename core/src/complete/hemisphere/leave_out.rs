@@ -64,18 +64,47 @@ pub(super) struct LeaveOut {
     polar: [f64; NP * NT],
 }
 
-/// Midpoint floors of linear interpolation along runs of (x, ln R) sorted in x, with the
-/// three readings' noise `var` taken out: a quarter of the miss at each inner point.
-fn midpoint_misses(run: &[(f64, f64)], b: usize, var: f64, out: &mut Vec<(usize, f64)>) {
-    for w in 1..run.len().saturating_sub(1) {
-        let (x0, x1, x2) = (run[w - 1].0, run[w].0, run[w + 1].0);
+/// Midpoint floors of linear interpolation along a run of (x, ln R, bin) sorted in x, with
+/// the three readings' noise `var` taken out: a quarter of the miss at each inner point, in
+/// that point's bin.
+fn midpoint_misses(run: &[(f64, f64, usize)], var: f64, out: &mut Vec<(usize, f64)>) {
+    for w in run.windows(3) {
+        let (x0, x1, x2) = (w[0].0, w[1].0, w[2].0);
         if x2 <= x0 {
             continue;
         }
         let u = (x1 - x0) / (x2 - x0);
-        let e = run[w].1 - ((1.0 - u) * run[w - 1].1 + u * run[w + 1].1);
+        let e = w[1].1 - ((1.0 - u) * w[0].1 + u * w[2].1);
         let noise = var * (1.0 + (1.0 - u).powi(2) + u * u);
-        out.push((b, 0.25 * (e * e - noise).max(0.0).sqrt()));
+        out.push((w[1].2, 0.25 * (e * e - noise).max(0.0).sqrt()));
+    }
+}
+
+/// The midpoint misses along lines within each slice: `cells` grouped by θi's key (as the
+/// tabulation keys slices: measured angles that jitter in their last digits stay one slice)
+/// and by `line`, the direction key held fixed along the line, ordered by `x`; lines whose
+/// first cell `skip` names are left out.
+fn within_slices(
+    cells: &mut [Cell],
+    line: impl Fn(&Cell) -> i64,
+    x: impl Fn(&Cell) -> f64,
+    skip: impl Fn(&Cell) -> bool,
+    var: f64,
+    out: &mut Vec<(usize, f64)>,
+) {
+    let ti_key = |c: &Cell| key(c.1, 0.0, 0.0).0;
+    cells.sort_by(|a, b| {
+        ti_key(a)
+            .cmp(&ti_key(b))
+            .then(line(a).cmp(&line(b)))
+            .then(x(a).total_cmp(&x(b)))
+    });
+    for run in cells.chunk_by(|a, b| ti_key(a) == ti_key(b) && line(a) == line(b)) {
+        if skip(&run[0]) {
+            continue;
+        }
+        let xs: Vec<(f64, f64, usize)> = run.iter().map(|c| (x(c), c.4, bin(c.2, c.3))).collect();
+        midpoint_misses(&xs, var, out);
     }
 }
 
@@ -165,50 +194,19 @@ impl LeaveOut {
         cells.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
         let var = sigma * sigma;
         let (mut ext, mut mid) = (Vec::new(), Vec::new());
-        // Within each slice: runs along φr at one θr (θr = 0, where the azimuth means
-        // nothing, left out), then along θr at one φr.
+        // Within each slice: lines along φr at one θr (θr = 0 and θi = 0, where the azimuth
+        // means nothing, left out), then along θr at one φr.
         let (mut az, mut po) = (Vec::new(), Vec::new());
-        // Slices told apart by θi's key, as the tabulation keys them (measured angles that
-        // jitter in their last digits stay one slice).
-        let ti_key = |c: &Cell| key(c.1, 0.0, 0.0).0;
         let mut by_slice = cells.clone();
-        by_slice.sort_by(|a, b| {
-            ti_key(a)
-                .cmp(&ti_key(b))
-                .then(a.0 .1.cmp(&b.0 .1))
-                .then(a.2.total_cmp(&b.2))
-        });
-        for run in by_slice.chunk_by(|a, b| ti_key(a) == ti_key(b) && a.0 .1 == b.0 .1) {
-            if run[0].0 .1 == 0 || run[0].1 == 0.0 {
-                continue;
-            }
-            let xs: Vec<(f64, f64)> = run.iter().map(|c| (c.2, c.4)).collect();
-            for (w, c) in run
-                .iter()
-                .enumerate()
-                .skip(1)
-                .take(run.len().saturating_sub(2))
-            {
-                midpoint_misses(&xs[w - 1..=w + 1], bin(c.2, c.3), var, &mut az);
-            }
-        }
-        by_slice.sort_by(|a, b| {
-            ti_key(a)
-                .cmp(&ti_key(b))
-                .then(a.0 .0.cmp(&b.0 .0))
-                .then(a.3.total_cmp(&b.3))
-        });
-        for run in by_slice.chunk_by(|a, b| ti_key(a) == ti_key(b) && a.0 .0 == b.0 .0) {
-            let xs: Vec<(f64, f64)> = run.iter().map(|c| (c.3, c.4)).collect();
-            for (w, c) in run
-                .iter()
-                .enumerate()
-                .skip(1)
-                .take(run.len().saturating_sub(2))
-            {
-                midpoint_misses(&xs[w - 1..=w + 1], bin(c.2, c.3), var, &mut po);
-            }
-        }
+        within_slices(
+            &mut by_slice,
+            |c| c.0 .1,
+            |c| c.2,
+            |c| c.0 .1 == 0 || c.1 == 0.0,
+            var,
+            &mut az,
+        );
+        within_slices(&mut by_slice, |c| c.0 .0, |c| c.3, |_| false, var, &mut po);
         for run in cells.chunk_by(|a, b| a.0 == b.0) {
             if run.len() < 3 {
                 continue;
@@ -229,8 +227,9 @@ impl LeaveOut {
                     ext.push((b, (e * e - noise).max(0.0).sqrt() / dt));
                 }
             }
-            let along: Vec<(f64, f64)> = ti.iter().copied().zip(r.iter().copied()).collect();
-            midpoint_misses(&along, b, var, &mut mid);
+            let along: Vec<(f64, f64, usize)> =
+                ti.iter().zip(&r).map(|(&t, &v)| (t, v, b)).collect();
+            midpoint_misses(&along, var, &mut mid);
         }
         LeaveOut {
             per_dt: pooled(&ext),

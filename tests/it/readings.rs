@@ -276,23 +276,20 @@ fn rl_is_listed_as_undecided_unless_a_reading_decided_it() {
     let listed = |out: &assert_cmd::assert::Assert| {
         String::from_utf8_lossy(&out.get_output().stdout).contains("\n- RL 30 m ± ")
     };
-    gonio()
-        .args(["complete"])
-        .arg(&raw)
-        .arg("--table")
-        .arg(&table)
-        .assert()
-        .success();
+    let complete = || {
+        gonio()
+            .arg("complete")
+            .arg(&raw)
+            .arg("--table")
+            .arg(&table)
+            .assert()
+            .success();
+    };
+    complete();
     let plain = gonio().arg("rtable").arg(&table).assert().success();
     assert!(listed(&plain), "RL without a reading is not listed");
     std::fs::write(d.path().join("readings.txt"), "rl30m=2.0±5%\n").unwrap();
-    gonio()
-        .args(["complete"])
-        .arg(&raw)
-        .arg("--table")
-        .arg(&table)
-        .assert()
-        .success();
+    complete();
     let read = gonio().arg("rtable").arg(&table).assert().success();
     assert!(
         !listed(&read),

@@ -112,7 +112,8 @@ pub struct Outcome {
     pub mechanism: Mechanism,
 }
 
-fn smoothstep(x: f64) -> f64 {
+/// 3x² − 2x³ of x held to [0, 1]: 0 below, 1 above, smooth between.
+pub(super) fn smoothstep(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
     x * x * (3.0 - 2.0 * x)
 }

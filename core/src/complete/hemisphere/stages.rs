@@ -5,6 +5,7 @@
 use rayon::prelude::*;
 
 use super::combine::{theta_i_weights, Combine, MAX_GRAZING_SLOPE};
+use super::fusion::smoothstep;
 use super::leave_out::LeaveOut;
 use super::slices::{
     finish_slice, prepare_slice, slice_reach, GriddedSlice, SliceGrid, SliceNodes,
@@ -27,8 +28,7 @@ const PLAIN_TO: f64 = 20.0;
 
 /// The share of the combination in ln S at retro angle `alpha` ([`PLAIN_FROM`]).
 fn plain_share(alpha: f64) -> f64 {
-    let s = ((PLAIN_TO - alpha) / (PLAIN_TO - PLAIN_FROM)).clamp(0.0, 1.0);
-    s * s * (3.0 - 2.0 * s)
+    smoothstep((PLAIN_TO - alpha) / (PLAIN_TO - PLAIN_FROM))
 }
 
 /// The (θi, θr) pairs whose ln S a completion needs, every φr of its output each.

@@ -630,7 +630,8 @@ pub fn rtable_file(
     // RL 30 m is decided only by a retroreflectometer's reading fused into the table: one in
     // the readings.txt beside it (a run directory's). A reading given to `gonio complete` only
     // as `--reading` leaves no file: RL is then listed as undecided here, the safe side.
-    let rl_read = gather_readings(table, &[])?
+    let readings = gather_readings(table, &[])?;
+    let rl_read = readings
         .iter()
         .any(|r| r.kind == crate::readings::Kind::Rl30m);
     let ind_u = u
@@ -656,7 +657,7 @@ pub fn rtable_file(
         "{partial_note}{}\n{}{}",
         ind.to_markdown_with(ind_u.as_ref()),
         rt.to_text(),
-        readings_section(table, &t, u.as_ref())?
+        readings_section(table, &t, u.as_ref(), &readings)
     ))
 }
 
@@ -667,10 +668,10 @@ fn readings_section(
     table_path: &Path,
     t: &crate::table::BrdfTable,
     u: Option<&crate::table::BrdfTable>,
-) -> Result<String, CommandError> {
-    let readings = gather_readings(table_path, &[])?;
+    readings: &[crate::readings::Reading],
+) -> String {
     let Some(u) = u.filter(|_| !readings.is_empty()) else {
-        return Ok(String::new());
+        return String::new();
     };
     let records: Vec<crate::rundir::ReadingRecord> = table_path
         .parent()
@@ -682,7 +683,7 @@ fn readings_section(
         "\nReadings (readings.txt): the table's value at each geometry, aperture-averaged\n\
          | reading | table before fusion | table | residual (reading's u) |\n|---|---|---|---|\n",
     );
-    for r in &readings {
+    for r in readings {
         let (v, uv) = crate::hemisphere::fusion::value_at(t, u, r);
         let before = records
             .iter()
@@ -697,7 +698,7 @@ fn readings_section(
             (r.value / v).ln() / r.u
         ));
     }
-    Ok(s)
+    s
 }
 
 /// Runs `gonio plot`: the PNG plots of a completed table, with the raw measurements drawn over

@@ -27,8 +27,10 @@ struct Args {
     /// Sample preset: asphalt, marking, marking-cusp, lambert, glossy-asphalt, concrete,
     /// marking-lorentz, marking-narrowing, wet-asphalt, hapke-asphalt, hg-asphalt, marking-beads, marking-double,
     /// marking-worn, ts-asphalt, aged-asphalt, damp-asphalt, concrete-slab, marking-thermo,
-    /// marking-spray (gonio_sim::models::Model::PRESETS; wet-asphalt to marking-worn are held out
-    /// from tuning, the last six are the fresh held-out set).
+    /// marking-spray, porous-asphalt, polished-asphalt, sma-asphalt, brushed-concrete,
+    /// marking-agglomerate, marking-tape, marking-profiled (gonio_sim::models::Model::PRESETS;
+    /// wet-asphalt to marking-worn are held out from tuning, ts-asphalt to marking-spray are the
+    /// fresh held-out set, porous-asphalt to marking-profiled the blind one).
     #[arg(long, default_value = "asphalt")]
     sample: String,
     /// Speed: `instant`, or a factor on real time (1 = real time).

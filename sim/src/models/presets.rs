@@ -4,6 +4,7 @@
 //! markings with ρ ≈ 0.4–0.5 and q ≈ 2–30 sr⁻¹ at the RL 30 m geometry (θi = 88.76°, φr = 0,
 //! θr = 87.71°), weakly retroreflective asphalts below 1 sr⁻¹ there.
 
+use super::blind::{BackVectorRetro, BeadRetro, Clearcoat, KaasalainenLs, Sheen, WardGmd};
 use super::diffuse::{Lambert, Minnaert, OrenNayar};
 use super::fresh::{AshikhminShirley, BeadGaussian, CosineLobe, RoughDielectric, TorranceSparrow};
 use super::hapke::Hapke;
@@ -18,6 +19,10 @@ const ORIGINAL: &str = "lambert+ggx+exp-retro";
 
 fn lambert(rho: f64) -> Term {
     Term::Lambert(Lambert { rho })
+}
+
+fn oren_nayar(rho: f64, sigma: f64) -> Term {
+    Term::OrenNayar(OrenNayar { rho, sigma })
 }
 
 fn ggx(ks: f64, roughness: f64, f0: f64) -> Term {
@@ -290,6 +295,84 @@ pub(super) fn build(name: &str) -> Option<(&'static str, Vec<Term>)> {
                     w0: 1.0,
                     b: 2.0,
                     x0: 0.05,
+                }),
+            ],
+        ),
+
+        // --- The blind set, written by a helper from published formulas; scored before the
+        // method's developer read it. ---
+        // Porous asphalt: a dark, dusty open texture as a Lommel–Seeliger + Lambert medium with
+        // an opposition surge and phase darkening.
+        "porous-asphalt" => (
+            "kaasalainen-ls",
+            vec![Term::KaasalainenLs(KaasalainenLs {
+                w: 0.5,
+                c: 0.3,
+                a0: 0.6,
+                d: 0.08,
+                k: -0.25,
+            })],
+        ),
+        // Polished asphalt: worn, smoothed aggregate tops (a Ward lobe without Fresnel or
+        // masking) over a dark matte binder.
+        "polished-asphalt" => (
+            "lambert+ward-gmd",
+            vec![
+                lambert(0.09),
+                Term::WardGmd(WardGmd {
+                    rho_s: 0.08,
+                    a: 0.08,
+                }),
+            ],
+        ),
+        // Stone mastic asphalt: a rough diffuse mastic with a thin binder film (clearcoat).
+        "sma-asphalt" => (
+            "oren-nayar+clearcoat",
+            vec![
+                oren_nayar(0.11, 25.0),
+                Term::Clearcoat(Clearcoat {
+                    weight: 1.0,
+                    gloss: 0.3,
+                }),
+            ],
+        ),
+        // Brushed cement concrete: rough diffuse with a fibre-like sheen of the brushed ridges.
+        "brushed-concrete" => (
+            "oren-nayar+sheen",
+            vec![
+                oren_nayar(0.2, 30.0),
+                Term::Sheen(Sheen { k: 0.1, r: 0.35 }),
+            ],
+        ),
+        // Structured agglomerate marking: rough white binder, drop-on glass beads.
+        "marking-agglomerate" => (
+            "oren-nayar+bead-retro",
+            vec![oren_nayar(0.5, 20.0), Term::BeadRetro(BeadRetro { k: 0.6 })],
+        ),
+        // Preformed tape: white polymer under a glossy top coat, retroreflecting facets.
+        "marking-tape" => (
+            "lambert+clearcoat+back-vector-retro",
+            vec![
+                lambert(0.5),
+                Term::Clearcoat(Clearcoat {
+                    weight: 0.5,
+                    gloss: 0.7,
+                }),
+                Term::BackVectorRetro(BackVectorRetro {
+                    rho_b: 0.006,
+                    a: 0.2,
+                }),
+            ],
+        ),
+        // Profiled marking: rough paint ribs with beads on their flanks and facet retroreflection.
+        "marking-profiled" => (
+            "oren-nayar+bead-retro+back-vector-retro",
+            vec![
+                oren_nayar(0.45, 25.0),
+                Term::BeadRetro(BeadRetro { k: 0.25 }),
+                Term::BackVectorRetro(BackVectorRetro {
+                    rho_b: 0.004,
+                    a: 0.3,
                 }),
             ],
         ),

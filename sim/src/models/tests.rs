@@ -198,6 +198,8 @@ fn print_presets() {
             "held-out"
         } else if Model::FRESH.contains(&m.name.as_str()) {
             "fresh"
+        } else if Model::BLIND.contains(&m.name.as_str()) {
+            "blind"
         } else {
             "-"
         };
@@ -322,7 +324,19 @@ fn the_fresh_set_is_new() {
 /// the mirror direction.
 #[test]
 fn the_fresh_surfaces_are_reciprocal_to_the_bit_and_finite() {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
+    assert_reciprocal_to_the_bit(fresh(), 29);
+}
+
+/// ρ(θi) ≤ 1 (and > 0) from normal incidence to grazing, on a step of 5° and close to 90°.
+#[test]
+fn the_fresh_surfaces_conserve_energy() {
+    assert_conserve_energy(fresh());
+}
+
+/// The check of [`the_fresh_surfaces_are_reciprocal_to_the_bit_and_finite`] on `models`, the
+/// random angles drawn from a ChaCha8 generator seeded with `seed`.
+fn assert_reciprocal_to_the_bit(models: impl Iterator<Item = Model>, seed: u64) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let edges = [
         0.0,
         1e-9,
@@ -335,7 +349,7 @@ fn the_fresh_surfaces_are_reciprocal_to_the_bit_and_finite() {
         90.0,
     ];
     let phis = [0.0, 1e-9, 1.0, 90.0, 179.0, 180.0 - 1e-9, 180.0];
-    for m in fresh() {
+    for m in models {
         let check = |ti: f64, phr: f64, tr: f64| {
             let (a, b) = (m.q(ti, phr, tr), m.q(tr, phr, ti));
             assert!(
@@ -378,14 +392,14 @@ fn the_fresh_surfaces_are_reciprocal_to_the_bit_and_finite() {
     }
 }
 
-/// ρ(θi) ≤ 1 (and > 0) from normal incidence to grazing, on a step of 5° and close to 90°.
-#[test]
-fn the_fresh_surfaces_conserve_energy() {
+/// The check of [`the_fresh_surfaces_conserve_energy`] on `models`.
+fn assert_conserve_energy(models: impl Iterator<Item = Model>) {
+    let models: Vec<_> = models.collect();
     let angles = (0..=17)
         .map(|i| 5.0 * i as f64)
         .chain([87.0, 88.76, 89.5, 89.9, 90.0]);
     for ti in angles {
-        for m in fresh() {
+        for m in &models {
             let r = m.rho(ti);
             assert!(r > 0.0 && r <= 1.0, "{}: ρ({ti}) = {r}", m.name);
         }
@@ -462,4 +476,143 @@ fn the_fresh_markings_retroreflect_as_designed() {
     }
     let spray = Model::preset("marking-spray").unwrap();
     assert!(hwhm(&spray, 80.0) > 1.5 * hwhm(&spray, 10.0));
+}
+
+// --- The blind held-out set: a third, scored before the method's developer read it. ---
+
+fn blind() -> impl Iterator<Item = Model> {
+    Model::BLIND.iter().map(|n| Model::preset(n).unwrap())
+}
+
+fn is_road(m: &Model) -> bool {
+    m.name.ends_with("asphalt") || m.name.ends_with("concrete")
+}
+
+#[test]
+fn the_blind_set_is_new() {
+    let all: HashSet<_> = Model::PRESETS.iter().collect();
+    let names: HashSet<_> = Model::BLIND.iter().collect();
+    assert_eq!(names.len(), Model::BLIND.len(), "duplicate blind preset");
+    assert!(names.is_subset(&all));
+    for other in [Model::TUNING, Model::HELD_OUT, Model::FRESH] {
+        assert!(other.iter().all(|n| !names.contains(n)), "{other:?}");
+    }
+    assert!((6..=8).contains(&Model::BLIND.len()));
+    // Built from at least four kinds of term no other preset uses (the fresh set's included),
+    // and every blind preset has at least one of them.
+    let old: HashSet<_> = Model::PRESETS
+        .iter()
+        .filter(|n| !names.contains(n))
+        .flat_map(|n| Model::preset(n).unwrap().terms)
+        .map(|t| kind(&t))
+        .collect();
+    let mut new = HashSet::new();
+    for m in blind() {
+        let own: Vec<_> = m
+            .terms
+            .iter()
+            .map(kind)
+            .filter(|k| !old.contains(k))
+            .collect();
+        assert!(!own.is_empty(), "{} has no new term", m.name);
+        new.extend(own);
+    }
+    assert!(new.len() >= 4, "{} new kinds of term", new.len());
+    // Its families are not the other lists' families.
+    let old_families: HashSet<_> = Model::TUNING
+        .iter()
+        .chain(Model::HELD_OUT)
+        .chain(Model::FRESH)
+        .map(|n| Model::preset(n).unwrap().family)
+        .collect();
+    for m in blind() {
+        assert!(!old_families.contains(m.family), "{}: {}", m.name, m.family);
+    }
+}
+
+/// As [`the_fresh_surfaces_are_reciprocal_to_the_bit_and_finite`], on the blind set.
+#[test]
+fn the_blind_surfaces_are_reciprocal_to_the_bit_and_finite() {
+    assert_reciprocal_to_the_bit(blind(), 31);
+}
+
+/// As [`the_fresh_surfaces_conserve_energy`], on the blind set.
+#[test]
+fn the_blind_surfaces_conserve_energy() {
+    assert_conserve_energy(blind());
+}
+
+/// The stated ranges: road surfaces (asphalts, concrete) Q0 0.04–0.12 sr⁻¹ and far from a
+/// marking's retroreflection; markings of diffuse albedo 0.3–0.7 whose portable
+/// retroreflectometer reads RL 30 m 100–600 mcd·m⁻²·lx⁻¹. At least three road surfaces and two
+/// markings.
+#[test]
+fn the_blind_presets_are_in_their_road_ranges() {
+    let (mut roads, mut markings) = (0, 0);
+    for m in blind() {
+        let rl = m.retroreflectometer(0.0, 0);
+        let rl_point = 1e3 * rl30(&m) * RL30.0.to_radians().cos();
+        if is_road(&m) {
+            let q0 = cie::q0(&m);
+            assert!((0.04..=0.12).contains(&q0), "{}: Q0 = {q0}", m.name);
+            assert!(rl < 30.0 && rl_point < 30.0, "{}: RL = {rl}", m.name);
+            roads += 1;
+        } else {
+            assert!(m.name.starts_with("marking"), "{}: unclassified", m.name);
+            let r0 = m.rho(0.0);
+            assert!((0.3..=0.7).contains(&r0), "{}: ρ(0) = {r0}", m.name);
+            assert!((100.0..=600.0).contains(&rl), "{}: RL = {rl}", m.name);
+            assert!(
+                (100.0..=600.0).contains(&rl_point),
+                "{}: RL = {rl_point}",
+                m.name
+            );
+            markings += 1;
+        }
+    }
+    assert!(
+        roads >= 3 && markings >= 2,
+        "{roads} roads, {markings} markings"
+    );
+}
+
+/// The kinds the brief asked for are there (which preset is which is left unsaid): a road
+/// with a strong specular rise toward grazing whose lobe is a few degrees wide in azimuth
+/// there, a mostly diffuse road, a road with a weak retro peak, and markings that
+/// retroreflect (twice their surroundings 5° away in azimuth) and more so toward grazing.
+#[test]
+fn the_blind_set_has_the_kinds_asked_for() {
+    let roads: Vec<_> = blind().filter(is_road).collect();
+    let diffuse = |m: &Model, t: f64| m.q(t, 90.0, t);
+    assert!(roads.iter().any(|m| {
+        let peak = m.q(80.0, 180.0, 80.0);
+        m.q(85.0, 180.0, 85.0) > 10.0 * m.q(40.0, 180.0, 40.0)
+            && peak > 10.0 * diffuse(m, 80.0)
+            && m.q(80.0, 175.0, 80.0) < 0.1 * peak
+    }));
+    assert!(roads.iter().any(|m| {
+        [20.0, 40.0, 60.0].iter().all(|&t| {
+            let (d, s, r) = (diffuse(m, t), m.q(t, 180.0, t), m.q(t, 0.0, t));
+            s < 2.0 * d && r < 2.0 * d
+        })
+    }));
+    let peaked = |m: &Model, t: f64| {
+        let at = m.q(t, 0.0, t);
+        let g = phr_at_alpha(t, 5.0);
+        [m.q(t, 0.0, t - 5.0), m.q(t, 0.0, t + 5.0), m.q(t, g, t)]
+            .iter()
+            .all(|&n| n < at)
+    };
+    assert!(roads
+        .iter()
+        .any(|m| [30.0, 60.0, 80.0].iter().all(|&t| peaked(m, t))));
+    for m in blind().filter(|m| !is_road(m)) {
+        let at = m.q(80.0, 0.0, 80.0);
+        assert!(
+            at > 2.0 * m.q(80.0, phr_at_alpha(80.0, 5.0), 80.0),
+            "{}",
+            m.name
+        );
+        assert!(m.q(85.0, 0.0, 85.0) > m.q(30.0, 0.0, 30.0), "{}", m.name);
+    }
 }

@@ -23,9 +23,10 @@
 //! method's stated ±u for each (the share of draws whose truth lies within it, in ln); then the
 //! worst surface per plan × method, coverage pooled.
 //!
-//! Environment: `GONIO_SET=tuning|held-out|fresh|all` (default all = held-out and tuning; the
-//! fresh set — `Model::FRESH`, written by a helper and not read by the method's developer —
-//! only when asked for by name), `GONIO_DENSE=1` adds the dense plan (θi every 2.5°, θr every
+//! Environment: `GONIO_SET=tuning|held-out|fresh|blind|all` (default all = held-out and
+//! tuning; the fresh and the blind sets — `Model::FRESH` and `Model::BLIND`, each written by a
+//! helper and not read by the method's developer before it was scored — only when asked for
+//! by name), `GONIO_DENSE=1` adds the dense plan (θi every 2.5°, θr every
 //! 1°, φr every 2.5°: ~230 k points, one draw) on the tuning, the fresh or else the held-out
 //! set, `GONIO_TIMING=1` the method × grid timing table on the tuning materials, `GONIO_WORST=1`
 //! the six worst r-table cells of each surface × plan × method and Q0's error split into its
@@ -687,6 +688,49 @@ fn dry_run_draws() {
     );
 }
 
+/// `GONIO_PROBE=surface:plan:ti:tr` (plan `paper` or `40`): one slice of the first draw's
+/// default completion along φr, beside the model's truth, the stated u and the plan's points
+/// within 1° of it (a diagnosis of one region, not a table to publish).
+fn probe(spec: &str) {
+    let f: Vec<&str> = spec.split(':').collect();
+    let model = Model::preset(f[0]).expect("GONIO_PROBE: unknown surface");
+    let paper = plan::paper_grid(&Limits::LAB);
+    let points = if f[1] == "paper" {
+        paper.clone()
+    } else {
+        plan::adaptive(&Limits::LAB, paper.len() * 40 / 100)
+    };
+    let (ti, tr): (f64, f64) = (f[2].parse().unwrap(), f[3].parse().unwrap());
+    let (done, _) = completions(&model, &points, Method::Hemisphere);
+    let (t, u) = &done[0];
+    println!("phr | truth | table | err % | u %");
+    for k in 0..=60 {
+        let phr = 120.0 + k as f64;
+        let truth = model.q(ti, phr, tr);
+        let got = t.lookup(ti, phr, tr);
+        let uu = u
+            .as_ref()
+            .map_or(0.0, |u| u.lookup(ti, phr, tr).exp_m1() * 100.0);
+        println!(
+            "{phr} | {truth:.4} | {got:.4} | {:+.1} | {uu:.1}",
+            (got / truth - 1.0) * 100.0
+        );
+    }
+    println!("points within 1°:");
+    for p in &points {
+        let near = |a: f64, b: f64| (a - b).abs() <= 1.0;
+        if (near(p.ti, ti) && near(p.tr, tr)) || (near(p.ti, tr) && near(p.tr, ti)) {
+            println!(
+                "  ({}, {}, {}) truth {:.4}",
+                p.ti,
+                p.phr,
+                p.tr,
+                model.q(p.ti, p.phr, p.tr)
+            );
+        }
+    }
+}
+
 fn main() {
     // `cargo bench` passes --bench; a name filter is ignored.
     let regions = common::regions(2);
@@ -700,6 +744,10 @@ fn main() {
         dry_run_draws();
         return;
     }
+    if let Ok(spec) = std::env::var("GONIO_PROBE") {
+        probe(&spec);
+        return;
+    }
     if set == "all" || set == "held-out" {
         zoo_table("Held-out", Model::HELD_OUT, &regions);
     }
@@ -711,11 +759,15 @@ fn main() {
     if set == "fresh" {
         zoo_table("Fresh", Model::FRESH, &regions);
     }
+    if set == "blind" {
+        zoo_table("Blind", Model::BLIND, &regions);
+    }
     if on("GONIO_DENSE") {
         dense(
             match set.as_str() {
                 "tuning" => Model::TUNING,
                 "fresh" => Model::FRESH,
+                "blind" => Model::BLIND,
                 _ => Model::HELD_OUT,
             },
             &regions,

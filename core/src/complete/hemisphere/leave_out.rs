@@ -20,6 +20,9 @@
 //!   the measured azimuths and rings had no floor before: the rules' own u is across θi only.
 //!   A lobe narrower than the step between measured azimuths is not seen by any measured node
 //!   and so not by this floor either (the held-out wet asphalt, docs/accuracy.md).
+//! - the guide's departure: on a measured ring, between its measured azimuths, how far the
+//!   specular guide's w·ln G bends away from the line between its values there — what the
+//!   guide alone puts between measured values ([`LeaveOut::within_slice`]).
 //!
 //! Each error has the noise of the three readings taken out in quadrature, and errors are
 //! pooled as root mean squares over bins of (φr, θr): the retro side, the sides, the specular
@@ -49,6 +52,11 @@ const NP: usize = PHR_EDGES.len() + 1;
 const NT: usize = TR_EDGES.len() + 1;
 /// Fewer errors than this in a bin: it takes its θr band's pooled value.
 const MIN_IN_BIN: usize = 3;
+/// The share of the guide's departure from the line across a gap that enters the floor
+/// within a slice ([`LeaveOut::within_slice`]). Chosen on the tuning set: ½ and 1 cover its
+/// r-table cells alike (61 / 57 % and 62 / 58 % on the paper / 40 % plan), but with 1 the
+/// glossy asphalt's Q0 on the 40 % plan states u = 305 % where it is 1.2 % off (½: 35 %).
+const DEPARTURE: f64 = 0.5;
 
 /// A measured cell: its direction's key (φr, θr), θi, φr, θr, ln R.
 type Cell = ((i64, i64), f64, f64, f64, f64);
@@ -108,10 +116,10 @@ fn within_slices(
     }
 }
 
-/// 4w(1 − w) of each of `out` (ascending) in the gaps of `measured` (ascending): 0 on a
-/// measured value, 1 midway between two, and 1 outside their range (no neighbour on one side:
-/// the cell is as undecided as a midpoint). A merge walk, O(n + m).
-fn gap_weights(measured: &[f64], out: &[f64]) -> Vec<f64> {
+/// Where each of `out` (ascending) lies in the gaps of `measured` (ascending): the two
+/// measured values around it and its place w between them (w = 0 on a measured value), or
+/// None outside their range. A merge walk, O(n + m).
+fn gap_brackets(measured: &[f64], out: &[f64]) -> Vec<Option<(f64, f64, f64)>> {
     let mut i = 0;
     out.iter()
         .map(|&x| {
@@ -119,15 +127,36 @@ fn gap_weights(measured: &[f64], out: &[f64]) -> Vec<f64> {
                 i += 1;
             }
             match (measured.get(i), measured.get(i + 1)) {
-                (Some(&a), _) if (x - a).abs() < 1e-9 => 0.0,
+                (Some(&a), _) if (x - a).abs() < 1e-9 => Some((a, a, 0.0)),
                 (Some(&a), Some(&b)) if a <= x && x <= b && b > a => {
-                    let w = (x - a) / (b - a);
-                    4.0 * w * (1.0 - w)
+                    Some((a, b, (x - a) / (b - a)))
                 }
-                _ => 1.0,
+                _ => None,
             }
         })
         .collect()
+}
+
+/// 4w(1 − w) of each of `out` (ascending) in the gaps of `measured` (ascending): 0 on a
+/// measured value, 1 midway between two, and 1 outside their range (no neighbour on one side:
+/// the cell is as undecided as a midpoint).
+fn gap_weights(measured: &[f64], out: &[f64]) -> Vec<f64> {
+    gap_brackets(measured, out)
+        .into_iter()
+        .map(|g| g.map_or(1.0, |(_, _, w)| 4.0 * w * (1.0 - w)))
+        .collect()
+}
+
+/// A mirrored azimuth (−φr or 360° − φr, as [`LeaveOut::within_slice`] lists them) back on
+/// 0…180°: the guide depends on φr through its cosine only, so it is the same direction.
+fn unmirrored(phr: f64) -> f64 {
+    if phr < 0.0 {
+        -phr
+    } else if phr > 180.0 {
+        360.0 - phr
+    } else {
+        phr
+    }
 }
 
 fn bin(phr: f64, tr: f64) -> usize {
@@ -242,18 +271,37 @@ impl LeaveOut {
     /// The floor of u within the slice at θi = `ti` holding `nodes`, at every cell of the
     /// output axes `phr` × `tr`, θr-major (index k·nφ + j, as a slice grid's): the azimuth
     /// floor times the cell's place in the gap between the measured azimuths of the two
-    /// measured θr rows around it (the larger of the two), and the θr floor times its place
+    /// measured θr rows around it (the larger of the two; the row itself on a measured θr),
+    /// and the θr floor times its place
     /// between the measured rows, in quadrature. Azimuths are mirrored across the lighting
     /// plane (φr → −φr, 360° − φr) and rings across the normal (θr → −θr), as the slices'
     /// surfaces are.
+    ///
+    /// With a specular `guide`, on a measured ring, its departure from the line between the
+    /// ring's measured azimuths around the cell is added in quadrature ([`DEPARTURE`] of it):
+    /// the guide's w·ln G at the cell less what linear interpolation of it between those two
+    /// azimuths gives — or, where the cell's azimuth was measured on rings above and below,
+    /// the smaller of that and the same departure along θr between them. The completion with
+    /// the guide and the one without it (w = 0, ln S interpolated alone) both hold every
+    /// measured value, and between measured values they differ by about this much: what the
+    /// guide puts there the data beside the cell do not show. The case: a lobe narrower than
+    /// the step between measured azimuths at grazing, where (θh, θd) sweep θh from 4.5° to
+    /// 54° between φr = 180° and 165° at θi = 80°, θr = 89°, and G there is the penalty's
+    /// continuation from other θd (the fresh aged asphalt on the 40 % plan: +40 % at
+    /// φr = 176° with u 1.4 %, now 47 %). The leave-out misses above cannot see it: they are
+    /// taken at measured nodes, where the guide was fitted. Off the measured rings the θr
+    /// floor holds; a departure there from rows that do not hold the cell's azimuth put
+    /// u = 55–165 % on S1 of the tuning asphalts on the 40 % plan, whose S1 is within 3 %.
     pub(super) fn within_slice(
         &self,
         ti: f64,
         nodes: &[Sample],
         phr: &[f64],
         tr: &[f64],
+        guide: Option<&Guide>,
     ) -> Vec<f64> {
-        let mut rows: Vec<(i64, f64, Vec<f64>)> = Vec::new();
+        // Per measured θr row: its key, θr, mirrored azimuths and its cells' gap weights.
+        let mut rows: Vec<(i64, f64, Vec<f64>, Vec<f64>)> = Vec::new();
         let mut keyed: Vec<(i64, f64, f64)> = nodes
             .iter()
             .map(|s| (key(s.ti, s.phr, s.tr).2, s.tr, s.phr))
@@ -268,31 +316,90 @@ impl LeaveOut {
                 .chain(p.iter().map(|&x| 360.0 - x))
                 .collect();
             m.sort_by(f64::total_cmp);
+            m.dedup_by(|a, b| a.to_bits() == b.to_bits());
             // θi = 0 and the θr = 0 row: the azimuth means nothing there.
-            let g = if ti == 0.0 || run[0].0 == 0 {
+            let azimuth_free = ti == 0.0 || run[0].0 == 0;
+            let g = if azimuth_free {
                 vec![0.0; phr.len()]
             } else {
                 gap_weights(&m, phr)
             };
-            rows.push((run[0].0, run[0].1, g));
+            if azimuth_free {
+                m.clear();
+            }
+            rows.push((run[0].0, run[0].1, m, g));
         }
         let mut rings: Vec<f64> = rows.iter().flat_map(|r| [-r.1, r.1]).collect();
         rings.sort_by(f64::total_cmp);
+        rings.dedup_by(|a, b| a.to_bits() == b.to_bits());
         let g_tr = gap_weights(&rings, tr);
         let np = phr.len();
+        let guide = guide.filter(|g| g.weight > 0.0);
+        // The measured θr at each measured azimuth (by φr's key), ascending.
+        let mut columns: std::collections::HashMap<i64, Vec<f64>> = Default::default();
+        if guide.is_some() {
+            for s in nodes {
+                columns
+                    .entry(key(s.ti, s.phr, s.tr).1)
+                    .or_default()
+                    .push(s.tr);
+            }
+            for c in columns.values_mut() {
+                c.sort_by(f64::total_cmp);
+            }
+        }
         let mut out = vec![0.0; tr.len() * np];
         for (k, (&t, row)) in tr.iter().zip(out.chunks_mut(np)).enumerate() {
+            // The measured rows around this θr: itself alone if it is one.
             let above = rows.partition_point(|r| r.1 < t - 1e-9);
-            let around = [above.checked_sub(1), (above < rows.len()).then_some(above)];
-            for (j, (&p, cell)) in phr.iter().zip(row.iter_mut()).enumerate() {
-                let g_phr = around
-                    .iter()
+            let around: Vec<usize> = if rows.get(above).is_some_and(|r| r.1 <= t + 1e-9) {
+                vec![above]
+            } else {
+                [above.checked_sub(1), (above < rows.len()).then_some(above)]
+                    .into_iter()
                     .flatten()
-                    .map(|&r| rows[r].2[j])
-                    .fold(0.0, f64::max);
+                    .collect()
+            };
+            // On a measured ring, the guide's departure from the line between the measured
+            // azimuths around each cell; where the cell's azimuth was measured on other rings,
+            // the smaller of that and its departure from the line between them along θr (the
+            // data beside the cell in either direction show what the guide puts there).
+            let on_row = match around[..] {
+                [r] if guide.is_some() => Some(r),
+                _ => None,
+            };
+            let departure: Vec<f64> = match (guide, on_row) {
+                (Some(g), Some(r)) => gap_brackets(&rows[r].2, phr)
+                    .iter()
+                    .zip(phr)
+                    .map(|(b, &p)| match *b {
+                        Some((a, b, w)) if w > 0.0 => {
+                            let here = g.ln_at(ti, p, t);
+                            let line = (1.0 - w) * g.ln_at(ti, unmirrored(a), t)
+                                + w * g.ln_at(ti, unmirrored(b), t);
+                            let along_phr = (here - line).abs();
+                            let along_tr = columns
+                                .get(&key(0.0, p, 0.0).1)
+                                .and_then(|c| gap_brackets(c, &[t])[0])
+                                .filter(|b| b.2 > 0.0)
+                                .map(|(a, b, w)| {
+                                    let line =
+                                        (1.0 - w) * g.ln_at(ti, p, a) + w * g.ln_at(ti, p, b);
+                                    (here - line).abs()
+                                });
+                            along_tr.map_or(along_phr, |d| d.min(along_phr))
+                        }
+                        _ => 0.0,
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            };
+            for (j, (&p, cell)) in phr.iter().zip(row.iter_mut()).enumerate() {
+                let g_phr = around.iter().map(|&r| rows[r].3[j]).fold(0.0, f64::max);
                 let b = bin(p, t);
                 let (a, p) = (self.azimuth[b] * g_phr, self.polar[b] * g_tr[k]);
-                *cell = (a * a + p * p).sqrt();
+                let d = departure.get(j).map_or(0.0, |d| DEPARTURE * d);
+                *cell = (a * a + p * p + d * d).sqrt();
             }
         }
         out
@@ -370,7 +477,7 @@ mod tests {
             let samples = slices_of(q);
             let l = assess(&samples);
             let slice: Vec<Sample> = samples.iter().filter(|s| s.ti == 40.0).copied().collect();
-            let f = l.within_slice(40.0, &slice, &phr, &tr);
+            let f = l.within_slice(40.0, &slice, &phr, &tr, None);
             // Measured azimuth on a measured ring: no floor, curved or not.
             assert_eq!(f[0], 0.0);
             assert_eq!(f[2], 0.0);
@@ -409,7 +516,7 @@ mod tests {
         let samples = slices_of(ridge);
         let l = assess(&samples);
         let normal: Vec<Sample> = samples.iter().filter(|s| s.ti == 0.0).copied().collect();
-        let f = l.within_slice(0.0, &normal, &phr, &tr);
+        let f = l.within_slice(0.0, &normal, &phr, &tr, None);
         assert_eq!(f[1], 0.0, "{f:?}");
     }
 
@@ -417,5 +524,32 @@ mod tests {
     fn gap_weights_are_zero_on_measured_values_one_midway_and_outside() {
         let g = gap_weights(&[0.0, 10.0, 20.0], &[-5.0, 0.0, 2.5, 5.0, 10.0, 20.0, 25.0]);
         assert_eq!(g, vec![1.0, 0.0, 0.75, 1.0, 0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn the_guide_bending_between_measured_azimuths_raises_the_floor_there_only() {
+        // A specular lobe narrow in θh (3°) on a diffuse base, on the grid of `slices_of`:
+        // at θi = θr = 80° it falls from its peak at φr = 180° to nothing at 170°.
+        let q = |ti: f64, phr: f64, tr: f64| {
+            let (h, _) = crate::angles::half_angles(ti, phr, tr);
+            0.02 + 50.0 * (-(h / 3.0).powi(2)).exp()
+        };
+        let samples = slices_of(q);
+        let guide = crate::interp::halfvec::fit(&samples, None).expect("a guide fits");
+        assert!(
+            guide.weight > 0.0,
+            "the gate keeps the guide on a lobe of θh alone"
+        );
+        let l = LeaveOut::assess(&crate::tabulate::slices(&samples), None, Some(&guide), 0.0);
+        let slice: Vec<Sample> = samples.iter().filter(|s| s.ti == 80.0).copied().collect();
+        let (phr, tr) = ([170.0, 175.0, 180.0], [80.0]);
+        let with = l.within_slice(80.0, &slice, &phr, &tr, Some(&guide));
+        let without = l.within_slice(80.0, &slice, &phr, &tr, None);
+        // On the measured azimuths of the measured ring: nothing, guide or not.
+        for f in [&with, &without] {
+            assert_eq!((f[0], f[2]), (0.0, 0.0), "{f:?}");
+        }
+        // Between them the guide rises by ln 50-odd toward the peak: half its bend is added.
+        assert!(with[1] > without[1] + 0.5, "{with:?} against {without:?}");
     }
 }

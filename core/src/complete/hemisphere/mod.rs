@@ -217,7 +217,7 @@ pub fn complete_subset(
         .zip(&g)
         .map(|((t, nodes), grid)| {
             grid.as_ref()
-                .map(|_| leave_out.within_slice(*t, nodes, &phr, &tr))
+                .map(|_| leave_out.within_slice(*t, nodes, &phr, &tr, guide.as_ref()))
         })
         .collect();
     stage.done("the floors within slices");
@@ -516,5 +516,45 @@ mod tests {
         let bounded = change(0.02);
         assert!(bounded <= 0.02 + 1e-15, "moved by {bounded}");
         assert!(bounded > 0.0199, "the bound is reached: {bounded}");
+    }
+
+    #[test]
+    fn at_normal_incidence_a_ring_measured_at_two_azimuths_holds_all_round() {
+        // Radially symmetric (θi = 0), darkening toward grazing as a marking's binder does:
+        // rings at three azimuths, the last (θr = 89) at two only, as the 40 % plan has it.
+        let q = |tr: f64| 0.1 * tr.to_radians().cos().powf(0.8) + 1e-4;
+        let mut nodes = Vec::new();
+        for tr in [
+            0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 84.0, 87.0, 89.0,
+        ] {
+            let phis: &[f64] = if tr == 89.0 {
+                &[0.0, 90.0]
+            } else {
+                &[0.0, 90.0, 180.0]
+            };
+            nodes.extend(phis.iter().map(|&phr| Sample {
+                ti: 0.0,
+                phr,
+                tr,
+                q: q(tr),
+            }));
+        }
+        let (phr_out, tr_out) = output_axes();
+        let prepared = prepare_on(&phr_out, &tr_out, 0.0, &nodes);
+        let (grid, warning) = finish_slice(&prepared, &prepared.geometry(), &phr_out, &tr_out);
+        assert!(warning.is_none());
+        let np = phr_out.len();
+        for &t in &[87.0, 89.0] {
+            let k = tr_out.iter().position(|&v| v == t).unwrap();
+            for (j, &p) in phr_out.iter().enumerate() {
+                let got = grid.ln_s[k * np + j].exp();
+                let err = got / q(t) - 1.0;
+                assert!(
+                    err.abs() < 0.01,
+                    "(0, {p}, {t}): {got} against {} ({err:+.3})",
+                    q(t)
+                );
+            }
+        }
     }
 }

@@ -25,6 +25,8 @@ const MIRROR_BAND: f64 = 45.0;
 /// once the lobe is out, the mirrored disks are dense, and the fits are most of the run time.
 const FIT_NODES: usize = 13;
 const WEIGHT_NODES: usize = 20;
+/// At θi = 0 each measured ring's mean is set at this many azimuths round the disk.
+const RING_AZIMUTHS: usize = 36;
 /// The lobe is left out (at the nodes and in the table) beyond the retro angle where it falls
 /// below this fraction of its peak.
 pub(super) const LOBE_CUT: f64 = 1e-9;
@@ -84,7 +86,8 @@ pub(super) struct SliceNodes {
     pub(super) f: Vec<f64>,
     pub(super) lo: f64,
     pub(super) hi: f64,
-    /// Indices of the mirrored twins in x, y, f; each comes right after its original.
+    /// Indices of the mirrored twins in x, y, f; each comes right after its original (at
+    /// θi = 0, after its original or another twin of it: a ring set all round the disk).
     pub(super) twins: Vec<usize>,
     pub(super) params: Params,
     /// Where the interpolant is evaluated, in disk coordinates (θr clamped to the slice's
@@ -231,6 +234,8 @@ pub(super) fn prepare_slice(
 ) -> SliceNodes {
     // Smooth part at the nodes; the pole merged into one node.
     let mut pole: Vec<f64> = Vec::new();
+    // At θi = 0: (θr key, θr, value) of each node off the pole.
+    let mut rings: Vec<(i64, f64, f64)> = Vec::new();
     let (mut x, mut y, mut f) = (Vec::new(), Vec::new(), Vec::new());
     // Indices of the mirrored twins in x, y, f.
     let mut twins: Vec<usize> = Vec::new();
@@ -271,6 +276,10 @@ pub(super) fn prepare_slice(
             pole.push(v);
             continue;
         }
+        if ti == 0.0 {
+            rings.push((tabulate::key(s.tr, 0.0, 0.0).0, s.tr, v));
+            continue;
+        }
         let (c, sn) = trig.of(s.phr);
         x.push(s.tr * c);
         y.push(s.tr * sn);
@@ -282,6 +291,24 @@ pub(super) fn prepare_slice(
             twins.push(x.len());
             x.push(s.tr * c);
             y.push(-s.tr * sn);
+            f.push(v);
+        }
+    }
+    // At θi = 0 every azimuth is one geometry: each ring's nodes averaged and set all round
+    // the disk, so that no part of it is far from a measured ring (a plan that measured a
+    // ring at two azimuths left the far side of the disk to the rings below: the 40 % plan's
+    // (0, ·, 89) read the θr = 88 value, +73 % on a surface darkening toward grazing).
+    rings.sort_by_key(|r| r.0);
+    for ring in rings.chunk_by(|a, b| a.0 == b.0) {
+        let n = ring.len() as f64;
+        let (t, v) = (ring[0].1, ring.iter().map(|r| r.2).sum::<f64>() / n);
+        for a in 0..RING_AZIMUTHS {
+            if a > 0 {
+                twins.push(x.len());
+            }
+            let phi = (360.0 * a as f64 / RING_AZIMUTHS as f64).to_radians();
+            x.push(t * phi.cos());
+            y.push(t * phi.sin());
             f.push(v);
         }
     }

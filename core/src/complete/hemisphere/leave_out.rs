@@ -38,6 +38,8 @@
 //! linear, makes the cells, and is usually closer than the linear prediction this floor
 //! assumes (a floor that errs high rather than low).
 
+use std::collections::HashMap;
+
 use super::combine::{theta_i_weights, Combine, MAX_GRAZING_SLOPE};
 use crate::interp::halfvec::{self, Guide};
 use crate::interp::lobe::{grazing_t, RetroLobe};
@@ -159,6 +161,45 @@ fn unmirrored(phr: f64) -> f64 {
     }
 }
 
+/// The guide's departure at each output azimuth `phr` of the measured ring θr = `t` of the
+/// slice at θi = `ti`, whose measured azimuths (mirrored, ascending) are `azimuths`: |w·ln G
+/// at the cell − the line between its values at the measured azimuths around it|, or, where
+/// the cell's azimuth was measured on rings above and below it (`columns`: the measured θr
+/// per φr key), the smaller of that and the same along θr (the data beside the cell in
+/// either direction show what the guide puts there); 0 on a measured azimuth and outside
+/// the measured ones.
+fn guide_departure(
+    g: &Guide,
+    ti: f64,
+    t: f64,
+    azimuths: &[f64],
+    columns: &HashMap<i64, Vec<f64>>,
+    phr: &[f64],
+) -> Vec<f64> {
+    gap_brackets(azimuths, phr)
+        .iter()
+        .zip(phr)
+        .map(|(b, &p)| match *b {
+            Some((a, b, w)) if w > 0.0 => {
+                let here = g.ln_at(ti, p, t);
+                let line =
+                    (1.0 - w) * g.ln_at(ti, unmirrored(a), t) + w * g.ln_at(ti, unmirrored(b), t);
+                let along_phr = (here - line).abs();
+                let along_tr = columns
+                    .get(&key(0.0, p, 0.0).1)
+                    .and_then(|c| gap_brackets(c, &[t])[0])
+                    .filter(|b| b.2 > 0.0)
+                    .map(|(a, b, w)| {
+                        let line = (1.0 - w) * g.ln_at(ti, p, a) + w * g.ln_at(ti, p, b);
+                        (here - line).abs()
+                    });
+                along_tr.map_or(along_phr, |d| d.min(along_phr))
+            }
+            _ => 0.0,
+        })
+        .collect()
+}
+
 fn bin(phr: f64, tr: f64) -> usize {
     let p = PHR_EDGES.partition_point(|&e| e <= phr);
     let t = TR_EDGES.partition_point(|&e| e <= tr);
@@ -272,8 +313,7 @@ impl LeaveOut {
     /// output axes `phr` × `tr`, θr-major (index k·nφ + j, as a slice grid's): the azimuth
     /// floor times the cell's place in the gap between the measured azimuths of the two
     /// measured θr rows around it (the larger of the two; the row itself on a measured θr),
-    /// and the θr floor times its place
-    /// between the measured rows, in quadrature. Azimuths are mirrored across the lighting
+    /// and the θr floor times its place between the measured rows, in quadrature. Azimuths are mirrored across the lighting
     /// plane (φr → −φr, 360° − φr) and rings across the normal (θr → −θr), as the slices'
     /// surfaces are.
     ///
@@ -336,7 +376,7 @@ impl LeaveOut {
         let np = phr.len();
         let guide = guide.filter(|g| g.weight > 0.0);
         // The measured θr at each measured azimuth (by φr's key), ascending.
-        let mut columns: std::collections::HashMap<i64, Vec<f64>> = Default::default();
+        let mut columns: HashMap<i64, Vec<f64>> = HashMap::new();
         if guide.is_some() {
             for s in nodes {
                 columns
@@ -360,38 +400,13 @@ impl LeaveOut {
                     .flatten()
                     .collect()
             };
-            // On a measured ring, the guide's departure from the line between the measured
-            // azimuths around each cell; where the cell's azimuth was measured on other rings,
-            // the smaller of that and its departure from the line between them along θr (the
-            // data beside the cell in either direction show what the guide puts there).
+            // The guide's departure, on a measured ring only.
             let on_row = match around[..] {
                 [r] if guide.is_some() => Some(r),
                 _ => None,
             };
-            let departure: Vec<f64> = match (guide, on_row) {
-                (Some(g), Some(r)) => gap_brackets(&rows[r].2, phr)
-                    .iter()
-                    .zip(phr)
-                    .map(|(b, &p)| match *b {
-                        Some((a, b, w)) if w > 0.0 => {
-                            let here = g.ln_at(ti, p, t);
-                            let line = (1.0 - w) * g.ln_at(ti, unmirrored(a), t)
-                                + w * g.ln_at(ti, unmirrored(b), t);
-                            let along_phr = (here - line).abs();
-                            let along_tr = columns
-                                .get(&key(0.0, p, 0.0).1)
-                                .and_then(|c| gap_brackets(c, &[t])[0])
-                                .filter(|b| b.2 > 0.0)
-                                .map(|(a, b, w)| {
-                                    let line =
-                                        (1.0 - w) * g.ln_at(ti, p, a) + w * g.ln_at(ti, p, b);
-                                    (here - line).abs()
-                                });
-                            along_tr.map_or(along_phr, |d| d.min(along_phr))
-                        }
-                        _ => 0.0,
-                    })
-                    .collect(),
+            let departure = match (guide, on_row) {
+                (Some(g), Some(r)) => guide_departure(g, ti, t, &rows[r].2, &columns, phr),
                 _ => Vec::new(),
             };
             for (j, (&p, cell)) in phr.iter().zip(row.iter_mut()).enumerate() {

@@ -692,15 +692,24 @@ fn dry_run_draws() {
 /// default completion along φr, beside the model's truth, the stated u and the plan's points
 /// within 1° of it (a diagnosis of one region, not a table to publish).
 fn probe(spec: &str) {
+    const FORM: &str =
+        "GONIO_PROBE=surface:plan:ti:tr, plan `paper` or `40`, e.g. aged-asphalt:40:80:89";
     let f: Vec<&str> = spec.split(':').collect();
-    let model = Model::preset(f[0]).expect("GONIO_PROBE: unknown surface");
-    let paper = plan::paper_grid(&Limits::LAB);
-    let points = if f[1] == "paper" {
-        paper.clone()
-    } else {
-        plan::adaptive(&Limits::LAB, paper.len() * 40 / 100)
+    let [name, plan_name, ti, tr] = f[..] else {
+        panic!("{FORM}, not {spec:?}");
     };
-    let (ti, tr): (f64, f64) = (f[2].parse().unwrap(), f[3].parse().unwrap());
+    let model = Model::preset(name).unwrap_or_else(|| panic!("{FORM}: no surface {name:?}"));
+    let paper = plan::paper_grid(&Limits::LAB);
+    let points = match plan_name {
+        "paper" => paper.clone(),
+        "40" => plan::adaptive(&Limits::LAB, paper.len() * 40 / 100),
+        other => panic!("{FORM}: no plan {other:?}"),
+    };
+    let angle = |v: &str| -> f64 {
+        v.parse()
+            .unwrap_or_else(|_| panic!("{FORM}: {v:?} is no angle"))
+    };
+    let (ti, tr) = (angle(ti), angle(tr));
     let (done, _) = completions(&model, &points, Method::Hemisphere);
     let (t, u) = &done[0];
     println!("phr | truth | table | err % | u %");

@@ -27,7 +27,9 @@
 //!    best's (`lobe::LobeFit::alternatives`), where the lobe is over 1 % of the smooth part.
 //!
 //! 4. **Within a slice.** Between its measured azimuths and rings, what linear interpolation
-//!    misses there on the data (`leave_out::LeaveOut::within_slice`), in quadrature.
+//!    misses there on the data (`leave_out::LeaveOut::within_slice`), and, with the specular
+//!    guide, half its bend between a measured ring's measured azimuths (what the guide alone
+//!    puts there), in quadrature.
 //!
 //! The factors are calibrated, never fitted per table: on the tuning surfaces of the
 //! simulator zoo (`gonio_sim::models::Model::TUNING`), so that the true values at the

@@ -277,18 +277,20 @@ fn kind(t: &Term) -> std::mem::Discriminant<Term> {
     std::mem::discriminant(t)
 }
 
-#[test]
-fn the_fresh_set_is_new() {
+/// `set` (named `label`) is new: its presets unique, among [`Model::PRESETS`] and in none of
+/// `others`, six to eight of them, built from at least four kinds of term that no preset
+/// outside it uses (every one of its presets holding at least one), and its families not
+/// those of `others`.
+fn assert_set_is_new(label: &str, set: &[&str], others: &[&[&str]]) {
+    let models = || set.iter().map(|n| Model::preset(n).unwrap());
     let all: HashSet<_> = Model::PRESETS.iter().collect();
-    let names: HashSet<_> = Model::FRESH.iter().collect();
-    assert_eq!(names.len(), Model::FRESH.len(), "duplicate fresh preset");
+    let names: HashSet<_> = set.iter().collect();
+    assert_eq!(names.len(), set.len(), "duplicate {label} preset");
     assert!(names.is_subset(&all));
-    for other in [Model::TUNING, Model::HELD_OUT] {
+    for other in others {
         assert!(other.iter().all(|n| !names.contains(n)), "{other:?}");
     }
-    assert!((6..=8).contains(&Model::FRESH.len()));
-    // Built from at least four kinds of term none of the older presets uses, and every fresh
-    // preset has at least one of them.
+    assert!((6..=8).contains(&set.len()));
     let old: HashSet<_> = Model::PRESETS
         .iter()
         .filter(|n| !names.contains(n))
@@ -296,7 +298,7 @@ fn the_fresh_set_is_new() {
         .map(|t| kind(&t))
         .collect();
     let mut new = HashSet::new();
-    for m in fresh() {
+    for m in models() {
         let own: Vec<_> = m
             .terms
             .iter()
@@ -307,15 +309,19 @@ fn the_fresh_set_is_new() {
         new.extend(own);
     }
     assert!(new.len() >= 4, "{} new kinds of term", new.len());
-    // Its families are not the other lists' families.
-    let old_families: HashSet<_> = Model::TUNING
+    let old_families: HashSet<_> = others
         .iter()
-        .chain(Model::HELD_OUT)
+        .flat_map(|o| o.iter())
         .map(|n| Model::preset(n).unwrap().family)
         .collect();
-    for m in fresh() {
+    for m in models() {
         assert!(!old_families.contains(m.family), "{}: {}", m.name, m.family);
     }
+}
+
+#[test]
+fn the_fresh_set_is_new() {
+    assert_set_is_new("fresh", Model::FRESH, &[Model::TUNING, Model::HELD_OUT]);
 }
 
 /// Every fresh term and preset: q(θi, φr, θr) and q(θr, φr, θi) are the same bits, ≥ 0 and
@@ -490,44 +496,11 @@ fn is_road(m: &Model) -> bool {
 
 #[test]
 fn the_blind_set_is_new() {
-    let all: HashSet<_> = Model::PRESETS.iter().collect();
-    let names: HashSet<_> = Model::BLIND.iter().collect();
-    assert_eq!(names.len(), Model::BLIND.len(), "duplicate blind preset");
-    assert!(names.is_subset(&all));
-    for other in [Model::TUNING, Model::HELD_OUT, Model::FRESH] {
-        assert!(other.iter().all(|n| !names.contains(n)), "{other:?}");
-    }
-    assert!((6..=8).contains(&Model::BLIND.len()));
-    // Built from at least four kinds of term no other preset uses (the fresh set's included),
-    // and every blind preset has at least one of them.
-    let old: HashSet<_> = Model::PRESETS
-        .iter()
-        .filter(|n| !names.contains(n))
-        .flat_map(|n| Model::preset(n).unwrap().terms)
-        .map(|t| kind(&t))
-        .collect();
-    let mut new = HashSet::new();
-    for m in blind() {
-        let own: Vec<_> = m
-            .terms
-            .iter()
-            .map(kind)
-            .filter(|k| !old.contains(k))
-            .collect();
-        assert!(!own.is_empty(), "{} has no new term", m.name);
-        new.extend(own);
-    }
-    assert!(new.len() >= 4, "{} new kinds of term", new.len());
-    // Its families are not the other lists' families.
-    let old_families: HashSet<_> = Model::TUNING
-        .iter()
-        .chain(Model::HELD_OUT)
-        .chain(Model::FRESH)
-        .map(|n| Model::preset(n).unwrap().family)
-        .collect();
-    for m in blind() {
-        assert!(!old_families.contains(m.family), "{}: {}", m.name, m.family);
-    }
+    assert_set_is_new(
+        "blind",
+        Model::BLIND,
+        &[Model::TUNING, Model::HELD_OUT, Model::FRESH],
+    );
 }
 
 /// As [`the_fresh_surfaces_are_reciprocal_to_the_bit_and_finite`], on the blind set.

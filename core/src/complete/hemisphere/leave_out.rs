@@ -313,9 +313,9 @@ impl LeaveOut {
     /// output axes `phr` × `tr`, θr-major (index k·nφ + j, as a slice grid's): the azimuth
     /// floor times the cell's place in the gap between the measured azimuths of the two
     /// measured θr rows around it (the larger of the two; the row itself on a measured θr),
-    /// and the θr floor times its place between the measured rows, in quadrature. Azimuths are mirrored across the lighting
-    /// plane (φr → −φr, 360° − φr) and rings across the normal (θr → −θr), as the slices'
-    /// surfaces are.
+    /// and the θr floor times its place between the measured rows, in quadrature. Azimuths
+    /// are mirrored across the lighting plane (φr → −φr, 360° − φr) and rings across the
+    /// normal (θr → −θr), as the slices' surfaces are.
     ///
     /// With a specular `guide`, on a measured ring, its departure from the line between the
     /// ring's measured azimuths around the cell is added in quadrature ([`DEPARTURE`] of it):
